@@ -14,6 +14,10 @@ inputs, a change of an on-chip wire into it, or its own next event (the cycle
 at which its IRQ, its outputs or a wire it drives will change by itself,
 from ``next_event``). Between events nothing is computed, so a quiet stretch
 of any length costs O(1), and an encoder edge costs one QEP model update.
+Runs of encoder edges between the other cores' events go through the QEP
+model's fast path (``QEPModel.advance_edges``: a jump and one full step per
+edge, where the per-cycle path steps the synchronizers and filters), which
+stops before any edge it cannot prove leaves the irq alone.
 
 The same stimulus gives the same bus read values, transfer cycles, IRQ
 cycles and output events as the RTL (tests/test_backends.py).
@@ -34,6 +38,8 @@ TRANSFER_CYCLES = 2
 ERROR_CYCLES = 2
 #: horizon handed to next_event
 HORIZON = 1 << 40
+#: the QEP model's pin vectors, by SoPC port
+_QEP_PORTS = {"qep__a": 0, "qep__b": 1, "qep__index": 2}
 _NEVER = float("inf")
 
 
@@ -59,8 +65,12 @@ class ModelBackend(HardwareBackend):
     """
 
     name = "model"
+    #: take runs of encoder edges in O(1) each (False: the per-cycle path
+    #: only, which the tests compare against)
+    fast_edges = True
 
-    def __init__(self, config=None, **_options):
+    def __init__(self, config=None, *, fast_edges=True, **_options):
+        self.fast_edges = fast_edges
         config = config or SoPCConfig()
         mm = memory_map(config)
         super().__init__(mm, config.clock_hz)
@@ -78,6 +88,7 @@ class ModelBackend(HardwareBackend):
         self._wdt = self.cores.get("watchdog")
         self._dac = self.cores.get("dac")
         self._qep = self.cores.get("qep")
+        self._others = [c for c in self._core_list if c is not self._qep]
         # Pins, named as the SoPC's Verilog ports.
         n = self._qep.model.n if self._qep else 0
         self._in_w = {f"qep__{p}": n for p in ("a", "b", "index")} if self._qep else {}
@@ -110,9 +121,9 @@ class ModelBackend(HardwareBackend):
             core.next = _NEVER if e is None else core.at + e
         return core.next
 
-    def _earliest(self):
+    def _earliest(self, cores=None):
         best = _NEVER
-        for core in self._core_list:
+        for core in self._core_list if cores is None else cores:
             e = core.next
             if e is None:
                 e = self._next_of(core)
@@ -198,21 +209,41 @@ class ModelBackend(HardwareBackend):
             q.next = None
         return k
 
+    def _edges(self, end, pins, k):
+        """The QEP's fast path over a run of encoder edges up to the next event
+        of any other core (:meth:`hdl.model.qep.QEPModel.advance_edges`);
+        returns (pins consumed, cycle reached), the cycle unchanged if it
+        could not take the next edge."""
+        q = self._qep
+        limit = min(end, self._earliest(self._others))
+        if pins[k][0] >= limit:
+            return k, self.cycle
+        self._sync(q, self.cycle)
+        k2, at = q.model.advance_edges(pins, k, limit, _QEP_PORTS, self.cycle - q.model.cycle)
+        if at > self.cycle:
+            q.at = at
+            q.next = None
+        return k2, at
+
     def _run(self, end, pins, k, stop_on_irq, stop_on_output):
         """Advance to ``end`` (or a stop); returns (pins consumed, reason)."""
-        start = self.cycle
         k = self._apply_pins(pins, k)
+        fast = self.fast_edges and self._qep is not None
         while self.cycle < end:
-            t = end
-            if k < len(pins) and pins[k][0] < t:
-                t = pins[k][0]
-            e = self._earliest()
-            if e < t:
-                t = e
-            if stop_on_irq and self._irq:
-                t = self.cycle + 1
-            if t <= self.cycle:
-                t = self.cycle + 1
+            t = self.cycle
+            if fast and k < len(pins) and not (stop_on_irq and self._irq):
+                k, t = self._edges(end, pins, k)
+            if t == self.cycle:
+                t = end
+                if k < len(pins) and pins[k][0] < t:
+                    t = pins[k][0]
+                e = self._earliest()
+                if e < t:
+                    t = e
+                if stop_on_irq and self._irq:
+                    t = self.cycle + 1
+                if t <= self.cycle:
+                    t = self.cycle + 1
             self.cycle = int(t)
             changed = self._settle()
             if stop_on_irq and self._irq:

@@ -105,3 +105,84 @@ def test_model_backend_quiet_stretch_is_cheap():
     res = be.advance(10**9)
     assert (res.cycles, res.reason) == (10**9, "done")
     assert be.cycle == 10**9
+
+
+#: QEP interrupt enables of the sparse stimulus: one timer source alone
+#: (ut, cap_ovf, wd), the error sources, index, everything
+IRQ_EN_CHOICES = (1 << 5, 1 << 7, 1 << 9, 0b10011, 0b1100, 0x3FF)
+
+
+def sparse_stimulus(mm, seed, n_ops=150):
+    """Encoder-like stimulus for the QEP fast path: long advances with edges
+    some cycles apart (now and then closer than the filters' latency, or
+    both phases at once, or an index pulse), every QEP interrupt enabled,
+    wrap at a small maximum, random filter lengths, and full register reads."""
+    rng = random.Random(seed)
+    qregs = [r.name for p in mm.peripherals if p.name == "qep" for r in p.registers]
+    ops = [("w", "timer", "periodl", 40_000), ("w", "timer", "periodh", 0),
+           ("w", "timer", "control", 0b0111), ("w", "intc", "enable", 0b111)]
+    for ch in range(3):
+        ctrl = (rng.randrange(6) << 8) | (1 << 6) | (rng.randrange(3) << 4) \
+            | (rng.randrange(8) << 16) | (rng.randrange(4) << 20)
+        ops += [("w", "qep", f"ch{ch}_ctrl", ctrl), ("w", "qep", f"ch{ch}_max", 37),
+                ("w", "qep", f"ch{ch}_ut_period", rng.randint(500, 5000)),
+                ("w", "qep", f"ch{ch}_wd_timeout", rng.randint(3000, 30000)),
+                ("w", "qep", f"ch{ch}_irq_en", rng.choice(IRQ_EN_CHOICES))]
+    q = [0, 0, 0]
+    quad = ((0, 0), (1, 0), (1, 1), (0, 1))
+    idx = 0
+    for _ in range(n_ops):
+        r = rng.random()
+        if r < 0.6:
+            n = rng.randint(1000, 30000)
+            pins, off = [], rng.randint(1, 20)
+            while off < n:
+                ch = rng.randrange(3)
+                q[ch] += rng.choice((1, 1, 1, -1, 2) if rng.random() < 0.1 else (1, -1))
+                bits = [quad[s % 4] for s in q]
+                a = sum(bb[0] << i for i, bb in enumerate(bits))
+                b = sum(bb[1] << i for i, bb in enumerate(bits))
+                if rng.random() < 0.03:
+                    idx ^= 1 << ch
+                pins.append((off, a, b, idx))
+                off += rng.choice((1, 2, 3, 4, 5, 6, 8)) if rng.random() < 0.1 \
+                    else rng.randint(7, 400)
+            ops.append(("adv", n, pins, rng.random() < 0.5, rng.random() < 0.3))
+        elif r < 0.75:
+            ops.append(("r", "qep", rng.choice(qregs)))
+        elif r < 0.9:
+            ch = rng.randrange(3)
+            ops.append(("w", "qep", f"ch{ch}_flags",
+                        0x3FF if rng.random() < 0.8 else rng.getrandbits(10)))
+        else:
+            ops += [("r", "qep", name) for name in qregs]
+    return ops
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_model_fast_edges_match_per_cycle_path(seed):
+    """The QEP's O(1)-per-edge path (QEPModel.advance_edges) against the
+    per-cycle path of the same model: identical reads, IRQ edges, stops."""
+    slow = ModelBackend(CONFIG, fast_edges=False)
+    ops = sparse_stimulus(slow.memory_map, seed)
+    want = replay(slow, ops)
+    fast = ModelBackend(CONFIG)
+    calls = []
+    model = fast.cores["qep"].model
+    orig = model.advance_edges
+
+    def counted(events, k, *args):
+        k2, at = orig(events, k, *args)
+        calls.append(k2 - k)
+        return k2, at
+    model.advance_edges = counted
+    got = replay(fast, ops)
+    for i, (w, g) in enumerate(zip(want[0], got[0])):
+        assert w == g, f"entry {i}: per-cycle {w} != fast {g}"
+    assert len(got[0]) == len(want[0])
+    assert got[1] == want[1]
+    assert got[2] == want[2]
+    # the stimulus must exercise both the fast path and its refusals
+    assert sum(calls) > 1000
+    assert calls.count(0) > 10
+    assert any(e[1] == "irq" for e in want[1])

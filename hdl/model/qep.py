@@ -646,6 +646,122 @@ class QEPModel:
         self.cycle += done
         return done, rose
 
+    def advance_edges(self, events, k, limit, ports, base=0):
+        """Fast path of the event-driven backend for sparse encoder edges.
+
+        ``events`` is a time-ordered list of pin events ``(cycle, port, value)``
+        (``value`` the new bit vector of the input ``ports[port]``: 0 = a,
+        1 = b, 2 = index; ``cycle - base`` on this model's clock); events
+        ``k:`` are still to be applied. Applies them and advances up to
+        ``limit`` (exclusive for events), as ``tick`` and the pin setters
+        would, but in O(1) per edge instead of one step per cycle, and stops
+        before anything this path cannot prove quiet:
+
+        * It only starts with no bus write queued and every channel settled.
+          While the irq is low it never goes past the first cycle at which a
+          timer could raise an enabled flag (``cycles_to_event``, which edges
+          only postpone); a high irq stays high without bus writes.
+        * A pin change on a settled channel reaches the filter outputs after
+          ``D = 2 + max(filt, 1)`` edges (two synchronizer flops, then the
+          filter count), and the channel is settled again after that edge.
+          The ``D - 1`` edges before it change no filter output, so they are
+          one ``jump``; the counting edge is one full ``step``. This is taken
+          only when no other pin event comes within those ``D`` cycles and
+          that edge cannot set an enabled flag (phase error, index, capture,
+          wrap); otherwise it stops before the event, for the per-cycle path.
+
+        Returns ``(k, cycle)``: the first event not applied and the cycle the
+        model is at (events of that cycle are not applied yet). Exactly what
+        the per-cycle path gives (tests/test_backends.py).
+        """
+        start = self.cycle
+        if self._writes or not self._settled():
+            return k, start
+        ch = self.ch
+        stop = limit - base
+        # a high irq stays high without bus writes: then nothing needs watching
+        watch = not self.irq
+        if watch:
+            for c in ch:
+                d = c.cycles_to_event(c.irq_en & ~c.flags)
+                if d is not None and start + d < stop:
+                    stop = start + d
+        nev = len(events)
+        vec = [self._a, self._b, self._index]
+        at = [start] * self.n
+        while k < nev:
+            t = events[k][0] - base
+            if t >= stop:
+                break
+            j = k
+            new = vec[:]
+            while j < nev and events[j][0] - base == t:
+                _, port, v = events[j]
+                new[ports[port]] = v
+                j += 1
+            horizon = stop
+            if j < nev and events[j][0] - base < horizon:
+                horizon = events[j][0] - base
+            da, db, di = new[0] ^ vec[0], new[1] ^ vec[1], new[2] ^ vec[2]
+            changed = (da | db | di) & self._all
+            ok = True
+            m = changed
+            while m:
+                kk = (m & -m).bit_length() - 1
+                m &= m - 1
+                c = ch[kk]
+                if t + 2 + max((c.ctrl >> 8) & 0xFF, 1) > horizon:
+                    ok = False
+                    break
+                en = c.irq_en & ~c.flags if watch else 0
+                if en:
+                    ca, cb = (da >> kk) & 1, (db >> kk) & 1
+                    may = 0
+                    if ca and cb:
+                        may |= _PERR
+                    if (di >> kk) & 1:
+                        may |= _IDX | _FIDX
+                    if ca or cb:
+                        may |= _CAP | _CAP_DIR
+                        pos = c.pos
+                        if (c.ctrl >> 6) & 1:
+                            if pos == 0 or pos >= c.max:
+                                may |= _OVF | _UNF
+                        elif pos == 0x7FFF_FFFF or pos == 0x8000_0000:
+                            may |= _OVF | _UNF
+                    if may & en:
+                        ok = False
+                        break
+            if not ok:
+                stop = t
+                break
+            vec = new
+            m = changed
+            while m:
+                kk = (m & -m).bit_length() - 1
+                m &= m - 1
+                c = ch[kk]
+                gap = t - at[kk]
+                if gap:
+                    c.flags |= c.jump(gap)
+                pa, pb, pi = (new[0] >> kk) & 1, (new[1] >> kk) & 1, (new[2] >> kk) & 1
+                n1 = max((c.ctrl >> 8) & 0xFF, 1)
+                # the filters that see a change, as they stand before the counting edge
+                for f, p in ((c.fa, pa), (c.fb, pb), (c.fi, pi)):
+                    if f.out != p:
+                        f.s1 = f.s2 = p
+                        f.cnt = n1 - 1
+                c.flags |= c.jump(n1 + 1)
+                c.flags |= c.step(pa, pb, pi)
+                at[kk] = t + n1 + 2
+            k = j
+        for kk, c in enumerate(ch):
+            if stop > at[kk]:
+                c.flags |= c.jump(stop - at[kk])
+        self._a, self._b, self._index = vec
+        self.cycle = stop
+        return k, stop + base
+
     def _settled(self):
         if self._writes:
             return False
