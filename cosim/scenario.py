@@ -51,6 +51,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from firmware import trajectory as tr
+from firmware.control.improved import ABLATIONS
 from firmware.control import (AdaptiveGains, CartesianPIGains, ImprovedGains, ModelParams,
                               PolarKinematicGains, WheelPIGains)
 
@@ -210,9 +211,9 @@ _SCHEMA: dict = {
             "bound_latency": _F(NONNEG, _I.bound_latency), "bound_tau": _F(NONNEG, _I.bound_tau),
             "v_resolution": _F(POS, _I.v_resolution), "v_sigma": _F(POS, _I.v_sigma),
             "v_pull": _F(POS, _I.v_pull), "headroom": _F(FRACTION, _I.headroom),
+            "adapt_radius": _F(POS, _I.adapt_radius),
             "r_eps": _F(POS, _I.r_eps),
-            **{n: _F(_bool, True) for n in ("dcal", "keep_damping", "friction", "physical_robust",
-                                             "projection", "anti_windup", "governor")},
+            **{n: _F(_bool, True) for n in ABLATIONS},
             "float32": _F(_bool, False),
         },
         "polar": {"k": _F(POS3, list(_K.k)), "r_eps": _F(POS, _K.r_eps),

@@ -20,18 +20,19 @@ def test_run_folder_and_metrics(tmp_path):
               "estimates.png", "voltages.png"):
         assert (out / f).is_file(), f
     m = json.loads((out / "metrics.json").read_text())
-    assert m["complete"] is True and m["controller"] == "adaptive" and m["u_max"] == 48.0
+    assert m["complete"] is True and m["controller"] == "adaptive" and m["u_max"] == 240.0
     tel = np.load(out / "telemetry.npz")
     assert tel["x"].shape == (1, 500, plant.N_STATES)
     one = {k: tel[k][0] for k in ("t", "x", "U", "U_demand", "est", "ref_pose")}
-    again = compute_metrics(one, 48.0, 20.0)
+    again = compute_metrics(one, 240.0, 20.0)
     assert_allclose(m["whole"]["rms_pos_err"], again["whole"]["rms_pos_err"])
     pe, _ = errors(one)
     assert_allclose(m["whole"]["max_pos_err"], pe.max())
     assert m["whole"]["max_pos_err"] == pytest.approx(2.5)          # the 5.1 start error
     assert m["steady"]["samples"] == 0 and m["steady"]["rms_pos_err"] is None
-    assert m["peak_abs_U"] <= 48.0 < m["peak_abs_U_demand"]
-    assert 0.0 < m["rail_hit_fraction"] <= 1.0
+    assert m["peak_abs_U"] == pytest.approx(min(240.0, m["peak_abs_U_demand"]))
+    assert (m["rail_hit_fraction"] > 0.0) == (m["peak_abs_U_demand"] > 240.0)
+    assert m["rail_hit_fraction"] <= 1.0
     assert m["final_m_hat"] == pytest.approx(tel["est"][0, -1, 0])
     assert (out / "scenario.toml").read_text().startswith("# Paper 5.1.1")
 

@@ -117,7 +117,7 @@ def test_boundary_layer_from_bound():
 
 def test_estimates_stay_in_bounds():
     sc = load_scenario("rose4")
-    p = dict(lambda_m=1e6, lambda_f=1e5, lambda_c=1e5, lambda_J=1e5)
+    p = dict(lambda_m=1e6, lambda_f=1e5, lambda_c=1e5, lambda_J=1e5, transient_freeze=False)
     tel = run_case_sampled(sc, sc.cases[0], "improved", 1.5, params=p)
     g = ImprovedGains()
     est = tel["est"]
@@ -151,8 +151,35 @@ def test_paper_law_fails_on_the_sampled_loop(archimedes_8s):
 
 
 def test_improved_law_tracks_on_the_sampled_loop(archimedes_8s):
-    """Measured: RMS 0.24 mm on [4, 8] s, max 0.31 mm, m_hat 34.87 kg."""
+    """Measured: RMS 0.0088 mm on [4, 8] s, max 0.026 mm, m_hat 34.66 kg,
+    peak 18.7 V after 2 s."""
     tel = archimedes_8s["improved"]
-    assert _rms_from(tel, 4.0) < 1e-3
-    assert 33.0 < tel["est"][-1, 0] < 37.0
+    assert _rms_from(tel, 4.0) < 5e-5
+    assert 33.5 < tel["est"][-1, 0] < 36.0
     assert np.max(np.abs(tel["U_applied"][2000:])) < 24.0
+
+
+def _at(tel, t):
+    return tel["est"][np.searchsorted(tel["t"], t) - 1]
+
+
+def test_mass_estimate_follows_the_payload_step():
+    """Rose of 5.1: 41 kg for t < 15 s, then 35 kg. Measured: m_hat 41.05 kg
+    at 14.9 s, 35.29 kg at 16 s, 34.99 kg at 19.9 s; RMS 0.16 mm on [10, 20] s."""
+    sc = load_scenario("rose")
+    tel = run_case_sampled(sc, sc.cases[0], "improved", 20.0)
+    assert abs(_at(tel, 14.9)[0] - 41.0) < 0.5
+    assert abs(_at(tel, 19.9)[0] - 35.0) < 0.5
+    assert _rms_from(tel, 10.0) < 1e-3            # without losing tracking
+
+
+def test_transient_freeze_keeps_the_mass_off_its_bounds():
+    """Limaçon pull-in (2.5 m initial error). Measured over 6 s: with the
+    freeze m_hat stays at 35.0 kg until the error is under adapt_radius;
+    without it m_hat runs onto its lower bound (20 kg) during the pull-in."""
+    sc = load_scenario("limacon")
+    on = run_case_sampled(sc, sc.cases[0], "improved", 6.0)
+    off = run_case_sampled(sc, sc.cases[0], "improved", 6.0, params={"transient_freeze": False})
+    lo = ImprovedGains().m_bounds[0]
+    assert on["est"][:, 0].min() > lo + 10.0
+    assert off["est"][:, 0].min() == pytest.approx(lo)

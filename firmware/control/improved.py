@@ -37,6 +37,14 @@ reasons and the measured effect):
 ``governor``
     Reference governor: the pull-in velocity ``K1 Ze`` (physical units) is
     limited to what the voltage left after the feed-forward can produce.
+``transient_freeze``
+    No adaptation of ``m_hat``, ``J_hat`` in the pull-in transient: while the
+    governor limits the pull-in or the position error exceeds
+    ``adapt_radius``. The regressor ``a_d`` explains the inertial force only
+    while the robot follows ``Zd``; in the transient the force error is
+    dominated by ``(m - m0)(a - a_d)`` of the pull-in itself, which ``a_d``
+    cannot express (without it the limaçon's pull-in drives ``m_hat`` to its
+    bounds).
 
 Internal state: ``(m_hat, J_hat, c_hat, fw_hat, ft_hat)``; diagnostics report
 the first three.
@@ -57,7 +65,7 @@ __all__ = ["ImprovedGains", "ImprovedAdaptiveController", "sampled_gain_bound",
 
 #: the switchable changes (ImprovedGains boolean fields)
 ABLATIONS = ("dcal", "keep_damping", "friction", "physical_robust", "projection",
-             "anti_windup", "governor")
+             "anti_windup", "governor", "transient_freeze")
 
 
 def loop_matrix(gain: float, mass: float, T: float, latency: float = 0.0,
@@ -159,7 +167,11 @@ class ImprovedGains:
         may spend on pull-in.
     r_eps : float
         Smallest radius used, m.
-    dcal, keep_damping, friction, physical_robust, projection, anti_windup, governor : bool
+    adapt_radius : float
+        Position error (m) above which ``transient_freeze`` stops the inertia
+        adaptation.
+    dcal, keep_damping, friction, physical_robust, projection, anti_windup, governor, \
+transient_freeze : bool
         The changes (module docs); all True by default.
     """
     k1: tuple = (3.0, 3.0, 3.0)
@@ -169,7 +181,7 @@ class ImprovedGains:
     c0: float = 1.0
     fw0: float = 0.0
     ft0: float = 0.0
-    lambda_m: float = 3000.0
+    lambda_m: float = 30000.0
     lambda_J: float = 50.0
     lambda_c: float = 50.0
     lambda_f: float = 300.0
@@ -182,7 +194,8 @@ class ImprovedGains:
     bound_latency: float = 122e-6
     bound_tau: float = 0.0
     v_resolution: float = 0.008
-    v_sigma: float = 0.02
+    v_sigma: float = 0.01
+    adapt_radius: float = 0.01
     v_pull: float = 0.5
     headroom: float = 0.5
     r_eps: float = 1e-3
@@ -193,6 +206,7 @@ class ImprovedGains:
     projection: bool = True
     anti_windup: bool = True
     governor: bool = True
+    transient_freeze: bool = True
 
     def __post_init__(self):
         k1 = vec3(self.k1, "ImprovedGains.k1")
@@ -202,7 +216,7 @@ class ImprovedGains:
                              "expected positive entries")
         object.__setattr__(self, "k1", k1)
         object.__setattr__(self, "k2", k2)
-        for name in ("m0", "J0", "v_resolution", "v_sigma", "v_pull", "r_eps"):
+        for name in ("m0", "J0", "v_resolution", "v_sigma", "v_pull", "r_eps", "adapt_radius"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 \
                     or not math.isfinite(v):
@@ -387,6 +401,10 @@ class ImprovedAdaptiveController(Controller):
         est_dot = np.array([dm, dJ, dc, dfw, dft], dtype=d)
         if g.anti_windup and np.any(np.abs(Ud) > um):
             est_dot[:] = 0
+        if g.transient_freeze and ((g.governor and kappa.min() < 1)
+                                   or math.hypot(Ze[0], r * Ze[1]) > g.adapt_radius
+                                   or abs(L * Ze[2]) > g.adapt_radius):
+            est_dot[:2] = 0
         if g.projection:
             lo = np.array([g.m_bounds[0], g.J_bounds[0], g.c_bounds[0], g.f_bounds[0],
                            g.f_bounds[0]], dtype=d)
