@@ -21,8 +21,11 @@ export PATH := $(CURDIR)/$(BIN):$(PATH)
 SCENARIO   ?= limacon
 CONTROLLER ?= adaptive
 BACKEND    ?= model
-DURATION   ?= 4.0
-PAPER_DURATION ?= 1.0
+# simulated seconds (empty: the scenario's whole duration, 40 s for the Limacon)
+DURATION   ?=
+# co-simulated seconds per paper run (full: each scenario's whole duration) and workers
+PAPER_DURATION ?= full
+JOBS       ?= $(shell nproc 2>/dev/null || echo 1)
 
 help:  ## list the targets
 	@grep -hE '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | \
@@ -65,11 +68,11 @@ lint: verilog  ## verilator --lint-only on every generated Verilog file
 
 cosim: setup  ## the main job: closed-loop co-simulation (SCENARIO, CONTROLLER, BACKEND, DURATION)
 	$(BIN)/omnisopc run $(SCENARIO) --controller $(CONTROLLER) --backend $(BACKEND) \
-	  --duration $(DURATION) --out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND)
+	  $(if $(DURATION),--duration $(DURATION),) --out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND)
 
-paper: setup  ## every paper result x every controller, ideal + co-simulated -> build/paper/report.md
+paper: setup  ## every paper result x every controller, co-simulated + ideal + ablations -> build/paper/report.md
 	$(BIN)/omnisopc paper --backend $(BACKEND) --cosim-duration $(PAPER_DURATION) \
-	  --out $(BUILD)/paper
+	  --jobs $(JOBS) --out $(BUILD)/paper
 
 clean:  ## remove build outputs and run folders
 	rm -rf $(BUILD) runs sim_build .pytest_cache

@@ -1,4 +1,4 @@
-"""``omnisopc paper``: the paper's seven results, every controller, ideal and co-simulated.
+"""``omnisopc paper``: the paper's results, every controller, ideal and co-simulated.
 
 The four simulations of section 5.1 are the ``limacon`` and ``rose``
 scenarios (each run with every controller, which includes the paper's
@@ -6,28 +6,38 @@ comparison controller of each figure) and the three experiments of 5.2 are
 ``point`` (eight goals), ``archimedes`` and ``rose4``. For each scenario and
 controller this runs
 
-* the ideal mode over the scenario's full duration (the paper's figures), and
-* the closed-loop co-simulation through the hardware for ``--cosim-duration``
-  seconds (default: what fits the backend's speed; ``--cosim-duration full``
-  for the whole scenario), next to the ideal mode over the same window, so the
-  difference between the two is the hardware's effect alone,
+* the closed-loop **co-simulation** through the hardware (encoder pins → QEP →
+  bus → firmware under the RTOS → DAC → amplifier → plant, at the true clock)
+  over the scenario's whole duration (``--cosim-duration S`` for a shorter
+  window), next to the ideal mode over the same window;
+* the **ideal** mode (the law on the exact plant state at the control rate)
+  over the whole duration, the paper's figures;
+* for the paper's law, the **continuous-time** law (``solve_ivp``), the
+  reference the issue's Limaçon and rose targets are stated against;
+* at **matched feedback bandwidth** (:func:`cosim.compare.matched_gains`:
+  every law's outer loop at the improved law's slowest linearised pole) the
+  implementation-faithful sampled mode (:mod:`cosim.sampled`);
+* the **ablations** of the improved law in sampled mode: each of its changes
+  (``firmware.control.improved.ABLATIONS``) switched off alone.
 
-and writes ``<out>/report.md`` (tables and plots) and one run folder per run.
+Every controller of a scenario runs at the same voltage limit. The runs are
+independent and go to ``--jobs`` worker processes (default: one per core).
+Writes ``<out>/report.md`` (targets, tables, the verdict on the paper's claim,
+plots), ``<out>/report.json`` and one run folder per run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
-from .ideal import run_ideal
-from .run import run_cosim
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario
 
-__all__ = ["PAPER_SCENARIOS", "run_paper", "add_parser"]
+__all__ = ["PAPER_SCENARIOS", "TARGET_RMS", "run_paper", "add_parser"]
 
 #: scenario -> what it reproduces
 PAPER_SCENARIOS = {
@@ -37,28 +47,333 @@ PAPER_SCENARIOS = {
     "archimedes": "5.2.2, Fig. 11: Archimedes spiral",
     "rose4": "5.2.2, Fig. 12: four-petal rose",
 }
+#: issue 10: settled RMS position error the improved law must reach, co-simulated (m)
+TARGET_RMS = 0.002
+#: scenarios whose target is an absolute error, and those where it is "better
+#: than the paper's law in continuous time"
+ABSOLUTE_TARGETS = ("archimedes", "rose4", "point")
+RELATIVE_TARGETS = ("limacon", "rose")
+#: the modes of the report's tables, in order
+MODES = ("cosim", "ideal", "continuous", "matched")
 
 
+# -- the runs ------------------------------------------------------------------------------
+def _job(spec: dict) -> dict:
+    """Run one (scenario, controller, mode); a top-level function, so that
+    worker processes can take it. Returns the metrics without telemetry."""
+    from .compare import matched_gains
+    from .ideal import run_ideal
+    from .run import run_cosim
+    from .sampled import run_sampled
+    sc = load_scenario(spec["scenario"])
+    ctrl, kind, out = spec["controller"], spec["kind"], Path(spec["out"])
+    t0 = time.perf_counter()
+    dur = spec["duration"]
+    if kind == "cosim":
+        m = run_cosim(sc, ctrl, backend=spec["backend"], duration=dur, out=out,
+                      progress=False, cases=spec.get("cases"), ideal=True).metrics
+    elif kind == "ideal":
+        m = run_ideal(sc, ctrl, duration=dur, out=out, progress=False).metrics
+    elif kind == "continuous":
+        m = run_ideal(sc, ctrl, duration=dur, continuous=True, out=out, progress=False).metrics
+    elif kind == "matched":
+        m = run_sampled(matched_gains(sc), ctrl, duration=dur, out=out)
+        m.pop("telemetry", None)
+    elif kind == "ablation":
+        off = spec["switch"]
+        m = run_sampled(sc, ctrl, duration=dur, out=out,
+                        params=None if off == "none" else {off: False})
+        m.pop("telemetry", None)
+    else:
+        raise ValueError(f"paper job kind {kind!r}, expected one of {list(MODES)}")
+    m = dict(m)
+    m["job_wall_s"] = time.perf_counter() - t0
+    return m
+
+
+def _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, duration,
+          ablations):
+    """The list of jobs, longest first (so that the pool finishes together)."""
+    from firmware.control.improved import ABLATIONS
+    specs = []
+    for name in scenarios:
+        sc = load_scenario(name)
+        cases = None
+        if point_goals is not None and len(sc.cases) > point_goals:
+            cases = list(range(point_goals))
+        ncase = len(sc.cases) if cases is None else len(cases)
+        whole = sc.duration if duration is None else min(duration, sc.duration)
+        dur = whole if cosim_duration is None else min(cosim_duration, whole)
+        for ctrl in controllers:
+            tag = f"{name}-{ctrl}"
+            base = {"scenario": name, "controller": ctrl}
+            # cost: simulated seconds weighted by each mode's speed (about 3 s of
+            # wall time per co-simulated second, 0.3 per ideal or sampled one)
+            specs.append({**base, "kind": "cosim", "backend": backend, "duration": dur,
+                          "cases": cases, "out": str(out / tag / "cosim"),
+                          "cost": 3.0 * dur * ncase})
+            cheap = whole * len(sc.cases)
+            specs.append({**base, "kind": "ideal", "duration": whole,
+                          "out": str(out / tag / "ideal"), "cost": 0.3 * cheap})
+            if ctrl == "adaptive":
+                specs.append({**base, "kind": "continuous", "duration": whole,
+                              "out": str(out / tag / "continuous"), "cost": 0.5 * cheap})
+            specs.append({**base, "kind": "matched", "duration": whole,
+                          "out": str(out / tag / "matched"), "cost": 0.3 * cheap})
+            if ctrl == "improved" and ablations:
+                for off in ("none",) + ABLATIONS:
+                    specs.append({**base, "kind": "ablation", "switch": off, "duration": whole,
+                                  "out": str(out / tag / "ablation" / off), "cost": 0.3 * cheap})
+    specs.sort(key=lambda s: -s["cost"])
+    return specs
+
+
+def _label(spec):
+    kind = spec["kind"]
+    if "switch" in spec:
+        kind = "sampled" if spec["switch"] == "none" else f"sampled without {spec['switch']}"
+    return f"{spec['scenario']}-{spec['controller']} {kind} ({spec['duration']:g} s)"
+
+
+def _key(spec):
+    kind = spec["kind"] + (f":{spec['switch']}" if "switch" in spec else "")
+    return spec["scenario"], spec["controller"], kind
+
+
+def _run_all(specs, jobs, log):
+    """Run the jobs, ``jobs`` at a time; returns {(scenario, controller, kind): metrics}."""
+    results = {}
+    t0 = time.perf_counter()
+    n = len(specs)
+
+    def done(i, spec, m):
+        results[_key(spec)] = m
+        st = (m.get("steady") or {}).get("rms_pos_err")
+        log(f"paper: [{len(results)}/{n}] {_label(spec)}: {m['job_wall_s']:.0f} s"
+            + (f", settled RMS {st * 1e3:.3f} mm" if st is not None else "")
+            + f" (elapsed {time.perf_counter() - t0:.0f} s)")
+
+    if jobs <= 1:
+        for i, spec in enumerate(specs):
+            log(f"paper: start {_label(spec)}")
+            done(i, spec, _job(spec))
+        return results
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futs = {pool.submit(_job, spec): (i, spec) for i, spec in enumerate(specs)}
+        try:
+            for f in as_completed(futs):
+                i, spec = futs[f]
+                done(i, spec, f.result())
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            raise
+    return results
+
+
+# -- the report ------------------------------------------------------------------------------
 def _fmt(v, spec=".4f"):
     return "–" if v is None else format(v, spec)
 
 
-def _row(name, ctrl, full, win, co):
-    fw, ww, cw = full.get("whole", {}), win.get("whole", {}), co.get("whole", {})
-    fs = full.get("steady", {})
-    rtf = (co.get("real_time_factor") or [None])[0]
-    cpu = (co.get("cpu_load_percent") or [None])[0]
-    return (f"| {name} | {ctrl} | {_fmt(fw.get('rms_pos_err'))} | "
-            f"{_fmt(fs.get('rms_pos_err'))} | {_fmt(full.get('peak_abs_U'), '.1f')} | "
-            f"{_fmt(ww.get('rms_pos_err'))} | {_fmt(cw.get('rms_pos_err'))} | "
-            f"{_fmt(cw.get('max_pos_err'))} | {_fmt(co.get('peak_abs_U'), '.1f')} | "
-            f"{_fmt(co.get('rail_hit_fraction'), '.3f')} | {_fmt(cpu, '.1f')} | "
-            f"{co.get('overruns', '–')} | {_fmt(rtf, '.3f')} |")
+def _mm(v):
+    return "–" if v is None else f"{v * 1e3:.2f}"
 
 
-def run_paper(*, out="build/paper", backend="model", cosim_duration=1.0, scenarios=None,
-              controllers=None, point_goals=None, progress=True, log=print):
-    """Run everything and write the report; return its path."""
+def _steady(m, key="rms_pos_err"):
+    return (m.get("steady") or {}).get(key) if m else None
+
+
+def _first(v):
+    return v[0] if isinstance(v, list) and v else v
+
+
+def _row(name, ctrl, mode, m):
+    w = m.get("whole", {})
+    return (f"| {name} | {ctrl} | {mode} | {_mm(_steady(m))} | {_mm(_steady(m, 'max_pos_err'))} "
+            f"| {_mm(w.get('rms_pos_err'))} | {_fmt(m.get('peak_abs_U'), '.1f')} | "
+            f"{_fmt(m.get('rail_hit_fraction'), '.3f')} | {_fmt(m.get('u_variation'), '.0f')} | "
+            f"{_fmt(m.get('final_m_hat'), '.2f')} | {_fmt(m.get('final_J_hat'), '.3f')} | "
+            f"{_fmt(m.get('final_c_hat'), '.2f')} | {_fmt(_first(m.get('cpu_load_percent')), '.1f')} "
+            f"| {_fmt(_first(m.get('real_time_factor')), '.3f')} |")
+
+
+_HEAD = ("| scenario | controller | mode | settled RMS (mm) | settled max (mm) | whole RMS (mm) "
+         "| peak abs U (V) | rail-hit | U variation (V/s) | m̂ (kg) | Ĵ (kg m²) | ĉ | CPU load (%) "
+         "| real-time factor |")
+
+
+def _targets(results, scenarios, full):
+    """Issue 10's targets, checked on the co-simulation of the improved law."""
+    lines = ["| scenario | what | improved, co-sim (mm) | target | met |", "|---|---|---|---|---|"]
+    verdicts = []
+    for name in scenarios:
+        co = results.get((name, "improved", "cosim"))
+        if co is None:
+            continue
+        if not full[name]:
+            lines.append(f"| {name} | – | – | – | not evaluated: the co-simulated window ends "
+                         f"before the settled window |")
+            continue
+        if name in ABSOLUTE_TARGETS:
+            per = co.get("per_case") or {"main": co}
+            for label, m in per.items():
+                v = _steady(m)
+                ok = v is not None and v <= TARGET_RMS
+                verdicts.append(ok)
+                what = "settled RMS" + (f", {label}" if label != "main" else "")
+                lines.append(f"| {name} | {what} | {_mm(v)} | ≤ {TARGET_RMS * 1e3:g} mm | "
+                             f"{'yes' if ok else 'NO'} |")
+        elif name in RELATIVE_TARGETS:
+            ct = results.get((name, "adaptive", "continuous"))
+            v, ref = _steady(co), _steady(ct)
+            ok = v is not None and ref is not None and v < ref
+            verdicts.append(ok)
+            lines.append(f"| {name} | settled RMS vs the paper's law in continuous time | "
+                         f"{_mm(v)} | < {_mm(ref)} mm | {'yes' if ok else 'NO'} |")
+    met = f"{sum(verdicts)} of {len(verdicts)} targets met." if verdicts else "No target evaluated."
+    return lines, met
+
+
+def _verdict(results, scenarios, mode):
+    """The paper's claim (adaptive better and smoother than both baselines),
+    per scenario, from the rows of one mode."""
+    from .compare import _claim, _verdict as compare_verdict
+    out = []
+    for name in scenarios:
+        rows = {c: results.get((name, c, mode)) for c in CONTROLLER_NAMES}
+        if any(v is None or _steady(v) is None for v in rows.values()):
+            continue
+        out += [f"**{name}**", "", compare_verdict(rows), _claim(rows), ""]
+    return out
+
+
+def _holds(results, scenarios, mode, law):
+    """(scenarios where ``law``'s settled error beats both baselines, scenarios compared)."""
+    wins = total = 0
+    for name in scenarios:
+        vals = {c: _steady(results.get((name, c, mode))) for c in (law, "polar", "cartesian")}
+        if any(v is None for v in vals.values()):
+            continue
+        total += 1
+        wins += vals[law] < min(vals["polar"], vals["cartesian"])
+    return wins, total
+
+
+def _ablations(results, scenarios):
+    """Ablation tables (sampled mode, improved law, each switch off alone) and
+    the ranking of the switches by how much the settled error grows without them."""
+    from firmware.control.improved import ABLATIONS
+    import math
+    lines, growth = [], {k: [] for k in ABLATIONS}
+    for name in scenarios:
+        base = results.get((name, "improved", "ablation:none"))
+        if base is None:
+            continue
+        b = _steady(base)
+        lines += [f"**{name}**", "", "| switched off | settled RMS (mm) | settled max (mm) | "
+                  "× all on | whole RMS (mm) | rail-hit | m̂ (kg) | ĉ |", "|---|---|---|---|---|---|---|---|"]
+        for off in ("none",) + ABLATIONS:
+            m = results.get((name, "improved", f"ablation:{off}"))
+            if m is None:
+                continue
+            v = _steady(m)
+            ratio = v / b if v is not None and b else None
+            if off != "none" and ratio is not None:
+                growth[off].append(ratio)
+            lines.append(f"| {off} | {_mm(v)} | {_mm(_steady(m, 'max_pos_err'))} | "
+                         f"{_fmt(ratio, '.2f')} | {_mm(m['whole'].get('rms_pos_err'))} | "
+                         f"{_fmt(m.get('rail_hit_fraction'), '.3f')} | "
+                         f"{_fmt(m.get('final_m_hat'), '.2f')} | {_fmt(m.get('final_c_hat'), '.2f')} |")
+        lines.append("")
+    rank = sorted(((math.exp(sum(map(math.log, g)) / len(g)), k) for k, g in growth.items() if g),
+                  reverse=True)
+    if rank:
+        lines += ["Settled error without each switch, geometric mean over the scenarios "
+                  "(× the full redesign; > 1: the switch helps):", ""]
+        lines += [f"- {k}: {r:.2f}×" for r, k in rank]
+        lines.append("")
+    return lines
+
+
+def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs, wall, full):
+    tlines, met = _targets(results, scenarios, full)
+    md = [
+        "# omnisopc: the paper's results, ideal and co-simulated", "",
+        "Generated by `omnisopc paper` (`make paper`). Every controller of a scenario runs at "
+        "the same voltage limit (the scenario's `hardware.drive.u_max`).", "",
+        f"- **co-sim**: the closed loop through the SoPC on the `{backend}` backend at the "
+        "true clock (encoder pins → QEP → bus → firmware under the RTOS → DAC → amplifier → "
+        "plant), window: " + (f"{cosim_duration:g} s" if cosim_duration else "the whole scenario")
+        + ".",
+        "- **ideal**: the law on the exact plant state, sampled at the control rate, no "
+        "hardware (the paper's figures).",
+        "- **continuous**: the paper's law in continuous time (`solve_ivp`).",
+        "- **matched**: every law's outer feedback at the improved law's slowest linearised "
+        "pole (`cosim.compare.matched_gains`), in the implementation-faithful sampled mode "
+        "(`cosim.sampled`).", "",
+        "`adaptive` is the paper's law as printed (eq. 13, laws 17–19, corrected W); "
+        "`improved` the redesign (docs/controller.md); `polar` = [14], `cartesian` = [7].", "",
+        f"Wall time: {wall:.0f} s on {jobs} worker(s).", "",
+        "## Targets (issue 10)", "", *tlines, "", met, "",
+        "## Equal voltage limits", "",
+        "Settled = t ≥ `metrics.steady_from` (20 s; 10 s for `point`, pooled over the goals). "
+        "Rail-hit: fraction of samples whose demand is beyond the rail. U variation: mean over "
+        "the wheels of Σ|ΔU| / T (lower is smoother).", "",
+        _HEAD, "|" + "---|" * 14,
+    ]
+    for name in scenarios:
+        for ctrl in controllers:
+            for mode in MODES[:3]:
+                m = results.get((name, ctrl, mode))
+                if m is not None:
+                    md.append(_row(name, ctrl, mode, m))
+    md += ["", "## Matched feedback bandwidth (sampled mode)", "", _HEAD, "|" + "---|" * 14]
+    for name in scenarios:
+        for ctrl in controllers:
+            m = results.get((name, ctrl, "matched"))
+            if m is not None:
+                md.append(_row(name, ctrl, "matched", m))
+    abl = _ablations(results, scenarios)
+    if abl:
+        md += ["", "## Ablations of the improved law (sampled mode)", "",
+               "Each row switches one change of the redesign off (docs/controller.md §4).", "",
+               *abl]
+    md += ["", "## Verdict on the paper's claim", ""]
+    for mode, what in (("cosim", "co-simulated, equal voltage limits"),
+                       ("matched", "matched feedback bandwidth")):
+        for law, who in (("adaptive", "The paper's law"), ("improved", "The improved law")):
+            w, t = _holds(results, scenarios, mode, law)
+            if t:
+                md.append(f"- {who} ({what}) has a lower settled error than both baselines "
+                          f"in {w} of {t} scenarios.")
+    md += ["", "### Per scenario, co-simulated", "", *_verdict(results, scenarios, "cosim"),
+           "### Per scenario, matched bandwidth", "", *_verdict(results, scenarios, "matched")]
+    for name in scenarios:
+        md += [f"## {name}", "", PAPER_SCENARIOS[name], ""]
+        for ctrl in controllers:
+            tag = f"{name}-{ctrl}"
+            md += [f"### {ctrl}", "",
+                   f"![{tag} co-sim vs ideal]({tag}/cosim/cosim_vs_ideal.png) "
+                   f"![{tag} ideal path]({tag}/ideal/path.png)", ""]
+    report = out / "report.md"
+    report.write_text("\n".join(md) + "\n", encoding="utf-8")
+    data = {f"{s}/{c}/{k}": m for (s, c, k), m in sorted(results.items())}
+    (out / "report.json").write_text(json.dumps(data, indent=1, default=str) + "\n")
+    return report
+
+
+def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenarios=None,
+              controllers=None, point_goals=None, jobs=None, duration=None, ablations=True,
+              progress=True, log=print):
+    """Run everything and write the report; return its path.
+
+    ``duration`` caps every mode (None = each scenario's whole duration),
+    ``cosim_duration`` the co-simulation alone; ``jobs`` None = one worker per
+    core (1 runs in this process)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = list(scenarios or PAPER_SCENARIOS)
@@ -66,58 +381,26 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=1.0, scenari
     for s in scenarios:
         if s not in PAPER_SCENARIOS:
             raise ScenarioError(f"paper scenario {s!r}, expected one of {list(PAPER_SCENARIOS)}")
-    rows = []
-    results = {}
+    for c in controllers:
+        if c not in CONTROLLER_NAMES:
+            raise ScenarioError(f"paper controller {c!r}, expected one of "
+                                f"{list(CONTROLLER_NAMES)}")
+    if jobs is None:
+        jobs = os.cpu_count() or 1
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ScenarioError(f"paper jobs {jobs!r}, expected an integer >= 1")
+    specs = _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, duration,
+                  ablations)
+    full = {}
+    for name in scenarios:
+        window = [d for d in (duration, cosim_duration) if d is not None]
+        full[name] = not window or min(window) > load_scenario(name).steady_from
+    log(f"paper: {len(specs)} runs on {jobs} worker(s) into {out}")
     t0 = time.perf_counter()
-    for name in scenarios:
-        sc = load_scenario(name)
-        cases = None
-        if point_goals is not None and len(sc.cases) > point_goals:
-            cases = list(range(point_goals))
-        dur = sc.duration if cosim_duration is None else min(cosim_duration, sc.duration)
-        for ctrl in controllers:
-            tag = f"{name}-{ctrl}"
-            log(f"paper: {tag}: ideal ({sc.duration:g} s)")
-            full = run_ideal(sc, ctrl, out=out / tag / "ideal", progress=progress).metrics
-            log(f"paper: {tag}: ideal window ({dur:g} s)")
-            win = run_ideal(sc, ctrl, duration=dur, out=out / tag / "ideal-window",
-                            progress=False, plots=False).metrics
-            log(f"paper: {tag}: co-simulation on {backend} ({dur:g} s"
-                f"{', first %d goals' % len(cases) if cases else ''})")
-            co = run_cosim(sc, ctrl, backend=backend, duration=dur, out=out / tag / "cosim",
-                           progress=progress, cases=cases, ideal=True).metrics
-            results[tag] = {"ideal": full, "ideal_window": win, "cosim": co}
-            rows.append(_row(name, ctrl, full, win, co))
-    wall = time.perf_counter() - t0
-    md = [
-        "# omnisopc: the paper's results, ideal and co-simulated", "",
-        "Generated by `omnisopc paper` (`make paper`). Each scenario runs every "
-        "controller at the same voltage limit. *Ideal* is the controller on the "
-        "exact plant state at the control rate (no hardware); *co-sim* closes the "
-        f"loop through the SoPC on the `{backend}` backend at the true clock: encoder "
-        "pins → QEP → bus → firmware under the RTOS → DAC → amplifier → plant.", "",
-        f"Co-simulated window: {cosim_duration if cosim_duration else 'full'} s "
-        "(the ideal-window column runs the ideal mode over the same window, so "
-        "those two columns differ only by the hardware's effect). Wall time of "
-        f"this report: {wall:.0f} s.", "",
-        "| scenario | controller | ideal RMS pos (m) | ideal steady RMS (m) | ideal peak U (V) "
-        "| ideal window RMS (m) | co-sim RMS (m) | co-sim max (m) | co-sim peak U (V) | "
-        "co-sim rail-hit | CPU load (%) | overruns | real-time factor |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-        *rows, "",
-        "Steady = t ≥ `metrics.steady_from` of the scenario (20 s; 10 s for `point`).", "",
-    ]
-    for name in scenarios:
-        md += [f"## {name}", "", PAPER_SCENARIOS[name], ""]
-        for ctrl in controllers:
-            tag = f"{name}-{ctrl}"
-            md += [f"### {ctrl}", "",
-                   f"![{tag} ideal path]({tag}/ideal/path.png) "
-                   f"![{tag} co-sim vs ideal]({tag}/cosim/cosim_vs_ideal.png)", ""]
-    report = out / "report.md"
-    report.write_text("\n".join(md) + "\n", encoding="utf-8")
-    (out / "report.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
-    return report
+    results = _run_all(specs, jobs, log if progress else (lambda s: None))
+    window = min([d for d in (duration, cosim_duration) if d is not None], default=None)
+    return _report(out, results, scenarios, controllers, backend, window, jobs,
+                   time.perf_counter() - t0, full)
 
 
 def _duration(text):
@@ -126,11 +409,20 @@ def _duration(text):
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--cosim-duration {text!r}, expected seconds > 0 "
+        raise argparse.ArgumentTypeError(f"duration {text!r}, expected seconds > 0 "
                                          f"or 'full'") from None
     if not v > 0:
-        raise argparse.ArgumentTypeError(f"--cosim-duration {text!r}, expected seconds > 0 "
-                                         f"or 'full'")
+        raise argparse.ArgumentTypeError(f"duration {text!r}, expected seconds > 0 or 'full'")
+    return v
+
+
+def _jobs(text):
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"--jobs {text!r}, expected an integer >= 1")
     return v
 
 
@@ -138,8 +430,9 @@ def _cmd(args):
     try:
         path = run_paper(out=args.out, backend=args.backend, cosim_duration=args.cosim_duration,
                          scenarios=args.scenarios, controllers=args.controllers,
-                         point_goals=args.point_goals, progress=not args.quiet,
-                         log=lambda s: print(s, file=sys.stderr))
+                         point_goals=args.point_goals, jobs=args.jobs,
+                         duration=args.duration, ablations=not args.no_ablations,
+                         progress=not args.quiet, log=lambda s: print(s, file=sys.stderr))
     except ScenarioError as e:
         print(f"omnisopc paper: {e}", file=sys.stderr)
         return 2
@@ -155,13 +448,20 @@ def add_parser(subparsers):
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="build/paper", help="output folder (default build/paper)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model")
-    p.add_argument("--cosim-duration", type=_duration, default=1.0, metavar="S|full",
-                   help="co-simulated seconds per run (default 1.0; 'full' = the scenario's)")
+    p.add_argument("--cosim-duration", type=_duration, default=None, metavar="S|full",
+                   help="co-simulated seconds per run (default: the whole scenario)")
     p.add_argument("--scenarios", nargs="+", default=None, metavar="NAME",
                    help=f"subset of {list(PAPER_SCENARIOS)}")
     p.add_argument("--controllers", nargs="+", default=None, choices=CONTROLLER_NAMES)
     p.add_argument("--point-goals", type=int, default=None,
                    help="co-simulate only the first N goals of 'point'")
+    p.add_argument("--duration", type=_duration, default=None, metavar="S|full",
+                   help="every mode over the first S seconds only (a quick look; "
+                        "default: the whole scenario)")
+    p.add_argument("--jobs", type=_jobs, default=None,
+                   help="worker processes (default: one per core)")
+    p.add_argument("--no-ablations", action="store_true",
+                   help="skip the ablations of the improved law")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd)
     return p
