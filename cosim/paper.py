@@ -375,7 +375,6 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
     ``cosim_duration`` the co-simulation alone; ``jobs`` None = one worker per
     core (1 runs in this process)."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     scenarios = list(scenarios or PAPER_SCENARIOS)
     controllers = list(controllers or CONTROLLER_NAMES)
     for s in scenarios:
@@ -389,6 +388,7 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
         jobs = os.cpu_count() or 1
     if not isinstance(jobs, int) or jobs < 1:
         raise ScenarioError(f"paper jobs {jobs!r}, expected an integer >= 1")
+    out.mkdir(parents=True, exist_ok=True)
     specs = _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, duration,
                   ablations)
     full = {}

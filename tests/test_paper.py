@@ -1,0 +1,100 @@
+"""``omnisopc paper``: the job plan, the report's targets and verdict logic, and
+one short real run through every mode."""
+
+import json
+
+import pytest
+
+from cosim import paper
+from cosim.cli import main as cli_main
+from cosim.scenario import ScenarioError
+
+
+def _m(steady, whole=0.5, u_var=10.0, per_case=None):
+    m = {"steady": {"rms_pos_err": steady, "max_pos_err": steady}, "whole": {"rms_pos_err": whole},
+         "u_variation": u_var, "peak_abs_U": 24.0, "rail_hit_fraction": 0.0}
+    if per_case:
+        m["per_case"] = per_case
+    return m
+
+
+def test_targets_absolute_per_goal_and_relative():
+    res = {("point", "improved", "cosim"): _m(0.0005, per_case={"goal0": _m(0.001),
+                                                                 "goal1": _m(0.0021)}),
+           ("archimedes", "improved", "cosim"): _m(0.0004),
+           ("limacon", "improved", "cosim"): _m(0.0001),
+           ("limacon", "adaptive", "continuous"): _m(0.18)}
+    lines, met = paper._targets(res, ["point", "archimedes", "limacon"],
+                                {"point": True, "archimedes": True, "limacon": True})
+    text = "\n".join(lines)
+    assert "| point | settled RMS, goal0 | 1.00 | ≤ 2 mm | yes |" in text
+    assert "| point | settled RMS, goal1 | 2.10 | ≤ 2 mm | NO |" in text
+    assert "| archimedes | settled RMS | 0.40 | ≤ 2 mm | yes |" in text
+    assert "| limacon | settled RMS vs the paper's law in continuous time | 0.10 | < 180.00 mm | yes |" \
+        in text
+    assert met == "3 of 4 targets met."
+    lines, met = paper._targets(res, ["archimedes"], {"archimedes": False})
+    assert "not evaluated" in lines[-1] and met == "No target evaluated."
+
+
+def test_verdict_counts_scenarios_where_a_law_beats_both_baselines():
+    res = {}
+    for name, (ad, im, po, ca) in {"a": (0.1, 0.001, 0.03, 0.02),
+                                   "b": (0.01, 0.001, 0.03, 0.02)}.items():
+        for c, v in zip(("adaptive", "improved", "polar", "cartesian"), (ad, im, po, ca)):
+            res[(name, c, "cosim")] = _m(v)
+    assert paper._holds(res, ["a", "b"], "cosim", "adaptive") == (1, 2)
+    assert paper._holds(res, ["a", "b"], "cosim", "improved") == (2, 2)
+    text = "\n".join(paper._verdict(res, ["a"], "cosim"))
+    assert "does NOT hold here" in text and "better than both" in text
+
+
+def test_plan_has_every_mode_and_runs_longest_first(tmp_path):
+    specs = paper._plan(tmp_path, ["rose4", "point"], ["adaptive", "improved"], "model", None,
+                        None, None, True)
+    kinds = {(s["scenario"], s["controller"], s["kind"]) for s in specs}
+    assert ("rose4", "adaptive", "continuous") in kinds
+    assert ("rose4", "improved", "continuous") not in kinds
+    assert {k for _, _, k in kinds} == {"cosim", "ideal", "continuous", "matched", "ablation"}
+    costs = [s["cost"] for s in specs]
+    assert costs == sorted(costs, reverse=True)
+    cos = [s for s in specs if s["kind"] == "cosim" and s["scenario"] == "point"]
+    assert all(s["duration"] == 15.0 for s in cos)
+
+
+def test_short_paper_run_writes_the_report(tmp_path):
+    out = tmp_path / "paper"
+    log = []
+    report = paper.run_paper(out=out, scenarios=["rose4"], controllers=list(paper.CONTROLLER_NAMES),
+                             duration=0.05, jobs=1, log=log.append)
+    text = report.read_text()
+    for head in ("## Targets (issue 10)", "## Equal voltage limits",
+                 "## Matched feedback bandwidth", "## Ablations of the improved law",
+                 "## Verdict on the paper's claim"):
+        assert head in text
+    assert "| rose4 | improved | cosim |" in text
+    assert "| rose4 | adaptive | continuous |" in text
+    assert "not evaluated" in text            # 0.05 s ends before the settled window
+    data = json.loads((out / "report.json").read_text())
+    co = data["rose4/improved/cosim"]
+    assert co["complete"] is True and co["duration"] == 0.05
+    assert "rose4/improved/ablation:friction" in data
+    assert (out / "rose4-improved" / "cosim" / "metrics.json").is_file()
+    assert any("[" in line and "cosim" in line for line in log)
+
+
+def test_bad_arguments_are_refused(capsys, tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ScenarioError, match=r"paper scenario 'moon', expected one of"):
+        paper.run_paper(out=out, scenarios=["moon"], jobs=1)
+    with pytest.raises(ScenarioError, match=r"paper jobs 0, expected an integer >= 1"):
+        paper.run_paper(out=out, scenarios=["rose4"], jobs=0)
+    with pytest.raises(ScenarioError, match=r"paper controller 'pid', expected one of"):
+        paper.run_paper(out=out, controllers=["pid"], jobs=1)
+    assert not out.exists()
+    with pytest.raises(SystemExit):
+        cli_main(["paper", "--jobs", "zero"])
+    assert "--jobs 'zero', expected an integer >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli_main(["paper", "--duration", "-1"])
+    assert "duration '-1', expected seconds > 0 or 'full'" in capsys.readouterr().err
