@@ -657,10 +657,12 @@ class QEPModel:
         would, but in O(1) per edge instead of one step per cycle, and stops
         before anything this path cannot prove quiet:
 
-        * It only starts with no bus write queued and every channel settled.
-          While the irq is low it never goes past the first cycle at which a
-          timer could raise an enabled flag (``cycles_to_event``, which edges
-          only postpone); a high irq stays high without bus writes.
+        * It only starts with no bus write queued and every channel either
+          settled or with its pins changed at the current cycle from a
+          settled state. While the irq is low it never goes past the first
+          cycle at which a timer could raise an enabled flag
+          (``cycles_to_event``, which edges only postpone); a high irq stays
+          high without bus writes.
         * A pin change on a settled channel reaches the filter outputs after
           ``D = 2 + max(filt, 1)`` edges (two synchronizer flops, then the
           filter count), and the channel is settled again after that edge.
@@ -675,9 +677,29 @@ class QEPModel:
         the per-cycle path gives (tests/test_backends.py).
         """
         start = self.cycle
-        if self._writes or not self._settled():
+        if self._writes:
             return k, start
         ch = self.ch
+        nev = len(events)
+        a, b, i = self._a, self._b, self._index
+        # channels whose pins changed at this cycle, not stepped yet
+        fresh = da = db = di = 0
+        uns = self._uns
+        while uns:
+            kk = (uns & -uns).bit_length() - 1
+            uns &= uns - 1
+            c = ch[kk]
+            pa, pb, pi = (a >> kk) & 1, (b >> kk) & 1, (i >> kk) & 1
+            if c.settled(pa, pb, pi):
+                self._uns &= ~(1 << kk)
+                continue
+            for f, p in ((c.fa, pa), (c.fb, pb), (c.fi, pi)):
+                if f.cnt or f.s1 != f.out or f.s2 != f.out:
+                    return k, start         # mid-pipeline: the per-cycle path
+            fresh |= 1 << kk
+            da |= (c.fa.out ^ pa) << kk
+            db |= (c.fb.out ^ pb) << kk
+            di |= (c.fi.out ^ pi) << kk
         stop = limit - base
         # a high irq stays high without bus writes: then nothing needs watching
         watch = not self.irq
@@ -686,9 +708,16 @@ class QEPModel:
                 d = c.cycles_to_event(c.irq_en & ~c.flags)
                 if d is not None and start + d < stop:
                     stop = start + d
-        nev = len(events)
-        vec = [self._a, self._b, self._index]
+        vec = [a, b, i]
         at = [start] * self.n
+        if fresh:
+            horizon = stop
+            if k < nev and events[k][0] - base < horizon:
+                horizon = events[k][0] - base
+            if not self._edges_quiet(fresh, da, db, di, start, horizon, watch):
+                return k, start
+            self._edges_take(fresh, vec, start, at)
+            self._uns = 0
         while k < nev:
             t = events[k][0] - base
             if t >= stop:
@@ -704,56 +733,11 @@ class QEPModel:
                 horizon = events[j][0] - base
             da, db, di = new[0] ^ vec[0], new[1] ^ vec[1], new[2] ^ vec[2]
             changed = (da | db | di) & self._all
-            ok = True
-            m = changed
-            while m:
-                kk = (m & -m).bit_length() - 1
-                m &= m - 1
-                c = ch[kk]
-                if t + 2 + max((c.ctrl >> 8) & 0xFF, 1) > horizon:
-                    ok = False
-                    break
-                en = c.irq_en & ~c.flags if watch else 0
-                if en:
-                    ca, cb = (da >> kk) & 1, (db >> kk) & 1
-                    may = 0
-                    if ca and cb:
-                        may |= _PERR
-                    if (di >> kk) & 1:
-                        may |= _IDX | _FIDX
-                    if ca or cb:
-                        may |= _CAP | _CAP_DIR
-                        pos = c.pos
-                        if (c.ctrl >> 6) & 1:
-                            if pos == 0 or pos >= c.max:
-                                may |= _OVF | _UNF
-                        elif pos == 0x7FFF_FFFF or pos == 0x8000_0000:
-                            may |= _OVF | _UNF
-                    if may & en:
-                        ok = False
-                        break
-            if not ok:
+            if not self._edges_quiet(changed, da, db, di, t, horizon, watch):
                 stop = t
                 break
             vec = new
-            m = changed
-            while m:
-                kk = (m & -m).bit_length() - 1
-                m &= m - 1
-                c = ch[kk]
-                gap = t - at[kk]
-                if gap:
-                    c.flags |= c.jump(gap)
-                pa, pb, pi = (new[0] >> kk) & 1, (new[1] >> kk) & 1, (new[2] >> kk) & 1
-                n1 = max((c.ctrl >> 8) & 0xFF, 1)
-                # the filters that see a change, as they stand before the counting edge
-                for f, p in ((c.fa, pa), (c.fb, pb), (c.fi, pi)):
-                    if f.out != p:
-                        f.s1 = f.s2 = p
-                        f.cnt = n1 - 1
-                c.flags |= c.jump(n1 + 1)
-                c.flags |= c.step(pa, pb, pi)
-                at[kk] = t + n1 + 2
+            self._edges_take(changed, new, t, at)
             k = j
         for kk, c in enumerate(ch):
             if stop > at[kk]:
@@ -761,6 +745,63 @@ class QEPModel:
         self._a, self._b, self._index = vec
         self.cycle = stop
         return k, stop + base
+
+    def _edges_quiet(self, changed, da, db, di, t, horizon, watch):
+        """Whether the pin changes ``da``/``db``/``di`` (bit vectors) of the
+        channels ``changed`` at cycle ``t`` can be taken in closed form: each
+        channel's counting edge lands by ``horizon`` and cannot set an
+        enabled flag (``advance_edges``)."""
+        ch = self.ch
+        m = changed
+        while m:
+            kk = (m & -m).bit_length() - 1
+            m &= m - 1
+            c = ch[kk]
+            if t + 2 + max((c.ctrl >> 8) & 0xFF, 1) > horizon:
+                return False
+            en = c.irq_en & ~c.flags if watch else 0
+            if en:
+                ca, cb = (da >> kk) & 1, (db >> kk) & 1
+                may = 0
+                if ca and cb:
+                    may |= _PERR
+                if (di >> kk) & 1:
+                    may |= _IDX | _FIDX
+                if ca or cb:
+                    may |= _CAP | _CAP_DIR
+                    pos = c.pos
+                    if (c.ctrl >> 6) & 1:
+                        if pos == 0 or pos >= c.max:
+                            may |= _OVF | _UNF
+                    elif pos == 0x7FFF_FFFF or pos == 0x8000_0000:
+                        may |= _OVF | _UNF
+                if may & en:
+                    return False
+        return True
+
+    def _edges_take(self, changed, vec, t, at):
+        """Take the pin changes of the channels ``changed`` at cycle ``t`` (new
+        pin vectors ``vec``) in closed form: each channel from ``at`` to its
+        counting edge, after which it is settled (``advance_edges``)."""
+        ch = self.ch
+        m = changed
+        while m:
+            kk = (m & -m).bit_length() - 1
+            m &= m - 1
+            c = ch[kk]
+            gap = t - at[kk]
+            if gap:
+                c.flags |= c.jump(gap)
+            pa, pb, pi = (vec[0] >> kk) & 1, (vec[1] >> kk) & 1, (vec[2] >> kk) & 1
+            n1 = max((c.ctrl >> 8) & 0xFF, 1)
+            # the filters that see a change, as they stand before the counting edge
+            for f, p in ((c.fa, pa), (c.fb, pb), (c.fi, pi)):
+                if f.out != p:
+                    f.s1 = f.s2 = p
+                    f.cnt = n1 - 1
+            c.flags |= c.jump(n1 + 1)
+            c.flags |= c.step(pa, pb, pi)
+            at[kk] = t + n1 + 2
 
     def _settled(self):
         if self._writes:
