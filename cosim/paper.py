@@ -58,9 +58,28 @@ MODES = ("cosim", "ideal", "continuous", "matched")
 
 
 # -- the runs ------------------------------------------------------------------------------
+def _reuse(spec: dict):
+    """The metrics of a complete earlier run of this job (same duration) in
+    its run folder, or None."""
+    f = Path(spec["out"]) / "metrics.json"
+    try:
+        m = json.loads(f.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if m.get("complete") is not True or m.get("duration") != spec["duration"]:
+        return None
+    m["job_wall_s"] = 0.0
+    m["reused"] = True
+    return m
+
+
 def _job(spec: dict) -> dict:
     """Run one (scenario, controller, mode); a top-level function, so that
     worker processes can take it. Returns the metrics without telemetry."""
+    if spec.get("resume"):
+        m = _reuse(spec)
+        if m is not None:
+            return m
     from .compare import matched_gains
     from .ideal import run_ideal
     from .run import run_cosim
@@ -151,6 +170,7 @@ def _run_all(specs, jobs, log):
         st = (m.get("steady") or {}).get("rms_pos_err")
         log(f"paper: [{len(results)}/{n}] {_label(spec)}: {m['job_wall_s']:.0f} s"
             + (f", settled RMS {st * 1e3:.3f} mm" if st is not None else "")
+            + (" (reused)" if m.get("reused") else "")
             + f" (elapsed {time.perf_counter() - t0:.0f} s)")
 
     if jobs <= 1:
@@ -368,12 +388,15 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
 
 def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenarios=None,
               controllers=None, point_goals=None, jobs=None, duration=None, ablations=True,
-              progress=True, log=print):
+              resume=False, report_only=False, progress=True, log=print):
     """Run everything and write the report; return its path.
 
     ``duration`` caps every mode (None = each scenario's whole duration),
     ``cosim_duration`` the co-simulation alone; ``jobs`` None = one worker per
-    core (1 runs in this process)."""
+    core (1 runs in this process). ``resume`` reuses the complete runs already
+    in ``out`` (an interrupted report goes on where it stopped);
+    ``report_only`` runs nothing and writes the report from them (missing runs
+    are left out)."""
     out = Path(out)
     scenarios = list(scenarios or PAPER_SCENARIOS)
     controllers = list(controllers or CONTROLLER_NAMES)
@@ -395,9 +418,19 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
     for name in scenarios:
         window = [d for d in (duration, cosim_duration) if d is not None]
         full[name] = not window or min(window) > load_scenario(name).steady_from
-    log(f"paper: {len(specs)} runs on {jobs} worker(s) into {out}")
     t0 = time.perf_counter()
-    results = _run_all(specs, jobs, log if progress else (lambda s: None))
+    if report_only:
+        results = {}
+        for spec in specs:
+            m = _reuse(spec)
+            if m is not None:
+                results[_key(spec)] = m
+        log(f"paper: report from {len(results)} of {len(specs)} runs in {out}")
+    else:
+        for spec in specs:
+            spec["resume"] = resume
+        log(f"paper: {len(specs)} runs on {jobs} worker(s) into {out}")
+        results = _run_all(specs, jobs, log if progress else (lambda s: None))
     window = min([d for d in (duration, cosim_duration) if d is not None], default=None)
     return _report(out, results, scenarios, controllers, backend, window, jobs,
                    time.perf_counter() - t0, full)
@@ -432,6 +465,7 @@ def _cmd(args):
                          scenarios=args.scenarios, controllers=args.controllers,
                          point_goals=args.point_goals, jobs=args.jobs,
                          duration=args.duration, ablations=not args.no_ablations,
+                         resume=args.resume, report_only=args.report_only,
                          progress=not args.quiet, log=lambda s: print(s, file=sys.stderr))
     except ScenarioError as e:
         print(f"omnisopc paper: {e}", file=sys.stderr)
@@ -460,6 +494,10 @@ def add_parser(subparsers):
                         "default: the whole scenario)")
     p.add_argument("--jobs", type=_jobs, default=None,
                    help="worker processes (default: one per core)")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the complete runs already in --out (go on after an interruption)")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write the report from the runs already in --out")
     p.add_argument("--no-ablations", action="store_true",
                    help="skip the ablations of the improved law")
     p.add_argument("--quiet", action="store_true")

@@ -222,6 +222,7 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
         m["per_case"] = {labels[i]: compute_metrics(t, sc.hardware.u_max, sc.steady_from)
                          for i, t in enumerate(tels)}
     m["wall_time_s"] = time.perf_counter() - t0
+    m["complete"] = True
     if out:
         o = Path(out)
         o.mkdir(parents=True, exist_ok=True)

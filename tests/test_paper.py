@@ -81,6 +81,22 @@ def test_short_paper_run_writes_the_report(tmp_path):
     assert "rose4/improved/ablation:friction" in data
     assert (out / "rose4-improved" / "cosim" / "metrics.json").is_file()
     assert any("[" in line and "cosim" in line for line in log)
+    # an interrupted report goes on: complete runs are reused, not run again
+    log.clear()
+    paper.run_paper(out=out, scenarios=["rose4"], controllers=list(paper.CONTROLLER_NAMES),
+                    duration=0.05, jobs=1, resume=True, log=log.append)
+    done = [line for line in log if line.startswith("paper: [")]
+    assert done and all("(reused)" in line for line in done)
+    assert report.read_text().split("Wall time")[1].split("## Ablations")[1] == \
+        text.split("Wall time")[1].split("## Ablations")[1]
+    # a different duration is not the same run
+    (out / "rose4-polar" / "matched" / "metrics.json").write_text('{"complete": true, "duration": 9}')
+    log.clear()
+    again = paper.run_paper(out=out, scenarios=["rose4"], controllers=["polar"], duration=0.05,
+                            jobs=1, report_only=True, log=log.append, ablations=False)
+    assert "| rose4 | polar | cosim |" in again.read_text()
+    assert "| rose4 | polar | matched |" not in again.read_text()
+    assert log == [f"paper: report from 2 of 3 runs in {out}"]
 
 
 def test_bad_arguments_are_refused(capsys, tmp_path):
