@@ -127,7 +127,13 @@ class HardwareSide:
         self.encoders.resync(now, plant_mod.wheel_angles(self.x))
         self.w0 = self.w1 = now
         self.x1 = self.x
-        self.pins.clear()
+        # An event at cycle ``now`` is a crossing in (now - 1, now]: the state
+        # the encoders restart from already includes it, the hardware has not
+        # seen it yet (pins of the end cycle belong to the next operation), so
+        # it stays; only the crossings after now are generated again.
+        pins = self.pins
+        while pins and pins[-1][0] > now:
+            pins.pop()
         self.cuts += 1
 
     def _take_pins(self, end):

@@ -111,7 +111,7 @@ def _job(spec: dict) -> dict:
 
 
 def _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, duration,
-          ablations):
+          ablations, cosim_controllers=None):
     """The list of jobs, longest first (so that the pool finishes together)."""
     from firmware.control.improved import ABLATIONS
     specs = []
@@ -128,9 +128,10 @@ def _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, dur
             base = {"scenario": name, "controller": ctrl}
             # cost: simulated seconds weighted by each mode's speed (about 3 s of
             # wall time per co-simulated second, 0.3 per ideal or sampled one)
-            specs.append({**base, "kind": "cosim", "backend": backend, "duration": dur,
-                          "cases": cases, "out": str(out / tag / "cosim"),
-                          "cost": 3.0 * dur * ncase})
+            if cosim_controllers is None or ctrl in cosim_controllers:
+                specs.append({**base, "kind": "cosim", "backend": backend, "duration": dur,
+                              "cases": cases, "out": str(out / tag / "cosim"),
+                              "cost": 3.0 * dur * ncase})
             cheap = whole * len(sc.cases)
             specs.append({**base, "kind": "ideal", "duration": whole,
                           "out": str(out / tag / "ideal"), "cost": 0.3 * cheap})
@@ -388,7 +389,8 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
 
 def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenarios=None,
               controllers=None, point_goals=None, jobs=None, duration=None, ablations=True,
-              resume=False, report_only=False, progress=True, log=print):
+              resume=False, report_only=False, cosim_controllers=None, progress=True,
+              log=print):
     """Run everything and write the report; return its path.
 
     ``duration`` caps every mode (None = each scenario's whole duration),
@@ -413,7 +415,7 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
         raise ScenarioError(f"paper jobs {jobs!r}, expected an integer >= 1")
     out.mkdir(parents=True, exist_ok=True)
     specs = _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, duration,
-                  ablations)
+                  ablations, cosim_controllers)
     full = {}
     for name in scenarios:
         window = [d for d in (duration, cosim_duration) if d is not None]
@@ -466,6 +468,7 @@ def _cmd(args):
                          point_goals=args.point_goals, jobs=args.jobs,
                          duration=args.duration, ablations=not args.no_ablations,
                          resume=args.resume, report_only=args.report_only,
+                         cosim_controllers=args.cosim_controllers,
                          progress=not args.quiet, log=lambda s: print(s, file=sys.stderr))
     except ScenarioError as e:
         print(f"omnisopc paper: {e}", file=sys.stderr)
@@ -494,6 +497,8 @@ def add_parser(subparsers):
                         "default: the whole scenario)")
     p.add_argument("--jobs", type=_jobs, default=None,
                    help="worker processes (default: one per core)")
+    p.add_argument("--cosim-controllers", nargs="+", default=None, choices=CONTROLLER_NAMES,
+                   help="co-simulate only these (the others run ideal and sampled only)")
     p.add_argument("--resume", action="store_true",
                    help="reuse the complete runs already in --out (go on after an interruption)")
     p.add_argument("--report-only", action="store_true",

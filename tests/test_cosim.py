@@ -115,3 +115,39 @@ def test_cli_errors_name_the_flag(capsys):
     with pytest.raises(SystemExit):
         cli_main(["run", "limacon", "--clock-hz", "-5"])
     assert "--clock-hz '-5', expected a positive integer" in capsys.readouterr().err
+
+
+def test_qep_count_tracks_the_wheel_angle_at_every_window_cut(monkeypatch):
+    """At every plant-window cut (each DAC latch) the QEP position equals the
+    encoder count of the plant's wheel angle (but for the edges still in the
+    QEP's input pipeline): no crossing is lost or added when the window restarts. Regression: pin events at the cut cycle
+    itself were dropped, and at the rose's 11 m radius (≈ 280 k counts/s per
+    wheel) the counts drifted by tens of counts in seconds (measured: 8 lost
+    on wheel 1 in 0.5 s), which showed as millimetres of dead-reckoning drift."""
+    from cosim import engine, plant as pm
+    from cosim.run import run_case_cosim
+    sc = load_scenario("rose")
+    k = sc.hardware.counts_per_rev * sc.hardware.gear_ratio / (2 * np.pi)
+    seen = {"off": None, "cuts": 0, "bad": []}      # bad: (cycle, count - angle) off by any
+    orig = engine.HardwareSide._restart_window
+
+    def check(self, u_used):
+        now = self.backend.cycle
+        x = self.x if now == self.w0 else pm.step(self.x, u_used, self.w0 * self._dt,
+                                                  (now - self.w0) * self._dt, self.params)
+        q = self.backend.cores["qep"]
+        self.backend._sync(q, now)
+        pos = np.array([(c.pos + 2**31) % 2**32 - 2**31 for c in q.model.ch])
+        d = pos - np.floor(k * pm.wheel_angles(x))
+        if seen["off"] is None:
+            seen["off"] = d
+        elif np.any(d != seen["off"]):
+            seen["bad"].append((now, d - seen["off"]))
+        seen["cuts"] += 1
+        return orig(self, u_used)
+    monkeypatch.setattr(engine.HardwareSide, "_restart_window", check)
+    run_case_cosim(sc, sc.cases[0], "improved", 0.5)
+    assert seen["cuts"] > 900
+    # an edge of the last few cycles (the cut cycle's own events, the QEP's
+    # synchronizer and filter latency) is not counted yet: one count at most
+    assert max((np.abs(d).max() for _, d in seen["bad"]), default=0) <= 1
