@@ -54,6 +54,7 @@ from firmware.control import Measurement, make_controller
 from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_rate_from_wheels
 
 from . import plant as pl
+from .ideal import _alloc, _record
 from .metrics import combine_cases, compute_metrics
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -152,8 +153,8 @@ class SampledLoop:
         return t, x, meas, out, Ua
 
 
-_KEYS3 = ("U", "U_demand", "est", "ref_pose", "Zd", "Ze", "eta", "v_cmd", "odo_pose",
-          "odo_rate", "wheel_speed_est", "U_applied")
+#: telemetry beyond the ideal mode's (:func:`cosim.ideal._alloc`)
+_KEYS3 = ("odo_pose", "odo_rate", "wheel_speed_est", "U_applied")
 
 
 def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
@@ -170,21 +171,12 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
     ctrl = make_controller(controller, case.reference, dt, sc.hardware.u_max, **kw)
     loop = SampledLoop(sc, case, ctrl, latency=latency, velocity_tau=velocity_tau, seed=seed,
                        quantize=quantize)
-    tel = {"t": np.full(n, np.nan), "x": np.full((n, pl.N_STATES), np.nan)}
+    tel = _alloc(n)
     tel.update({k: np.full((n, 3), np.nan) for k in _KEYS3})
     for k in range(n):
         t, x, meas, out, Ua = loop.step()
-        d = out.diag
-        tel["t"][k] = t
-        tel["x"][k] = x
-        tel["U"][k] = out.U
-        tel["U_demand"][k] = out.U_demand
-        tel["est"][k] = (d.m_hat, d.J_hat, d.c_hat)
+        _record(tel, k, t, x, out)
         tel["ref_pose"][k] = case.reference.at(t).pose
-        tel["Zd"][k] = d.Zd
-        tel["Ze"][k] = d.Ze
-        tel["eta"][k] = d.eta
-        tel["v_cmd"][k] = d.v_cmd
         tel["odo_pose"][k] = meas.pose
         tel["odo_rate"][k] = meas.pose_rate
         tel["wheel_speed_est"][k] = meas.wheel_speed
