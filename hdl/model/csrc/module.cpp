@@ -1,0 +1,8 @@
+// hdl.model._cores: the native golden models of the IP cores.
+#include <pybind11/pybind11.h>
+
+namespace py = pybind11;
+
+PYBIND11_MODULE(_cores, m) {
+    m.doc() = "Cycle-exact native golden models of the omnisopc IP cores";
+}

@@ -1,0 +1,60 @@
+"""Native parts of omnisopc, built by ``pip install``.
+
+Two pybind11 extensions, compiled with the same flags:
+
+* ``hdl.model._cores`` (``hdl/model/csrc/``): the cycle-exact golden models
+  of the IP cores and their composition into the SoPC (the ``model``
+  backend), for the backends and the tests;
+* ``cosim._engine`` (``cosim/csrc/engine/``): the plant, the encoders, the
+  DAC board and the co-simulation engine, which embeds the same core models.
+
+The register layout the C++ reads is generated at build time from the core
+descriptions (:mod:`hdl.spec`, pure Python) into ``layout.hpp``; nothing of it
+is typed in C++.
+
+Floating point: ``-ffp-contract=off`` and no fast-math, so that every
+expression is evaluated as written, one IEEE operation at a time, exactly as
+the Python reference code evaluates it.
+"""
+
+import sys
+from pathlib import Path
+
+from pybind11.setup_helpers import Pybind11Extension, build_ext as _build_ext
+from setuptools import setup
+
+ROOT = Path(__file__).parent.resolve()
+GEN = Path("build") / "gen"
+CXXFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fvisibility=hidden",
+            "-Wall", "-Wno-unused-function"]
+
+
+def _sources(folder):
+    return sorted(str(p.relative_to(ROOT)) for p in (ROOT / folder).glob("*.cpp"))
+
+
+class build_ext(_build_ext):
+    """Generate the layout header from the core descriptions, then compile."""
+
+    def run(self):
+        sys.path.insert(0, str(ROOT))
+        try:
+            from hdl.spec.codegen import write_cpp_headers
+        finally:
+            sys.path.pop(0)
+        write_cpp_headers(ROOT / GEN)
+        super().run()
+
+
+def _ext(name, folder):
+    return Pybind11Extension(name, _sources(folder), cxx_std=17,
+                             include_dirs=[str(GEN), "hdl/model/csrc", "cosim/csrc/engine"],
+                             extra_compile_args=CXXFLAGS,
+                             depends=[str(p.relative_to(ROOT)) for d in
+                                      ("hdl/model/csrc", "cosim/csrc/engine")
+                                      for p in (ROOT / d).glob("*.hpp")])
+
+
+setup(ext_modules=[_ext("hdl.model._cores", "hdl/model/csrc"),
+                   _ext("cosim._engine", "cosim/csrc/engine")],
+      cmdclass={"build_ext": build_ext})
