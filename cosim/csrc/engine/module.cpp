@@ -3,6 +3,9 @@
 
 namespace py = pybind11;
 
+void bind_plant(py::module_& m);
+
 PYBIND11_MODULE(_engine, m) {
     m.doc() = "Native plant, encoders and co-simulation engine of omnisopc";
+    bind_plant(m);
 }
