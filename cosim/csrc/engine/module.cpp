@@ -4,8 +4,10 @@
 namespace py = pybind11;
 
 void bind_plant(py::module_& m);
+void bind_encoder(py::module_& m);
 
 PYBIND11_MODULE(_engine, m) {
     m.doc() = "Native plant, encoders and co-simulation engine of omnisopc";
     bind_plant(m);
+    bind_encoder(m);
 }
