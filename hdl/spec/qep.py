@@ -1,0 +1,152 @@
+"""Description of the QEP decoder block (eQEP class, N channels): registers, pins, IRQ.
+
+The RTL (:mod:`hdl.qep`), the native golden model (through the generated
+``layout.hpp``), the firmware driver and the documentation read this; see
+:mod:`hdl.qep` for the behaviour.
+
+Channel register group: word offsets from ``CH_BASE + i * CH_STRIDE``;
+global registers ``info``, ``snapshot``, ``irq_pending`` at the window start.
+"""
+
+from __future__ import annotations
+
+from .base import Field, Register, RegisterArray, EventSource, event_registers, Pin, core, R, RW, W
+
+__all__ = ["describe", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE", "MAX_CHANNELS", "MODES",
+           "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W", "UPPS_MAX"]
+
+#: Maximum number of channels of one QEP block.
+MAX_CHANNELS = 8
+#: Word offset of channel 0's register group, and the stride between groups.
+CH_BASE = 0x20
+CH_STRIDE = 0x20
+#: Widths of the internal counters that are not 32 bits.
+FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W = 8, 16, 24, 16, 7, 12
+#: Largest ``upps`` (unit position event every 2^upps edges) the UPC_W-bit counter supports.
+UPPS_MAX = 11
+#: Decode modes (``ctrl.mode``).
+MODES = {"x4": 0, "x2": 1, "x1": 2, "dir": 3}
+
+#: Interrupt sources of every channel, bit i of ``flags`` / ``irq_en`` / ``irq_force``.
+EVENTS = (
+    EventSource("ovf", "position counted up past the maximum (or past 2^31-1)"),
+    EventSource("unf", "position counted down past 0 (or past -2^31)"),
+    EventSource("idx", "index event"),
+    EventSource("fidx", "first index event since reset or rearm"),
+    EventSource("perr", "phase error: A and B changed in the same sample"),
+    EventSource("ut", "unit time-out: ut_pos and ut_delta latched"),
+    EventSource("cap", "unit position event: cap_period latched"),
+    EventSource("cap_ovf", "capture timer reached 0xFFFF (saturated)"),
+    EventSource("cap_dir", "direction changed between two unit position events"),
+    EventSource("wd", "watchdog: no A/B edge within wd_timeout clocks"),
+)
+FLAGS = tuple(e.name for e in EVENTS)
+
+
+def _channel():
+    return [
+        Register("ctrl", "Channel {i}: decoder, index, filter and capture configuration", [
+            Field("mode", 2, RW, shift=0, enum=MODES,
+                  desc="decode mode: 0 x4 quadrature, 1 x2 (A edges), 2 x1 (A edges with B "
+                       "low), 3 clock (A rising) + direction (B)"),
+            Field("inv", 1, RW, shift=2, desc="invert the counting direction"),
+            Field("idx_edge", 1, RW, shift=3, enum={"rising": 0, "falling": 1},
+                  desc="index event on 0 rising, 1 falling edge"),
+            Field("idx_rst", 2, RW, shift=4,
+                  enum={"never": 0, "every": 1, "first": 2},
+                  desc="reset position on index: 0 never, 1 every index, 2 first index "
+                       "only, 3 never"),
+            Field("max_en", 1, RW, shift=6, desc="count 0..max and wrap (else 32-bit signed)"),
+            Field("filt", FILT_W, RW, shift=8,
+                  desc="glitch filter: accept a change after filt equal samples (0, 1: no "
+                       "filtering)"),
+            Field("ccps", 3, RW, shift=16, desc="capture timer clock = clk / 2^ccps"),
+            Field("upps", 4, RW, shift=20,
+                  desc=f"unit position event every 2^upps counted edges (0..{UPPS_MAX})"),
+        ], offset=0),
+        Register("pos", "Channel {i}: position counter",
+                 [Field("value", 32, R, desc="position", signed=True)], offset=1),
+        Register("load", "Channel {i}: load the position counter", [
+            Field("value", 32, W, desc="new position (an edge in the same cycle is not "
+                  "counted into it)", signed=True)], offset=2),
+        Register("max", "Channel {i}: maximum position (max_en)", [
+            Field("value", 32, RW, desc="position counts 0..max, wraps both ways")], offset=3),
+        Register("idx_pos", "Channel {i}: position latched at the index event", [
+            Field("value", 32, R, desc="position at the last index event (before any "
+                  "reset-on-index)", signed=True)], offset=4),
+        Register("status", "Channel {i}: live status", [
+            Field("a", 1, R, shift=0, desc="filtered A"),
+            Field("b", 1, R, shift=1, desc="filtered B"),
+            Field("index", 1, R, shift=2, desc="filtered index"),
+            Field("dir", 1, R, shift=3, desc="direction of the last counted edge (1 up)"),
+            Field("idx_seen", 1, R, shift=4,
+                  desc="an index event occurred since reset or rearm"),
+            Field("stall", 1, R, shift=5, desc="watchdog expired and no A/B edge since"),
+        ], offset=5),
+        *event_registers(EVENTS, offsets=(6, 7, 8), what="Channel {i}"),
+        Register("cmd", "Channel {i}: commands", [
+            Field("rearm", 1, W, shift=0, desc="clear idx_seen: the next index is first again"),
+            Field("clr_perr", 1, W, shift=1, desc="clear perr_count"),
+        ], offset=9),
+        Register("perr_count", "Channel {i}: phase errors counted (saturates at 0xFFFF)", [
+            Field("value", PERR_W, R, desc="illegal transitions since clear")], offset=10),
+        Register("ut_period", "Channel {i}: unit timer period", [
+            Field("value", 32, RW, desc="unit time-out every value clocks (0 = off)")],
+            offset=11),
+        Register("ut_pos", "Channel {i}: position latched at the unit time-out", [
+            Field("value", 32, R, desc="position at the last unit time-out", signed=True)],
+            offset=12),
+        Register("ut_delta", "Channel {i}: edges counted in the last unit period", [
+            Field("value", 32, R, desc="signed sum of the counted edges of the last unit "
+                  "period (high-speed velocity)", signed=True)], offset=13),
+        Register("cap_period", "Channel {i}: capture unit: period between unit position "
+                 "events", [
+                     Field("period", CAP_W, R, shift=0,
+                           desc="capture timer ticks between the last two unit position "
+                                "events (low-speed velocity)"),
+                     Field("ovf", 1, R, shift=16, desc="the timer saturated in that period"),
+                     Field("dchg", 1, R, shift=17, desc="the direction changed in that period"),
+                 ], offset=14),
+        Register("wd_timeout", "Channel {i}: watchdog time-out", [
+            Field("value", WD_W, RW, desc="flag wd when no A/B edge for value clocks "
+                  "(0 = off)")], offset=15),
+        Register("snap_pos", "Channel {i}: position at the last snapshot", [
+            Field("value", 32, R, desc="pos latched by snapshot", signed=True)], offset=16),
+        Register("snap_delta", "Channel {i}: ut_delta at the last snapshot", [
+            Field("value", 32, R, desc="ut_delta latched by snapshot", signed=True)],
+            offset=17),
+        Register("snap_cap", "Channel {i}: capture unit at the last snapshot", [
+            Field("period", CAP_W, R, shift=0, desc="cap_period.period latched by snapshot"),
+            Field("timer", 16, R, shift=16, desc="capture timer latched by snapshot"),
+        ], offset=18),
+    ]
+
+
+def describe(*, channels=3):
+    """The QEP block with ``channels`` channels (1..8)."""
+    if isinstance(channels, bool) or not isinstance(channels, int) or \
+            not 1 <= channels <= MAX_CHANNELS:
+        raise ValueError(f"QEP channels must be an integer in 1..{MAX_CHANNELS}, not "
+                         f"{channels!r}")
+    items = [
+        Register("info", "Block geometry", [
+            Field("channels", 4, R, shift=0, reset=channels, desc="number of channels"),
+            Field("stride", 8, R, shift=8, reset=CH_STRIDE * 4,
+                  desc="bytes between channel groups"),
+            Field("ch_base", 8, R, shift=16, reset=CH_BASE * 4,
+                  desc="byte offset of channel 0"),
+        ], offset=0),
+        Register("snapshot", "Coherent snapshot of all channels", [
+            Field("latch", 1, W, desc="write 1: latch pos, ut_delta and the capture unit of "
+                  "every channel at the same edge")], offset=1),
+        Register("irq_pending", "Channels with an enabled flag set", [
+            Field("channels", channels, R, desc="bit i: channel i interrupts")], offset=2),
+        RegisterArray("ch", channels, CH_STRIDE, _channel(), base=CH_BASE,
+                      desc="one register group per channel"),
+    ]
+    return core("qep", "Quadrature encoder decoder (eQEP-class): position, index, velocity, "
+                "watchdog", dict(channels=channels), items,
+                pins=(Pin("a", channels, "in", "encoder A, bit i = channel i"),
+                      Pin("b", channels, "in", "encoder B, bit i = channel i"),
+                      Pin("index", channels, "in", "encoder index, bit i = channel i")),
+                irq=True, events=EVENTS, clock="counts one transition per clock")
