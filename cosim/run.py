@@ -70,9 +70,7 @@ class _Encoders:
 
     def levels(self, cycle):
         """Pin events that set every encoder pin to the bank's state at ``cycle``."""
-        a, b, i = self.bank.vectors()
-        prefix = self.bank.port_prefix if hasattr(self.bank, "port_prefix") else "qep__"
-        return [(cycle, f"{prefix}a", a), (cycle, f"{prefix}b", b), (cycle, f"{prefix}index", i)]
+        return [(cycle, port, v) for port, v in zip(self.bank.ports, self.bank.vectors())]
 
     def resync(self, cycle, angles):
         self.resyncs += 1
@@ -316,7 +314,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             m["firmware"] = reports if len(reports) > 1 else reports[0]
             m["cpu_load_percent"] = [r["rtos"].get("cpu_usage_pct")
                                      for r in reports]
-            m["deadline_misses"] = sum(r["rtos"].get("deadline_miss_count", 0) for r in reports)
+            m["deadline_misses"] = sum(r["rtos"]["deadline_misses"] for r in reports)
             m["overruns"] = sum(r["overruns"] for r in reports)
             m["qep_phase_errors"] = [r["phase_errors"] for r in reports]
             m["real_time_factor"] = [r["engine"]["real_time_factor"] for r in reports]

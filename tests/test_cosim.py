@@ -151,3 +151,33 @@ def test_qep_count_tracks_the_wheel_angle_at_every_window_cut(monkeypatch):
     # an edge of the last few cycles (the cut cycle's own events, the QEP's
     # synchronizer and filter latency) is not counted yet: one count at most
     assert max((np.abs(d).max() for _, d in seen["bad"]), default=0) <= 1
+
+
+def test_initial_pin_levels_use_the_banks_ports():
+    """Regression: the initial levels were always named ``qep__*`` (the adapter
+    asked for an attribute the bank does not have), whatever its ports."""
+    from cosim.encoder import EncoderBank
+    from cosim.run import _Encoders
+    enc = _Encoders(EncoderBank(3, port_prefix="enc__"))
+    enc.reset([0.0, 1.0, 2.0])
+    levels = enc.levels(7)
+    assert [p for _, p, _ in levels] == ["enc__a", "enc__b", "enc__index"]
+    assert [v for _, _, v in levels] == list(enc.bank.vectors())
+
+
+def test_metrics_report_the_rtos_deadline_misses(monkeypatch, tmp_path):
+    """Regression: metrics.json read a key the RTOS report does not have and
+    always said 0 deadline misses."""
+    import firmware.rtos as rtos
+    orig = rtos.Kernel.report
+
+    def report(self):
+        r = orig(self)
+        r["deadline_misses"] = 3
+        return r
+    monkeypatch.setattr(rtos.Kernel, "report", report)
+    sc, hw = short()
+    res = run_cosim(sc, "polar", duration=0.01, clock_hz=CLOCK, control_hz=RATE,
+                    out=tmp_path / "r", ideal=False, plots=False, progress=False)
+    assert res.metrics["deadline_misses"] == 3
+    assert res.metrics["firmware"]["rtos"]["deadline_misses"] == 3
