@@ -1,8 +1,9 @@
 """The ``omnisopc`` command line.
 
 Each subcommand lives in its own module, which exposes ``add_parser(subparsers)``
-returning the sub-parser with ``func`` set as its default.  The modules are
-imported lazily so that ``omnisopc --help`` stays fast.
+returning the sub-parser with ``func`` set as its default. Only the module of
+the subcommand given is imported (``omnisopc run`` does not load Amaranth);
+``omnisopc --help`` and a mistyped command import them all to list them.
 """
 
 from __future__ import annotations
@@ -25,20 +26,39 @@ SUBCOMMANDS: dict[str, str] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def version() -> str:
+    """The installed package's version (``0+unknown`` when run from a bare tree)."""
+    from importlib.metadata import PackageNotFoundError, version as _version
+    try:
+        return _version("omnisopc")
+    except PackageNotFoundError:
+        return "0+unknown"
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``argv``, only the named subcommand's module is loaded."""
     parser = argparse.ArgumentParser(
         prog="omnisopc",
         description="Co-simulation of the FPGA SoPC motion controller of an "
                     "omnidirectional robot (Huang, Tsai & Lin).")
+    parser.add_argument("-V", "--version", action="version", version=f"omnisopc {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name, module in SUBCOMMANDS.items():
-        importlib.import_module(module).add_parser(sub)
+    words = [a for a in (argv or []) if not a.startswith("-")]
+    if words and words[0] in SUBCOMMANDS:
+        names = [words[0]]
+    elif not words and any(a in ("--version", "-V") for a in argv or []):
+        names = []
+    else:
+        names = list(SUBCOMMANDS)
+    for name in names:
+        importlib.import_module(SUBCOMMANDS[name]).add_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from firmware.control import Measurement, make_controller
 
@@ -142,6 +141,7 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
                     progress(t, duration)
                 return np.concatenate([pl.f(_a, xx, out.U, sc.plant), sd.astype(float)])
 
+            from scipy.integrate import solve_ivp
             sol = solve_ivp(rhs, (a, b), y, method="RK45", rtol=1e-7, atol=1e-9,
                             max_step=10 * dt, dense_output=True)
             if not sol.success:

@@ -46,7 +46,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = [
     "N_STATES", "STATE_LABELS", "PayloadEvent", "PlantParams",
@@ -388,6 +387,7 @@ def simulate(x0: np.ndarray, u_of_t, t_span: tuple[float, float], params: PlantP
     t : ndarray, shape (n,)
     x : ndarray, shape (n, 12)
     """
+    from scipy.integrate import solve_ivp      # only here: importing scipy costs ~1 s
     t0, t1 = t_span
     cuts = [t0] + [b for b in params.breakpoints if t0 < b < t1] + [t1]
     ts, xs = [], []

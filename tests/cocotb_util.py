@@ -27,7 +27,7 @@ VERILATOR_ARGS = ["-Wno-WIDTHEXPAND", "-Wno-WIDTHTRUNC", "-Wno-fatal"]
 
 def _ensure_verilator_on_path():
     """Make ``verilator`` (and its make flow) work in this process's environment."""
-    from cosim.toolchain import verilator_env, find_verilator
+    from hdl.toolchain import verilator_env, find_verilator
     env = verilator_env()
     for key in ("PATH", "VERILATOR_ROOT", "MAKEFLAGS"):
         if key in env:

@@ -23,10 +23,11 @@ import argparse
 import json
 import os
 import re
-import shutil
 import sys
 import time
 from pathlib import Path
+
+from hdl.toolchain import find_tool
 
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
 
@@ -43,19 +44,12 @@ _FMAX = re.compile(r"Max frequency for clock\s+'(?P<clock>[^']+)':\s+(?P<fmax>[\
 _UTIL = re.compile(r"Info:\s+(?P<cell>\w+):\s+(?P<used>\d+)/\s*(?P<total>\d+)\s+(?P<pct>\d+)%")
 
 
-def find_tool(name):
-    """Path of tool ``name``: on PATH, or next to this Python (an unactivated venv)."""
-    path = shutil.which(name) or shutil.which(name, path=os.path.dirname(sys.executable))
-    if path is None:
-        raise FileNotFoundError(f"{name!r} is neither on PATH nor in {os.path.dirname(sys.executable)}; "
-                                f"install the 'fpga' extra (pip install -e '.[fpga]')")
-    return path
-
-
 def tool_env():
     """``YOSYS``, ``NEXTPNR_ICE40``, ``ICEPACK`` for Amaranth's iCE40 flow: as set in the
     environment, else the YoWASP tools."""
-    return {var: os.environ.get(var) or find_tool(tool) for var, tool in YOWASP_TOOLS.items()}
+    return {var: find_tool(tool, env_var=var,
+                           hint="install the 'fpga' extra (pip install -e '.[fpga]')")
+            for var, tool in YOWASP_TOOLS.items()}
 
 
 def intel_constraints(board):
