@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, str] = {
     "paper": "cosim.paper",
     "sampled": "cosim.sampled",
     "bench": "cosim.bench",
+    "verify": "cosim.verify",
 }
 
 

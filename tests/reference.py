@@ -31,12 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.verify import streams_of
+
 REF_DIR = Path(__file__).parent / "data" / "reference"
 REF_SECONDS = 2.0
 CHUNK = 2000
 SCENARIOS = ("limacon", "rose", "point", "archimedes", "rose4")
 CONTROLLERS = ("adaptive", "polar", "cartesian", "improved")
-_KIND = {"read": 0, "write": 1}
 
 
 def cases():
@@ -53,24 +54,6 @@ def run_streams(name, *, backend="model", seconds=REF_SECONDS, **kw):
     tel, rep = run_case_cosim(sc, sc.cases[0], ctrl, seconds, backend=backend, trace=True,
                               **kw)
     return streams_of(tel, rep)
-
-
-def streams_of(tel, rep):
-    tr = rep["trace"]
-    ports = sorted({p for _, p, _ in tr["outputs"]})
-    out = {
-        "transfers": np.array([(c, _KIND[k], a, d, r) for c, k, a, d, r in tr["transfers"]],
-                              dtype=np.int64).reshape(-1, 5),
-        "outputs": np.array([(c, ports.index(p), v) for c, p, v in tr["outputs"]],
-                            dtype=np.int64).reshape(-1, 3),
-        "output_ports": np.array(ports),
-        "latches": np.array(tr["latches"], dtype=np.int64).reshape(-1, 3),
-    }
-    for k, v in sorted(tel.items()):
-        a = np.asarray(v)
-        if a.dtype.kind in "fiub":
-            out[f"tel.{k}"] = a
-    return out
 
 
 def _sha(a):

@@ -1,0 +1,270 @@
+// Python binding of engine.hpp: cosim._engine.Engine, the firmware's platform
+// and bus (cosim.engine.HardwareSide builds it), over either the native SoPC
+// model (no Python between the encoders and the QEP) or any Python backend
+// with the cosim.backend.HardwareBackend interface (pysim, verilator).
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "bind_plant.hpp"
+#include "engine.hpp"
+#include "native_hardware.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+using cosim::AdvanceResult;
+using cosim::BusResult;
+using cosim::OutEvent;
+using cosim::PinEvent;
+
+// A cosim.backend.HardwareBackend written in Python, seen as cosim::Hardware:
+// pin events go to it as (cycle, port name, value) tuples, its output events
+// come back by name. Slow (Python per call), exact: for pysim and verilator.
+class PyHardware : public cosim::Hardware {
+public:
+    explicit PyHardware(py::object backend) : be_(std::move(backend)) {
+        for (const auto& kv : py::dict(be_.attr("input_ports"))) in_.push_back(py::str(kv.first));
+        int i = 0;
+        for (const auto& kv : py::dict(be_.attr("output_ports")))
+            out_[py::str(kv.first)] = i++;
+        out_["irq"] = i;
+    }
+    int in_index(const std::string& name) const {
+        for (std::size_t i = 0; i < in_.size(); ++i)
+            if (in_[i] == name) return int(i);
+        throw py::value_error("backend has no input port " + name);
+    }
+    int out_index(const std::string& name) const {
+        auto it = out_.find(name);
+        if (it == out_.end()) throw py::value_error("backend has no output port " + name);
+        return it->second;
+    }
+
+    int64_t cycle() const override { return py::cast<int64_t>(be_.attr("cycle")); }
+    bool irq() const override { return py::cast<bool>(be_.attr("irq")); }
+
+    AdvanceResult advance(int64_t n, const PinEvent* pins, std::size_t np, bool stop_on_irq,
+                          bool stop_on_output) override {
+        py::object r = be_.attr("advance")(n, pin_list(pins, np), py::arg("stop_on_irq") = stop_on_irq,
+                                           py::arg("stop_on_output") = stop_on_output);
+        const std::string reason = py::str(r.attr("reason"));
+        return {py::cast<int64_t>(r.attr("cycles")),
+                reason == "irq" ? cosim::STOP_IRQ : reason == "output" ? cosim::STOP_OUTPUT
+                                                                        : cosim::STOP_DONE,
+                py::cast<std::size_t>(r.attr("pins_used"))};
+    }
+    BusResult read(uint32_t address, const PinEvent* pins, std::size_t np) override {
+        return bus(be_.attr("read")(address, pin_list(pins, np)));
+    }
+    BusResult write(uint32_t address, uint32_t data, unsigned be, const PinEvent* pins,
+                    std::size_t np) override {
+        return bus(be_.attr("write")(address, data, be, pin_list(pins, np)));
+    }
+    void take_outputs(std::vector<OutEvent>& out) override {
+        for (const py::handle ev : be_.attr("take_output_events")()) {
+            py::tuple t = py::reinterpret_borrow<py::tuple>(ev);
+            out.push_back({py::cast<int64_t>(t[0]), out_index(py::str(t[1])),
+                           py::cast<uint32_t>(t[2])});
+        }
+    }
+
+private:
+    py::list pin_list(const PinEvent* pins, std::size_t np) const {
+        py::list l(np);
+        for (std::size_t i = 0; i < np; ++i)
+            l[i] = py::make_tuple(pins[i].cycle, in_[pins[i].port], pins[i].value);
+        return l;
+    }
+    static BusResult bus(const py::object& r) {
+        return {py::cast<uint32_t>(r.attr("data")), py::cast<int>(r.attr("response")),
+                py::cast<int64_t>(r.attr("cycles")), py::cast<std::size_t>(r.attr("pins_used"))};
+    }
+
+    py::object be_;
+    std::vector<std::string> in_;
+    std::unordered_map<std::string, int> out_;
+};
+
+py::array_t<double> state_array(const cosim::State& s) {
+    py::array_t<double> a(cosim::N_STATES);
+    std::copy(s.begin(), s.end(), a.mutable_data());
+    return a;
+}
+
+cosim::State state_from(const py::array_t<double, py::array::c_style | py::array::forcecast>& x) {
+    if (x.ndim() != 1 || x.shape(0) != cosim::N_STATES)
+        throw py::value_error("plant state: expected 12 values");
+    cosim::State s;
+    std::copy(x.data(), x.data() + cosim::N_STATES, s.begin());
+    return s;
+}
+
+// The engine with what keeps its hardware alive.
+struct PyEngine {
+    std::unique_ptr<cosim::Hardware> owned;   // the Python adapter, if any
+    py::object hw_ref;                         // the native model or the Python backend
+    std::unique_ptr<cosim::Engine> e;
+    std::vector<std::string> in_names, out_names;
+    int64_t clock_hz = 0;
+};
+
+py::list transfers_list(const std::vector<cosim::Transfer>& ts) {
+    py::list l;
+    for (const auto& t : ts)
+        l.append(py::make_tuple(t.start, t.cycles, t.write ? "write" : "read", t.address, t.data,
+                                t.response));
+    return l;
+}
+
+}  // namespace
+
+void bind_engine(py::module_& m) {
+    py::class_<PyEngine>(m, "Engine", R"(The co-simulation engine (cosim/csrc/engine/engine.hpp).
+
+Built by :class:`cosim.engine.HardwareSide`; the firmware sees it as its
+platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
+(``read32``, ``write32``).)")
+        .def(py::init([](py::object hardware, py::object plant_params,
+                         py::array_t<double, py::array::c_style | py::array::forcecast> x0,
+                         std::vector<double> enc_scales, std::vector<int64_t> enc_index_periods,
+                         int dac_channels, bool bipolar, std::vector<double> volts,
+                         int64_t plant_step, int64_t clock_hz, py::dict wiring) {
+                 auto pe = std::make_unique<PyEngine>();
+                 // a system description (dict): the native SoPC model, owned here;
+                 // anything else: a Python HardwareBackend
+                 cosim::Hardware* hw = nullptr;
+                 if (py::isinstance<py::dict>(hardware)) {
+                     pe->owned = cosim::native_hardware(py::reinterpret_borrow<py::dict>(hardware));
+                     hw = pe->owned.get();
+                 } else {
+                     pe->owned = std::make_unique<PyHardware>(hardware);
+                     hw = pe->owned.get();
+                 }
+                 pe->hw_ref = hardware;
+                 pe->clock_hz = clock_hz;
+                 auto enc_names = py::cast<std::vector<std::string>>(wiring["encoder_ports"]);
+                 pe->in_names = py::cast<std::vector<std::string>>(wiring["inputs"]);
+                 pe->out_names = py::cast<std::vector<std::string>>(wiring["outputs"]);
+                 auto index = [](const std::vector<std::string>& names, const std::string& n) {
+                     for (std::size_t i = 0; i < names.size(); ++i)
+                         if (names[i] == n) return int(i);
+                     throw py::value_error("engine wiring: no port " + n);
+                 };
+                 cosim::EngineWiring w{};
+                 for (int k = 0; k < 3; ++k) w.enc_port[k] = index(pe->in_names, enc_names.at(k));
+                 auto dac = py::cast<std::vector<std::string>>(wiring["dac_ports"]);
+                 w.dac_data = index(pe->out_names, dac.at(0));
+                 w.dac_le = index(pe->out_names, dac.at(1));
+                 w.dac_ldac = index(pe->out_names, dac.at(2));
+                 w.irq = index(pe->out_names, "irq");
+                 std::vector<cosim::EncoderChannel> chans;
+                 for (std::size_t i = 0; i < enc_scales.size(); ++i)
+                     chans.push_back({enc_scales[i], enc_index_periods.at(i)});
+                 pe->e = std::make_unique<cosim::Engine>(
+                     hw, cosim::plant_params_from(plant_params), state_from(x0),
+                     cosim::EncoderBank(chans, clock_hz), dac_channels, bipolar, std::move(volts),
+                     plant_step, clock_hz, w);
+                 return pe;
+             }),
+             py::arg("hardware"), py::arg("plant_params"), py::arg("x0"), py::arg("enc_scales"),
+             py::arg("enc_index_periods"), py::arg("dac_channels"), py::arg("bipolar"),
+             py::arg("volts"), py::arg("plant_step"), py::arg("clock_hz"), py::arg("wiring"))
+        // -- the firmware's platform and bus (the hot path: keep these thin)
+        .def("now", [](const PyEngine& p) { return p.e->now(); })
+        .def("irq", [](const PyEngine& p) { return p.e->irq(); })
+        .def("advance", [](PyEngine& p, int64_t cycles, bool stop_on_irq) {
+                 return p.e->advance(cycles, stop_on_irq);
+             }, py::arg("cycles"), py::arg("stop_on_irq") = true)
+        .def("advance_masked", [](PyEngine& p, int64_t cycles) {
+                 return p.e->advance(cycles, false);
+             }, py::arg("cycles"))
+        .def("read32", [](PyEngine& p, uint32_t address) { return p.e->read32(address); },
+             py::arg("address"))
+        .def("write32", [](PyEngine& p, uint32_t address, uint32_t data, unsigned byteenable) {
+                 return p.e->write32(address, data, byteenable);
+             }, py::arg("address"), py::arg("data"), py::arg("byteenable") = 0xF)
+        .def("state_now", [](const PyEngine& p) { return state_array(p.e->state_now()); })
+        .def_property_readonly("t", [](const PyEngine& p) {
+            return double(p.e->now()) / double(p.clock_hz);
+        })
+        // -- statistics and logs
+        .def_property_readonly("windows", [](const PyEngine& p) { return p.e->windows; })
+        .def_property_readonly("cuts", [](const PyEngine& p) { return p.e->cuts; })
+        .def_property_readonly("bus_cycles", [](const PyEngine& p) { return p.e->bus_cycles; })
+        .def_property_readonly("bus_transfers", [](const PyEngine& p) { return p.e->bus_transfers; })
+        .def_property_readonly("resyncs", [](const PyEngine& p) { return p.e->resyncs; })
+        .def_property("trace", [](const PyEngine& p) { return p.e->trace; },
+                      [](PyEngine& p, bool v) { p.e->trace = v; })
+        .def_property("trace_cuts", [](const PyEngine& p) { return p.e->trace_cuts; },
+                      [](PyEngine& p, bool v) { p.e->trace_cuts = v; })
+        .def("set_waves", [](PyEngine& p, int64_t c0, int64_t c1) {
+                 p.e->waves = cosim::WaveLog();
+                 p.e->waves.c0 = c0;
+                 p.e->waves.c1 = c1;
+                 p.e->waves.on = true;
+             }, py::arg("c0"), py::arg("c1"))
+        .def("transfers", [](const PyEngine& p) { return transfers_list(p.e->transfers); },
+             "Every bus transfer (with trace): (start, cycles, kind, address, data, response).")
+        .def("output_log", [](const PyEngine& p) {
+                 py::list l;
+                 for (const auto& e : p.e->output_log)
+                     l.append(py::make_tuple(e.cycle, p.out_names[e.port], e.value));
+                 return l;
+             }, "Every output event (with trace): (cycle, port, value).")
+        .def("latch_events", [](const PyEngine& p) {
+                 py::list l;
+                 for (const auto& e : p.e->board().latch_events)
+                     l.append(py::make_tuple(e.cycle, e.channel, e.code));
+                 return l;
+             }, "The DAC board's latch events: (cycle, channel, code).")
+        .def("voltage_log", [](const PyEngine& p) {
+                 py::list l;
+                 for (const auto& v : p.e->voltage_log)
+                     l.append(py::make_tuple(int64_t(v[0]), v[1], v[2], v[3]));
+                 return l;
+             })
+        .def("cut_states", [](const PyEngine& p) {
+                 py::list l;
+                 for (const auto& c : p.e->cut_states)
+                     l.append(py::make_tuple(c.first, state_array(c.second)));
+                 return l;
+             }, "With trace_cuts: (cycle, plant state) at every window cut.")
+        .def("encoder_stats", [](const PyEngine& p) {
+                 py::list l;
+                 for (const auto& s : p.e->encoders().stats())
+                     l.append(py::dict(py::arg("crossings") = s.crossings,
+                                       py::arg("events") = s.events, py::arg("merged") = s.merged,
+                                       py::arg("merged_events") = s.merged_events,
+                                       py::arg("illegal") = s.illegal,
+                                       py::arg("cancelled") = s.cancelled));
+                 return l;
+             }, "Encoder statistics per channel since the last resync.")
+        .def("encoder_counts", [](const PyEngine& p) { return p.e->encoders().counts(); })
+        .def("waves", [](const PyEngine& p) {
+                 const auto& w = p.e->waves;
+                 py::dict before, out;
+                 for (const auto& kv : w.pins_before) before[py::str(p.in_names[kv.first])] = kv.second;
+                 for (const auto& kv : w.outs_before) before[py::str(p.out_names[kv.first])] = kv.second;
+                 py::list changes;
+                 for (const auto& e : w.pins) changes.append(py::make_tuple(e.cycle, p.in_names[e.port], e.value));
+                 for (const auto& e : w.outs) changes.append(py::make_tuple(e.cycle, p.out_names[e.port], e.value));
+                 py::list volts;
+                 if (w.have_volts_before)
+                     volts.append(py::make_tuple(int64_t(w.volts_before[0]), w.volts_before[1],
+                                                 w.volts_before[2], w.volts_before[3]));
+                 for (const auto& v : w.volts)
+                     volts.append(py::make_tuple(int64_t(v[0]), v[1], v[2], v[3]));
+                 out["before"] = before;
+                 out["changes"] = changes;
+                 out["voltages"] = volts;
+                 out["transfers"] = transfers_list(w.transfers);
+                 return out;
+             }, "What set_waves recorded: values before the window, changes, voltages, transfers.");
+    py::register_exception<cosim::EngineError>(m, "EngineError", PyExc_RuntimeError);
+}

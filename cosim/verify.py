@@ -1,0 +1,129 @@
+"""Whole-scenario differential runs: the model backend against the RTL
+(``omnisopc verify``, ``make verify``).
+
+For every shipped scenario (its first case, its own controller unless
+``--controllers`` says otherwise) the closed loop is co-simulated twice from
+the same scenario and seed, once on the native golden models (``model``) and
+once on the generated Verilog compiled by Verilator (``verilator``), and the
+runs must be identical: every bus transfer (start cycle, kind, address, data,
+response), every output and IRQ event with its cycle, every DAC latch, and
+every telemetry array, bit for bit. The first difference is reported with
+the stream, the row and both values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["streams_of", "first_difference", "differential", "add_parser"]
+
+_KIND = {"read": 0, "write": 1}
+
+
+def streams_of(tel: dict, report: dict) -> dict:
+    """The logs of a traced co-simulation (``run_case_cosim(..., trace=True)``) as
+    arrays: ``transfers`` (start, kind, address, data, response), ``outputs``
+    (cycle, port index, value; ``output_ports`` names the ports), ``latches``
+    (cycle, channel, code), and ``tel.<key>`` for every numeric telemetry array."""
+    tr = report["trace"]
+    ports = sorted({p for _, p, _ in tr["outputs"]})
+    out = {
+        "transfers": np.array([(c, _KIND[k], a, d, r) for c, k, a, d, r in tr["transfers"]],
+                              dtype=np.int64).reshape(-1, 5),
+        "outputs": np.array([(c, ports.index(p), v) for c, p, v in tr["outputs"]],
+                            dtype=np.int64).reshape(-1, 3),
+        "output_ports": np.array(ports),
+        "latches": np.array(tr["latches"], dtype=np.int64).reshape(-1, 3),
+    }
+    for k, v in sorted(tel.items()):
+        a = np.asarray(v)
+        if a.dtype.kind in "fiub":
+            out[f"tel.{k}"] = a
+    return out
+
+
+def first_difference(a: dict, b: dict):
+    """``None`` if the two stream sets are identical (NaN equal to NaN), else a
+    sentence naming the stream, the first differing row and both values."""
+    for k in sorted(set(a) | set(b)):
+        if k not in a or k not in b:
+            return f"stream {k!r} is only in the {'first' if k in a else 'second'} run"
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        if x.shape != y.shape:
+            n = min(len(x), len(y))
+            row = _first_row(x[:n], y[:n])
+            return (f"{k}: {len(x)} rows against {len(y)}" +
+                    (f"; the first {n} rows agree" if row is None else
+                     f"; row {row} differs: {x[row].tolist()} != {y[row].tolist()}"))
+        row = _first_row(x, y)
+        if row is not None:
+            return f"{k}: row {row} differs: {x[row].tolist()} != {y[row].tolist()}"
+    return None
+
+
+def _first_row(x, y):
+    if x.dtype.kind == "f" or y.dtype.kind == "f":
+        eq = (x == y) | (np.isnan(x) & np.isnan(y))
+    else:
+        eq = x == y
+    eq = eq.reshape(len(eq), -1).all(axis=1) if eq.ndim > 1 else eq
+    bad = np.nonzero(~eq)[0]
+    return int(bad[0]) if len(bad) else None
+
+
+def differential(scenario: str, controller: str | None, seconds: float, *, seed=0,
+                 backends=("model", "verilator")) -> dict:
+    """Run one scenario on two backends; return the comparison."""
+    from .run import run_case_cosim
+    from .scenario import load_scenario
+    sc = load_scenario(scenario)
+    controller = controller or sc.controller
+    runs, walls = [], []
+    for be in backends:
+        t0 = time.perf_counter()
+        tel, rep = run_case_cosim(sc, sc.cases[0], controller, seconds, backend=be, seed=seed,
+                                  trace=True)
+        walls.append(time.perf_counter() - t0)
+        runs.append(streams_of(tel, rep))
+    diff = first_difference(*runs)
+    return {"scenario": sc.name, "controller": controller, "seconds": seconds,
+            "backends": list(backends), "wall_s": walls, "identical": diff is None,
+            "difference": diff,
+            "rows": {k: int(len(v)) for k, v in runs[0].items() if not k.startswith("tel.")}}
+
+
+def _cmd(args) -> int:
+    from .scenario import scenario_names
+    names = args.scenarios or scenario_names()
+    bad = 0
+    for name in names:
+        r = differential(name, args.controller, args.seconds, seed=args.seed)
+        verdict = "identical" if r["identical"] else f"DIFFERENT: {r['difference']}"
+        print(f"{r['scenario']}/{r['controller']} {args.seconds:g} s, model vs verilator "
+              f"({r['rows']['transfers']} transfers, {r['rows']['outputs']} output events, "
+              f"{r['rows']['latches']} latches; {r['wall_s'][0]:.1f} s / {r['wall_s'][1]:.1f} s "
+              f"wall): {verdict}", flush=True)
+        bad += not r["identical"]
+    return 1 if bad else 0
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("verify", help="differential runs: model backend vs the "
+                                             "Verilated RTL, every log and array equal",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenarios", nargs="*", help="scenario names (default: every shipped one)")
+    p.add_argument("--seconds", type=float, default=5.0,
+                   help="simulated seconds of each run (default 5)")
+    p.add_argument("--controller", default=None, help="controller (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")
+    p.set_defaults(func=_cmd)
+    return p
+
+
+if __name__ == "__main__":
+    sys.exit(_cmd(add_parser(argparse.ArgumentParser().add_subparsers()).parse_args()))
