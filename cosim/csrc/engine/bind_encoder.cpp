@@ -16,6 +16,8 @@ namespace {
 
 using cosim::EncoderEvent;
 using cosim::PinEvent;
+using Cycles = py::array_t<int64_t, py::array::c_style | py::array::forcecast>;
+using Values = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 // One value per channel from a list, tuple, 1-D array or other iterable
 // (Python's _as_list: "encoder angle0 of length 2, expected 3").
@@ -36,7 +38,7 @@ void read_channels(const py::handle& obj, int n, const char* name, double* out) 
         return;
     }
     if (py::isinstance<py::array>(obj)) {
-        auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(obj);
+        auto a = Values::ensure(obj);
         if (!a) throw py::error_already_set();
         if (a.ndim() != 1) throw length_error(a.ndim() == 0 ? 0 : a.shape(0));
         if (a.shape(0) != n) throw length_error(a.shape(0));
@@ -62,42 +64,20 @@ public:
 
     py::list edges(int64_t c0, int64_t c1, const py::handle& a0, const py::handle& r0,
                    const py::handle& a1, const py::handle& r1) {
-        read4(a0, r0, a1, r1);
-        ev_.clear();
-        bank_.edges(c0, c1, buf_, buf_ + 32, buf_ + 64, buf_ + 96, ev_);
-        return event_list(ev_);
+        return one(c0, c1, a0, r0, a1, r1, ev_);
     }
 
     py::list pin_events(int64_t c0, int64_t c1, const py::handle& a0, const py::handle& r0,
                         const py::handle& a1, const py::handle& r1) {
-        read4(a0, r0, a1, r1);
-        pe_.clear();
-        bank_.pin_events(c0, c1, buf_, buf_ + 32, buf_ + 64, buf_ + 96, pe_);
-        return pin_list(pe_);
+        return one(c0, c1, a0, r0, a1, r1, pe_);
     }
 
-    // K consecutive steps; the shapes are checked by cosim.encoder
-    py::list edges_batch(const py::array_t<int64_t, py::array::c_style | py::array::forcecast>& cyc,
-                         const py::array_t<double, py::array::c_style | py::array::forcecast>& ang,
-                         const py::array_t<double, py::array::c_style | py::array::forcecast>& rat) {
-        ev_.clear();
-        batch(cyc, ang, rat, [this](int64_t c0, int64_t c1, const double* a0, const double* r0,
-                                    const double* a1, const double* r1) {
-            bank_.edges(c0, c1, a0, r0, a1, r1, ev_);
-        });
-        return event_list(ev_);
+    py::list edges_batch(const Cycles& cyc, const Values& ang, const Values& rat) {
+        return batch(cyc, ang, rat, ev_);
     }
 
-    py::list pin_events_batch(
-            const py::array_t<int64_t, py::array::c_style | py::array::forcecast>& cyc,
-            const py::array_t<double, py::array::c_style | py::array::forcecast>& ang,
-            const py::array_t<double, py::array::c_style | py::array::forcecast>& rat) {
-        pe_.clear();
-        batch(cyc, ang, rat, [this](int64_t c0, int64_t c1, const double* a0, const double* r0,
-                                    const double* a1, const double* r1) {
-            bank_.pin_events(c0, c1, a0, r0, a1, r1, pe_);
-        });
-        return pin_list(pe_);
+    py::list pin_events_batch(const Cycles& cyc, const Values& ang, const Values& rat) {
+        return batch(cyc, ang, rat, pe_);
     }
 
     py::list counts() const { return py::cast(bank_.counts()); }
@@ -140,20 +120,35 @@ private:
         return out;
     }
 
-    void read4(const py::handle& a0, const py::handle& r0, const py::handle& a1,
-               const py::handle& r1) {
+    // one step into ``out``: edges or pin_events, by the type of the events
+    void step(int64_t c0, int64_t c1, const double* a0, const double* r0, const double* a1,
+              const double* r1, std::vector<EncoderEvent>& out) {
+        bank_.edges(c0, c1, a0, r0, a1, r1, out);
+    }
+
+    void step(int64_t c0, int64_t c1, const double* a0, const double* r0, const double* a1,
+              const double* r1, std::vector<PinEvent>& out) {
+        bank_.pin_events(c0, c1, a0, r0, a1, r1, out);
+    }
+
+    template <class Event>
+    py::list one(int64_t c0, int64_t c1, const py::handle& a0, const py::handle& r0,
+                 const py::handle& a1, const py::handle& r1, std::vector<Event>& out) {
+        bank_.check_cycles(c0, c1);  // before the values, as the Python did
         const int n = bank_.n();
         read_channels(a0, n, "angle0", buf_);
         read_channels(r0, n, "rate0", buf_ + 32);
         read_channels(a1, n, "angle1", buf_ + 64);
         read_channels(r1, n, "rate1", buf_ + 96);
+        out.clear();
+        step(c0, c1, buf_, buf_ + 32, buf_ + 64, buf_ + 96, out);
+        return to_list(out);
     }
 
-    template <class Step>
-    void batch(const py::array_t<int64_t, py::array::c_style | py::array::forcecast>& cyc,
-               const py::array_t<double, py::array::c_style | py::array::forcecast>& ang,
-               const py::array_t<double, py::array::c_style | py::array::forcecast>& rat,
-               Step step) {
+    // K consecutive steps; cosim.encoder checks the shapes and the cycles' order
+    template <class Event>
+    py::list batch(const Cycles& cyc, const Values& ang, const Values& rat,
+                   std::vector<Event>& out) {
         const py::ssize_t n = bank_.n();
         const py::ssize_t K1 = cyc.ndim() == 1 ? cyc.shape(0) : 0;
         if (K1 < 2 || ang.ndim() != 2 || rat.ndim() != 2 || ang.shape(0) != K1 ||
@@ -163,11 +158,13 @@ private:
         const int64_t* c = cyc.data();
         const double* a = ang.data();
         const double* r = rat.data();
+        out.clear();
         for (py::ssize_t j = 0; j + 1 < K1; ++j)
-            step(c[j], c[j + 1], a + j * n, r + j * n, a + (j + 1) * n, r + (j + 1) * n);
+            step(c[j], c[j + 1], a + j * n, r + j * n, a + (j + 1) * n, r + (j + 1) * n, out);
+        return to_list(out);
     }
 
-    static py::list event_list(const std::vector<EncoderEvent>& ev) {
+    static py::list to_list(const std::vector<EncoderEvent>& ev) {
         py::list out(ev.size());
         for (size_t i = 0; i < ev.size(); ++i) {
             const EncoderEvent& e = ev[i];
@@ -184,7 +181,7 @@ private:
         return out;
     }
 
-    py::list pin_list(const std::vector<PinEvent>& pe) const {
+    py::list to_list(const std::vector<PinEvent>& pe) const {
         py::list out(pe.size());
         for (size_t i = 0; i < pe.size(); ++i) {
             const PinEvent& e = pe[i];

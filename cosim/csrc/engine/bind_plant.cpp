@@ -4,7 +4,7 @@
 
 #include <string>
 
-#include "plant.hpp"
+#include "bind_plant.hpp"
 
 namespace py = pybind11;
 
@@ -22,9 +22,41 @@ bool is_int(const py::handle& obj, const char* name) {
     return PyLong_Check(v.ptr()) && !PyBool_Check(v.ptr());
 }
 
-// A cosim.plant.PlantParams read attribute by attribute; the dataclass has
-// validated them already.
-cosim::PlantParams params_from(const py::handle& obj) {
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+std::string shape_of(const Array& a) {
+    // as Python prints a shape tuple: (12,) or (3, 4)
+    std::string out = "(";
+    for (py::ssize_t i = 0; i < a.ndim(); ++i)
+        out += (i ? ", " : "") + std::to_string(a.shape(i));
+    return out + (a.ndim() == 1 ? ",)" : ")");
+}
+
+State state_from(const Array& x) {
+    if (x.ndim() != 1 || x.shape(0) != N_STATES)
+        throw py::value_error("plant state of shape " + shape_of(x) + ", expected (12,)");
+    State s;
+    const double* d = x.data();
+    for (int i = 0; i < N_STATES; ++i) s[i] = d[i];
+    return s;
+}
+
+const double* voltages_from(const Array& u) {
+    if (u.ndim() != 1 || u.shape(0) != 3)
+        throw py::value_error("plant voltages of shape " + shape_of(u) + ", expected (3,)");
+    return u.data();
+}
+
+py::array_t<double> to_array(const State& s) {
+    py::array_t<double> out(N_STATES);
+    double* d = out.mutable_data();
+    for (int i = 0; i < N_STATES; ++i) d[i] = s[i];
+    return out;
+}
+
+}  // namespace
+
+cosim::PlantParams cosim::plant_params_from(const py::handle& obj) {
     cosim::PlantParams p;
     p.L = num(obj, "L");
     p.R = num(obj, "R");
@@ -52,39 +84,6 @@ cosim::PlantParams params_from(const py::handle& obj) {
     return p;
 }
 
-using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-std::string shape_of(const Array& a) {
-    std::string out = "(";
-    for (py::ssize_t i = 0; i < a.ndim(); ++i)
-        out += std::to_string(a.shape(i)) + (a.ndim() == 1 || i + 1 < a.ndim() ? "," : "");
-    return out + ")";
-}
-
-State state_from(const Array& x) {
-    if (x.ndim() != 1 || x.shape(0) != N_STATES)
-        throw py::value_error("plant state of shape " + shape_of(x) + ", expected (12,)");
-    State s;
-    const double* d = x.data();
-    for (int i = 0; i < N_STATES; ++i) s[i] = d[i];
-    return s;
-}
-
-const double* voltages_from(const Array& u) {
-    if (u.ndim() != 1 || u.shape(0) != 3)
-        throw py::value_error("plant voltages of shape " + shape_of(u) + ", expected (3,)");
-    return u.data();
-}
-
-py::array_t<double> to_array(const State& s) {
-    py::array_t<double> out(N_STATES);
-    double* d = out.mutable_data();
-    for (int i = 0; i < N_STATES; ++i) d[i] = s[i];
-    return out;
-}
-
-}  // namespace
-
 void bind_plant(py::module_& m) {
     py::class_<cosim::PlantParams>(m, "Plant", R"doc(
 The robot plant of :mod:`cosim.plant` in C++, bit-identical to its ``f`` and
@@ -95,7 +94,7 @@ Parameters
 params : cosim.plant.PlantParams
     Read once, attribute by attribute (the dataclass validates them).
 )doc")
-        .def(py::init(&params_from), py::arg("params"))
+        .def(py::init(&cosim::plant_params_from), py::arg("params"))
         .def(
             "f",
             [](const cosim::PlantParams& p, double t, const Array& x, const Array& u) {

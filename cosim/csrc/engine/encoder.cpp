@@ -2,6 +2,7 @@
 // transcribed from (the solver of cosim/encoder.py before it moved here).
 #include "encoder.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
@@ -233,12 +234,13 @@ EncoderBank::EncoderBank(std::vector<EncoderChannel> channels, int64_t clock_hz)
 
 void EncoderBank::reset(const double* angles, int64_t cycle) {
     const int n = this->n();
+    int64_t s[32];  // all or nothing, as the Python's list comprehension
     for (int c = 0; c < n; ++c) {
         // self._s = [_floor(k * a) for k, a in zip(self._k, angles)]
-        const int64_t s = level(std::floor(ch_[c].scale * angles[c]));
-        check_state(s);
-        s_[c] = s;
+        s[c] = level(std::floor(ch_[c].scale * angles[c]));
+        check_state(s[c]);
     }
+    std::copy(s, s + n, s_.begin());
     cycle_ = cycle;
     stats_.assign(ch_.size(), EncoderStats());
 }
@@ -271,6 +273,21 @@ void EncoderBank::channel(int c, int64_t c0, int64_t N, double x0, double m0, do
     const double d = y1 - y0;
     const double c2 = 3.0 * d - 2.0 * m0 - m1;
     const double c3 = m0 + m1 - 2.0 * d;
+    // The Python raised (NaN, infinity) before it touched the statistics; the
+    // merger updates them as it goes: undo on the way out.
+    const EncoderStats stats0 = stats_[c];
+    const std::size_t events0 = chan_ev_.size();
+    try {
+        crossings(c, c0, N, s, y0, y1, m0, c2, c3, monotone);
+    } catch (...) {
+        stats_[c] = stats0;
+        chan_ev_.resize(events0);
+        throw;
+    }
+}
+
+void EncoderBank::crossings(int c, int64_t c0, int64_t N, int64_t s, double y0, double y1,
+                            double m0, double c2, double c3, bool monotone) {
     Merger g(c, c0, N, s, ch_[c].index_period, stats_[c], chan_ev_);
     // discontinuity: jump from the tracked state to y0 at tau = 0.  Every one
     // of these crossings lands on offset 1 (ceil(0.0 * N) = 0, clamped to
@@ -312,8 +329,7 @@ void EncoderBank::channel(int c, int64_t c0, int64_t N, double x0, double m0, do
     s_[c] = s1;
 }
 
-int EncoderBank::solve(int64_t c0, int64_t c1, const double* a0, const double* r0,
-                       const double* a1, const double* r1) {
+void EncoderBank::check_cycles(int64_t c0, int64_t c1) const {
     if (c1 <= c0)
         throw std::invalid_argument("encoder step c1 = " + std::to_string(c1) +
                                     ", expected > c0 = " + std::to_string(c0));
@@ -321,6 +337,11 @@ int EncoderBank::solve(int64_t c0, int64_t c1, const double* a0, const double* r
         throw std::invalid_argument("encoder step c0 = " + std::to_string(c0) +
                                     ", expected >= the last step's end " +
                                     std::to_string(cycle_));
+}
+
+int EncoderBank::solve(int64_t c0, int64_t c1, const double* a0, const double* r0,
+                       const double* a1, const double* r1) {
+    check_cycles(c0, c1);
     const int64_t N = c1 - c0;
     // h3 = N / self.clock_hz / 3.0 (int / int: correctly rounded, as the doubles)
     const double h3 = static_cast<double>(N) / static_cast<double>(clock_hz_) / 3.0;

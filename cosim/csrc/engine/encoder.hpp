@@ -85,6 +85,10 @@ public:
     //! Port vectors a, b, index (bit i = channel i).
     void vectors(uint32_t& a, uint32_t& b, uint32_t& index) const;
 
+    //! Throws std::invalid_argument unless ``cycle() <= c0 < c1`` (the
+    //! Python's messages); edges and pin_events check it first.
+    void check_cycles(int64_t c0, int64_t c1) const;
+
     //! Events of one plant step from ``c0`` to ``c1`` (``cycle() <= c0 < c1``),
     //! appended to ``out`` sorted by (cycle, channel): angles (rad) and rates
     //! (rad/s) per channel at both ends.  Advances the state to ``c1``.
@@ -109,6 +113,9 @@ private:
     // quarter states per step), merged per cycle, appended to chan_ev_
     void channel(int ch, int64_t c0, int64_t N, double x0, double m0, double m1, double x1,
                  bool monotone);
+    // its crossings from state s: cubic y0 + m0 t + c2 t^2 + c3 t^3 - s on [0, 1]
+    void crossings(int ch, int64_t c0, int64_t N, int64_t s, double y0, double y1, double m0,
+                   double c2, double c3, bool monotone);
 
     std::vector<EncoderChannel> ch_;
     int64_t clock_hz_;

@@ -3,7 +3,7 @@
 
 namespace py = pybind11;
 
-void bind_plant(py::module_& m);
+void bind_plant(py::module_& m);  // bind_plant.hpp
 void bind_encoder(py::module_& m);
 
 PYBIND11_MODULE(_engine, m) {
