@@ -27,6 +27,12 @@ from __future__ import annotations
 
 from hdl.avalon import Response
 from hdl.sopc import SoPCConfig, slots, memory_map
+from hdl.model.sysid import SysIDModel
+from hdl.model.intc import InterruptControllerModel
+from hdl.model.timer import IntervalTimerModel
+from hdl.model.watchdog import WatchdogModel
+from hdl.model.dac import DACModel
+from hdl.model.qep import QEPModel
 
 from .backend import HardwareBackend, AdvanceResult, BusResult, BackendError
 
@@ -41,6 +47,10 @@ HORIZON = 1 << 40
 #: the QEP model's pin vectors, by SoPC port
 _QEP_PORTS = {"qep__a": 0, "qep__b": 1, "qep__index": 2}
 _NEVER = float("inf")
+#: core kind (hdl.spec.soc.KINDS) -> golden model class, ``cls(**slot.params)``
+MODELS = {"sysid": SysIDModel, "interrupt_controller": InterruptControllerModel,
+          "interval_timer": IntervalTimerModel, "watchdog": WatchdogModel, "dac": DACModel,
+          "qep": QEPModel}
 
 
 class _Core:
@@ -76,7 +86,7 @@ class ModelBackend(HardwareBackend):
         super().__init__(mm, config.clock_hz)
         self.cores = {}
         for s in slots(config):
-            self.cores[s.name] = _Core(s.name, s.build_model(), s.irq)
+            self.cores[s.name] = _Core(s.name, MODELS[s.kind](**s.params), s.irq)
         self._windows = []
         for p in mm.peripherals:
             offsets = {r.offset // 4 for r in p.registers}

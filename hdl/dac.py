@@ -49,29 +49,24 @@ At 50 MHz: setup 1, pulse 2, hold 1, settle 51 cycles (docs/dac.md).
 from __future__ import annotations
 
 from amaranth.hdl import Signal, Mux
-from amaranth.lib import wiring, enum
-from amaranth.lib.wiring import In, Out
+from amaranth.lib import enum
 
-from .peripheral import Peripheral
-from .regs import Register, Field, Access
+from .peripheral import Peripheral, PinSignature
+from .spec import dac as spec
+# The data-sheet figures and the pure conversions are part of the description
+# (no Amaranth there): the RTL, the golden model and the firmware share them.
+from .spec.dac import BITS, LATCH_NS, MARGIN_NS, min_cycles, to_code, zero_code
 
 __all__ = ["DACPins", "DAC", "LATCH_NS", "MARGIN_NS", "min_cycles", "to_code", "zero_code",
            "BITS"]
 
-# The data-sheet figures and the pure conversions live in the golden model's
-# module (no Amaranth there), so the model and the RTL share one source.
-from .model.dac import BITS, LATCH_NS, MARGIN_NS, min_cycles, to_code, zero_code  # noqa: E402
 
-
-class DACPins(wiring.Signature):
-    """Board pins of the DAC interface (peripheral's view: all outputs).
-
-    Members: ``data`` (12, shared bus), ``le`` (one first-rank latch enable
-    per channel, active high), ``ldac`` (common second-rank clock, rising edge).
-    """
-
-    def __init__(self, channels):
-        super().__init__({"data": Out(BITS), "le": Out(channels), "ldac": Out(1)})
+def DACPins(channels):
+    """Board pins of the DAC interface (peripheral's view: all outputs), from
+    :func:`hdl.spec.dac.describe`: ``data`` (shared bus), ``le`` (one
+    first-rank latch enable per channel, active high), ``ldac`` (common
+    second-rank clock, rising edge)."""
+    return PinSignature(spec.describe(channels=channels).pins)
 
 
 class _Phase(enum.Enum, shape=3):
@@ -97,26 +92,12 @@ class DAC(Peripheral):
     clock_hz : int
         System clock, to derive the minimum (and default) strobe timing.
 
-    Registers (word offsets, channel c)
-    -----------------------------------
-    c     ``ch<c>``      bits 15:0 ``value`` (RW, signed): requested output,
-                         two's complement LSBs of the converter (bipolar
-                         -2048..2047, unipolar 0..4095; out of range saturates).
-                         A write marks the channel pending.
-    4     ``ctrl``       bit 0 ``sim`` (RW): simultaneous mode — writes only stage,
-                         ``update`` launches one sequence for every pending
-                         channel with one common LDAC; bit 1 ``update`` (W).
-    5     ``status``     bit 0 ``busy`` (R): a sequence (incl. settling) is in
-                         progress; bit 1 ``forced`` (R): force_safe is active;
-                         bits 4+c ``pending`` (R): channel c written, not yet
-                         sent; bits 8+c ``sat`` (R): channel c's request
-                         saturated.
-    6     ``timing``     bits 3:0 ``setup``, 7:4 ``pulse``, 11:8 ``hold``, 23:16
-                         ``settle`` (RW, cycles; below the minimum → clamped).
-    7     ``timing_min`` same layout (R): the minimums at this clock.
-    8+c   ``out<c>``     bits 11:0 ``code`` (R): code in the converter (second
-                         rank, after the last LDAC); bits 27:16 ``staged`` (R):
-                         code in the first-rank latch.
+    Registers: :mod:`hdl.spec.dac` (reference: ``build/registers.md``):
+    per channel ``ch`` (requested value; a write marks the channel pending)
+    and ``out`` (codes in the two latch ranks), ``ctrl`` (simultaneous mode,
+    update command), ``status``, ``timing`` (values below the minimum are
+    clamped) and ``timing_min`` (the minimums at this clock, the fields'
+    declared ``reset``).
 
     Members
     -------
@@ -128,85 +109,27 @@ class DAC(Peripheral):
         dropped. After it falls the outputs stay at 0 V until written again.
     """
 
-    kind = "dac"
-    desc = "AD7541 12-bit DAC interface: two-rank latches, shared data bus, common LDAC"
-
     def __init__(self, *, name="dac", channels=3, bipolar=True, clock_hz=50_000_000):
-        if not isinstance(channels, int) or not 1 <= channels <= 4:
-            raise ValueError(f"DAC channels must be an integer in 1..4, not {channels!r}")
-        if not isinstance(bipolar, bool):
-            raise ValueError(f"DAC bipolar must be a bool, not {bipolar!r}")
-        mins = min_cycles(clock_hz)
-        for k, lim in (("setup", 15), ("pulse", 15), ("hold", 15), ("settle", 255)):
-            if mins[k] > lim:
-                raise ValueError(f"DAC clock_hz {clock_hz!r} needs {k} = {mins[k]} cycles, "
-                                 f"more than the field holds ({lim})")
+        super().__init__(spec.describe(channels=channels, bipolar=bipolar,
+                                       clock_hz=clock_hz), name=name)
         self.channels = channels
         self.bipolar = bipolar
         self.clock_hz = clock_hz
-        self.mins = mins
-
-        def timing_fields(access, reset):
-            return [Field("setup", 4, access, reset=reset["setup"] if reset else 0, shift=0,
-                          desc="Data set-up cycles before LE (and before LDAC)"),
-                    Field("pulse", 4, access, reset=reset["pulse"] if reset else 0, shift=4,
-                          desc="LE and LDAC high cycles"),
-                    Field("hold", 4, access, reset=reset["hold"] if reset else 0, shift=8,
-                          desc="Data hold cycles after LE falls"),
-                    Field("settle", 8, access, reset=reset["settle"] if reset else 0,
-                          shift=16, desc="Settling cycles after LDAC (busy)")]
-
-        regs = [Register(f"ch{c}", f"Channel {c} requested output (signed LSBs; a write "
-                         f"sends it, or stages it in simultaneous mode)",
-                         [Field("value", 16, Access.RW, signed=True,
-                                desc="Requested code, two's complement")], offset=c)
-                for c in range(channels)]
-        regs += [
-            Register("ctrl", "Update mode and simultaneous-update command",
-                     [Field("sim", 1, Access.RW,
-                            desc="Simultaneous mode: writes stage, update sends all"),
-                      Field("update", 1, Access.W,
-                            desc="Write 1: send every pending channel with one LDAC")],
-                     offset=4),
-            Register("status", "Sequencer and channel status",
-                     [Field("busy", 1, Access.R, shift=0,
-                            desc="Update sequence or settling in progress"),
-                      Field("forced", 1, Access.R, shift=1,
-                            desc="force_safe active (watchdog fault): outputs at 0 V"),
-                      Field("pending", channels, Access.R, shift=4,
-                            desc="Channel written, not yet sent"),
-                      Field("sat", channels, Access.R, shift=8,
-                            desc="Channel's request is out of range (saturated)")],
-                     offset=5),
-            Register("timing", "Strobe timing in cycles (values below timing_min are "
-                     "clamped)", timing_fields(Access.RW, mins), offset=6),
-            Register("timing_min", "Minimum strobe timing at this clock (latch and DAC "
-                     "data-sheet figures)", timing_fields(Access.R, None), offset=7),
-        ]
-        regs += [Register(f"out{c}", f"Channel {c} codes in the board latches",
-                          [Field("code", BITS, Access.R, shift=0,
-                                 desc="Code in the converter (after the last LDAC)"),
-                           Field("staged", BITS, Access.R, shift=16,
-                                 desc="Code in the first-rank latch")], offset=8 + c)
-                 for c in range(channels)]
-        super().__init__(name=name, registers=regs, members={
-            "pins": Out(DACPins(channels)),
-            "force_safe": In(1),
-        })
+        #: minimum strobe counts: the ``timing_min`` fields' declared values
+        self.mins = {f.name: f.reset for f in self.bank["timing_min"].register.fields}
 
     def elaborate(self, platform):
         m = super().elaborate(platform)
         r = self.bank
         n = self.channels
-        lo, hi = ((-(1 << (BITS - 1)), (1 << (BITS - 1)) - 1) if self.bipolar
-                  else (0, (1 << BITS) - 1))
+        lo, hi = spec.request_range(self.bipolar)
         zero = zero_code(self.bipolar)
 
         # Requested value -> code and saturation, per channel (combinational).
         codes = []
         sat = Signal(n)
         for c in range(n):
-            v = r[f"ch{c}"]["value"].data.as_signed()
+            v = r["ch", c]["value"].data.as_signed()
             code = Signal(BITS, name=f"code{c}")
             with m.If(v < lo):
                 m.d.comb += [code.eq(0), sat[c].eq(1)]
@@ -225,7 +148,7 @@ class DAC(Peripheral):
 
         # Effective timing (clamped to the minimums).
         eff = {}
-        for k in ("setup", "pulse", "hold", "settle"):
+        for k in self.mins:
             raw = r["timing"][k].data
             e = Signal.like(raw, name=f"{k}_eff")
             m.d.comb += e.eq(Mux(raw < self.mins[k], self.mins[k], raw))
@@ -233,7 +156,7 @@ class DAC(Peripheral):
             m.d.comb += r["timing_min"][k].r_data.eq(self.mins[k])
 
         phase = Signal(_Phase)
-        cnt = Signal(8)
+        cnt = Signal(max(len(e) for e in eff.values()), name="cnt")
         ch = Signal(range(n))
         rem = Signal(n)          # channels still to stage after ``ch``
         pending = Signal(n)
@@ -263,7 +186,7 @@ class DAC(Peripheral):
         # Pending channels and the update request.
         written = Signal(n)
         for c in range(n):
-            m.d.comb += written[c].eq(r[f"ch{c}"]["value"].w_stb)
+            m.d.comb += written[c].eq(r["ch", c]["value"].w_stb)
         update_cmd = r["ctrl"]["update"].w_stb & r["ctrl"]["update"].w_data
         sim = r["ctrl"]["sim"].data
 
@@ -352,6 +275,6 @@ class DAC(Peripheral):
             r["status"]["sat"].r_data.eq(sat),
         ]
         for c in range(n):
-            m.d.comb += [r[f"out{c}"]["code"].r_data.eq(out[c]),
-                         r[f"out{c}"]["staged"].r_data.eq(staged[c])]
+            m.d.comb += [r["out", c]["code"].r_data.eq(out[c]),
+                         r["out", c]["staged"].r_data.eq(staged[c])]
         return m

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from amaranth.back import verilog
 
-from .sopc import SoPC, SoPCConfig, slots
+from .sopc import SoPC, SoPCConfig, build, slots
 
 __all__ = ["sopc_verilog", "ip_verilog", "generate", "add_parser"]
 
@@ -42,7 +42,7 @@ def ip_verilog(config: SoPCConfig | None = None):
     """``{instance name: verilog}`` of each IP core converted on its own."""
     out = {}
     for s in slots(config or SoPCConfig()):
-        out[s.name] = _clean(verilog.convert(s.build(), name=s.name, emit_src=False))
+        out[s.name] = _clean(verilog.convert(build(s), name=s.name, emit_src=False))
     return out
 
 

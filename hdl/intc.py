@@ -8,21 +8,22 @@ dispatcher. It is purely combinational from the lines to ``irq``: a line that
 rises is seen by the CPU in the same cycle. Interrupts are acknowledged at
 their source (e.g. writing the timer's ``status``); ``swirq`` bits are cleared
 by software.
+
+Registers: :mod:`hdl.spec.intc` (reference: ``build/registers.md``).
 """
 
 from __future__ import annotations
 
 from amaranth.hdl import Signal
-from amaranth.lib.wiring import In, Out
 
 from .peripheral import Peripheral
-from .regs import Register, Field, Access
+from .spec import intc as spec
 
 __all__ = ["InterruptController"]
 
 
 class InterruptController(Peripheral):
-    """Nios-style interrupt controller.
+    """Nios-style interrupt controller (the SoPC's interrupt sink).
 
     Parameters
     ----------
@@ -30,47 +31,17 @@ class InterruptController(Peripheral):
     lines : int
         Number of IRQ lines, 1..32 (bit *n* of every register is line *n*).
 
-    Registers (word offsets)
-    ------------------------
-    0 ``status``  bits lines-1:0 (R): raw level of the hardware lines ``irq_in``.
-    1 ``enable``  bits lines-1:0 (RW, reset 0): per-line enable.
-    2 ``pending`` bits lines-1:0 (R): ``(irq_in | swirq) & enable``.
-    3 ``swirq``   bits lines-1:0 (RW, reset 0): software-forced lines, ORed into
-                  the raw lines before the enable.
-    4 ``active``  bits 4:0 ``num`` (R): lowest-numbered pending line (0 if none);
-                  bit 31 ``valid`` (R): some line is pending (= the ``irq`` output).
-
     Members
     -------
     irq_in : In(lines)
-        The IRQ lines of the peripherals (the SoPC zero-extends its vector).
+        The IRQ lines of the peripherals (the description's ``irq_in`` wire).
     irq : Out(1)
-        To the CPU: any pending line.
+        To the CPU: any pending line (``active.valid``).
     """
 
-    kind = "interrupt_controller"
-    desc = "Nios-style interrupt controller: status, enable, pending, software IRQs"
-
     def __init__(self, *, name="intc", lines=32):
-        if not isinstance(lines, int) or not 1 <= lines <= 32:
-            raise ValueError(f"InterruptController lines must be an integer in 1..32, "
-                             f"not {lines!r}")
+        super().__init__(spec.describe(lines=lines), name=name)
         self.lines = lines
-        super().__init__(name=name, registers=[
-            Register("status", "Raw level of the hardware IRQ lines",
-                     [Field("raw", lines, Access.R, desc="Raw IRQ line n")], offset=0),
-            Register("enable", "Per-line interrupt enable",
-                     [Field("mask", lines, Access.RW, desc="Enable IRQ line n")], offset=1),
-            Register("pending", "Pending lines: (raw | swirq) & enable",
-                     [Field("mask", lines, Access.R, desc="IRQ line n is pending")],
-                     offset=2),
-            Register("swirq", "Software-forced IRQ lines (ORed into the raw lines)",
-                     [Field("mask", lines, Access.RW, desc="Force IRQ line n")], offset=3),
-            Register("active", "Lowest-numbered pending line, for ISR dispatch",
-                     [Field("num", 5, Access.R, desc="Lowest pending line (0 if none)"),
-                      Field("valid", 1, Access.R, shift=31, desc="Some line is pending")],
-                     offset=4),
-        ], members={"irq_in": In(lines), "irq": Out(1)})
 
     def elaborate(self, platform):
         m = super().elaborate(platform)
@@ -78,7 +49,7 @@ class InterruptController(Peripheral):
         pending = Signal(self.lines)
         m.d.comb += pending.eq((self.irq_in | r["swirq"]["mask"].data) &
                                r["enable"]["mask"].data)
-        num = Signal(5)
+        num = Signal.like(r["active"]["num"].r_data, name="num")
         for n in reversed(range(self.lines)):
             with m.If(pending[n]):
                 m.d.comb += num.eq(n)

@@ -1,51 +1,109 @@
-"""Base class of the SoPC's IP cores: a register bank behind an Avalon-MM agent port."""
+"""Base class of the SoPC's IP cores: a core description made RTL.
+
+A :class:`Peripheral` is built from its :class:`hdl.spec.base.Core`: the
+register bank from the core's placed registers, the signature from its
+pins, wires and irq. The subclass adds only the core's logic.
+"""
 
 from __future__ import annotations
 
 from amaranth.hdl import Module
 from amaranth.lib import wiring
-from amaranth.lib.wiring import In
+from amaranth.lib.wiring import In, Out
 
 from . import avalon
 from .regs import RegisterBank
+from .spec.base import Core
 
-__all__ = ["Peripheral"]
+__all__ = ["Peripheral", "PinSignature", "members_of"]
+
+_DIRECTION = {"in": In, "out": Out}
+
+
+class PinSignature(wiring.Signature):
+    """The board pins of a core, from the core's view (``In`` for a pin the FPGA
+    reads, ``Out`` for one it drives), one member per :class:`hdl.spec.base.Pin`."""
+
+    def __init__(self, pins):
+        self.pins = tuple(pins)
+        super().__init__({p.name: _DIRECTION[p.direction](p.width) for p in self.pins})
+
+    def __eq__(self, other):
+        return isinstance(other, PinSignature) and self.pins == other.pins
+
+    def __hash__(self):
+        return hash(self.pins)
+
+    def __repr__(self):
+        return f"PinSignature({[p.name for p in self.pins]!r})"
+
+
+def members_of(core: Core, extra=None):
+    """Signature members of a core: ``bus``, ``pins`` (if it has pins), one
+    member per wire, ``extra`` (the subclass's own, such as the interrupt
+    sink's ``irq_in``), then ``irq`` (if it has one)."""
+    members = {"bus": In(avalon.Signature(addr_width=core.addr_width))}
+    if core.pins:
+        members["pins"] = Out(PinSignature(core.pins))
+    for w in core.wires:
+        members[w.name] = _DIRECTION[w.direction](w.width)
+    for key, member in (extra or {}).items():
+        if key in members or key == "irq":
+            raise ValueError(f"Peripheral {core.kind!r}: member name {key!r} is taken by the "
+                             f"core's description")
+        members[key] = member
+    if core.irq:
+        members["irq"] = Out(1)
+    return members
 
 
 class Peripheral(wiring.Component):
-    """An IP core with registers declared next to its logic.
+    """An IP core built from its description.
 
-    Subclasses pass their register declaration and extra signature members
-    (pins, ``irq``) and extend :meth:`elaborate`, which returns a module that
-    already holds the bank (``self.bank``) connected to ``self.bus``. The core
-    logic talks to the registers through ``self.bank[reg][field]``.
+    Parameters
+    ----------
+    core : hdl.spec.base.Core
+        The description (``hdl.spec.<core>.describe(**params)``).
+    name : str
+        Instance name (error messages).
+    members : dict, optional
+        Signature members the description does not give.
 
-    Class attributes ``kind`` and ``desc`` name and describe the core in the
-    memory map.
+    Subclasses extend :meth:`elaborate`, which returns a module that already
+    holds the bank (``self.bank``) connected to ``self.bus``; the core logic
+    talks to the registers through ``self.bank[reg][field]``.
     """
 
-    kind = "peripheral"
-    desc = ""
-
-    def __init__(self, *, name, registers, members=None, min_addr_width=0):
+    def __init__(self, core: Core, *, name, members=None):
+        if not isinstance(core, Core):
+            raise TypeError(f"Peripheral {name!r}: expected a hdl.spec Core, not {core!r}")
+        self.core = core
         self.name = name
-        self.bank = RegisterBank(name=name, registers=registers,
-                                 min_addr_width=min_addr_width)
-        sig = {"bus": In(avalon.Signature(addr_width=self.bank.bus.signature.addr_width))}
-        for key in (members or {}):
-            if key == "bus":
-                raise ValueError(f"Peripheral {name!r}: member name 'bus' is reserved")
-        sig.update(members or {})
-        super().__init__(sig)
+        self.bank = RegisterBank(name=name, registers=core.registers,
+                                 addr_width=core.addr_width)
+        super().__init__(members_of(core, members))
+
+    @property
+    def kind(self):
+        return self.core.kind
 
     @property
     def registers(self):
-        """Plain-data register descriptions (byte offsets)."""
-        return self.bank.describe()
+        """The placed registers (``self.core.registers``)."""
+        return self.bank.registers
 
     @property
     def span(self):
         return self.bank.span
+
+    def drive_constants(self, m, *names):
+        """Drive every (R) field of registers ``names`` with the value the
+        description declares as the field's ``reset`` (identification and
+        geometry registers)."""
+        for name in names:
+            reg = self.bank[name]
+            for f in reg.register.fields:
+                m.d.comb += reg[f.name].r_data.eq(f.reset)
 
     def elaborate(self, platform):
         m = Module()

@@ -31,10 +31,9 @@ program it. There are no "always run" or fixed-period options.
 from __future__ import annotations
 
 from amaranth.hdl import Signal, Cat
-from amaranth.lib.wiring import Out
 
 from .peripheral import Peripheral
-from .regs import Register, Field, Access
+from .spec import timer as spec
 
 __all__ = ["IntervalTimer"]
 
@@ -49,14 +48,9 @@ class IntervalTimer(Peripheral):
         Reset value of the period registers and of the counter (cycles - 1),
         0..2**32-1. The SoPC gives ``clock_hz // 1000 - 1`` (1 kHz tick).
 
-    Registers (word offsets; 16 data bits each, upper bits read 0)
-    ---------------------------------------------------------------
-    0 ``status``  bit 0 TO (R; any write clears it), bit 1 RUN (R).
-    1 ``control`` bit 0 ITO (RW), bit 1 CONT (RW), bit 2 START (W), bit 3 STOP (W).
-    2 ``periodl`` bits 15:0 of the period - 1 (RW; a write stops and reloads).
-    3 ``periodh`` bits 31:16 of the period - 1 (RW; a write stops and reloads).
-    4 ``snapl``   bits 15:0 of the snapshot (R; a write takes the snapshot).
-    5 ``snaph``   bits 31:16 of the snapshot (R; a write takes the snapshot).
+    Registers: :mod:`hdl.spec.timer` (Intel's map; reference:
+    ``build/registers.md``). The counter is as wide as ``periodh:periodl``,
+    the snapshot halves as wide as ``snapl`` / ``snaph``.
 
     Members
     -------
@@ -64,61 +58,29 @@ class IntervalTimer(Peripheral):
         TO & ITO.
     """
 
-    kind = "interval_timer"
-    desc = "Interval timer (Intel Interval Timer core register map, 32-bit counter)"
-
     def __init__(self, *, name="timer", period=49_999):
-        if not isinstance(period, int) or not 0 <= period < 2**32:
-            raise ValueError(f"IntervalTimer period must be an integer in 0..2**32-1, "
-                             f"not {period!r}")
+        super().__init__(spec.describe(period=period), name=name)
         self.period = period
-        super().__init__(name=name, registers=[
-            Register("status", "Status: TO (timeout occurred) and RUN; any write clears TO",
-                     [Field("to", 1, Access.R,
-                            desc="Timeout occurred: the counter reached zero (write any "
-                                 "value to status to clear)"),
-                      Field("run", 1, Access.R, desc="The counter is running")], offset=0),
-            Register("control", "Control: interrupt enable, continuous mode, start, stop",
-                     [Field("ito", 1, Access.RW, desc="IRQ enable: irq = TO & ITO"),
-                      Field("cont", 1, Access.RW,
-                            desc="Continuous: reload and keep running at zero (else stop)"),
-                      Field("start", 1, Access.W,
-                            desc="Write 1: start counting from the current counter value"),
-                      Field("stop", 1, Access.W, desc="Write 1: stop the counter")],
-                     offset=1),
-            Register("periodl", "Timeout period - 1, bits 15:0 (a write stops the counter "
-                     "and reloads it)",
-                     [Field("value", 16, Access.RW, reset=period & 0xFFFF,
-                            desc="Period - 1, bits 15:0")], offset=2),
-            Register("periodh", "Timeout period - 1, bits 31:16 (a write stops the counter "
-                     "and reloads it)",
-                     [Field("value", 16, Access.RW, reset=period >> 16,
-                            desc="Period - 1, bits 31:16")], offset=3),
-            Register("snapl", "Counter snapshot bits 15:0 (write any value to take a "
-                     "coherent snapshot)",
-                     [Field("value", 16, Access.R, desc="Snapshot, bits 15:0")], offset=4),
-            Register("snaph", "Counter snapshot bits 31:16 (write any value to take a "
-                     "coherent snapshot)",
-                     [Field("value", 16, Access.R, desc="Snapshot, bits 31:16")], offset=5),
-        ], members={"irq": Out(1)})
 
     def elaborate(self, platform):
         m = super().elaborate(platform)
         r = self.bank
-        counter = Signal(32, init=self.period)
+        lo, hi = r["periodl"]["value"].data, r["periodh"]["value"].data
+        counter = Signal(len(lo) + len(hi), init=self.period)
         force_reload = Signal()
         running = Signal()
         delayed_zero = Signal()
         timeout = Signal()
-        snapshot = Signal(32)
+        snapshot = Signal(len(counter))
+        snap_lo = len(r["snapl"]["value"].r_data)
 
         zero = Signal()
-        load = Signal(32)
+        load = Signal(len(counter))
         do_start = Signal()
         do_stop = Signal()
         m.d.comb += [
             zero.eq(counter == 0),
-            load.eq(Cat(r["periodl"]["value"].data, r["periodh"]["value"].data)),
+            load.eq(Cat(lo, hi)),
             do_start.eq(r["control"]["start"].w_stb & r["control"]["start"].w_data),
             do_stop.eq((r["control"]["stop"].w_stb & r["control"]["stop"].w_data) |
                        force_reload | (zero & ~r["control"]["cont"].data)),
@@ -143,8 +105,8 @@ class IntervalTimer(Peripheral):
         m.d.comb += [
             r["status"]["to"].r_data.eq(timeout),
             r["status"]["run"].r_data.eq(running),
-            r["snapl"]["value"].r_data.eq(snapshot[:16]),
-            r["snaph"]["value"].r_data.eq(snapshot[16:]),
+            r["snapl"]["value"].r_data.eq(snapshot[:snap_lo]),
+            r["snaph"]["value"].r_data.eq(snapshot[snap_lo:]),
             self.irq.eq(timeout & r["control"]["ito"].data),
         ]
         return m

@@ -29,17 +29,12 @@ Key protocol (writes to ``key``, all 32 bits; a partial write is a wrong key):
 from __future__ import annotations
 
 from amaranth.hdl import Signal, Mux
-from amaranth.lib.wiring import Out
 
 from .peripheral import Peripheral
-from .regs import Register, Field, Access
+from .spec import watchdog as spec
+from .spec.watchdog import KICK_KEY, UNLOCK_KEY
 
 __all__ = ["Watchdog", "KICK_KEY", "UNLOCK_KEY"]
-
-#: Written to ``key``: kicks an armed watchdog; second step of the arm sequence.
-KICK_KEY = 0x5A5A5A5A
-#: Written to ``key``: first step of the arm sequence (a fault while armed).
-UNLOCK_KEY = 0xA5A5A5A5
 
 
 class Watchdog(Peripheral):
@@ -51,55 +46,21 @@ class Watchdog(Peripheral):
     timeout : int
         Reset value of the ``timeout`` register, in cycles (1..2**32-1).
 
-    Registers (word offsets)
-    ------------------------
-    0 ``status``  bit 0 ``armed`` (R), bit 1 ``fault`` (R; drives the DAC's
-                  force_safe), bit 2 ``timeout`` (R; cause: not kicked in time),
-                  bit 3 ``badkey`` (R; cause: wrong key while armed), bit 4
-                  ``unlocked`` (R; UNLOCK_KEY seen, the next KICK_KEY arms).
-    1 ``control`` bit 0 ``ien`` (RW, reset 0): irq = fault & ien.
-    2 ``timeout`` bits 31:0 (RW): timeout in cycles (0 acts as 1), used at the
-                  next arm or kick.
-    3 ``count``   bits 31:0 (R): cycles left before the trip (0 when disarmed).
-    4 ``key``     bits 31:0 (W): kick / arm keys (see the module docstring).
+    Registers and keys: :mod:`hdl.spec.watchdog` (reference:
+    ``build/registers.md``).
 
     Members
     -------
     fault : Out(1)
-        Latched fault: forces the DAC outputs to 0 V.
+        Latched fault (the description's ``fault`` wire): the SoPC wires it to
+        the DAC's ``force_safe``.
     irq : Out(1)
+        fault & ien.
     """
 
-    kind = "watchdog"
-    desc = "Safety watchdog: key-protected kick; on timeout forces the DAC to 0 V"
-
     def __init__(self, *, name="watchdog", timeout=500_000):
-        if not isinstance(timeout, int) or not 1 <= timeout < 2**32:
-            raise ValueError(f"Watchdog timeout must be an integer in 1..2**32-1 cycles, "
-                             f"not {timeout!r}")
+        super().__init__(spec.describe(timeout=timeout), name=name)
         self.timeout = timeout
-        super().__init__(name=name, registers=[
-            Register("status", "Watchdog state and latched fault cause",
-                     [Field("armed", 1, Access.R, desc="Armed: firmware must kick in time"),
-                      Field("fault", 1, Access.R,
-                            desc="Fault latched: DAC outputs forced to 0 V until re-armed"),
-                      Field("timeout", 1, Access.R, desc="Fault cause: not kicked in time"),
-                      Field("badkey", 1, Access.R, desc="Fault cause: wrong key while armed"),
-                      Field("unlocked", 1, Access.R,
-                            desc="Unlock key seen: the next kick key arms")], offset=0),
-            Register("control", "Interrupt enable",
-                     [Field("ien", 1, Access.RW, desc="IRQ enable: irq = fault & ien")],
-                     offset=1),
-            Register("timeout", "Timeout in cycles (0 acts as 1); used at the next arm "
-                     "or kick",
-                     [Field("value", 32, Access.RW, reset=timeout, desc="Timeout (cycles)")],
-                     offset=2),
-            Register("count", "Cycles left before the watchdog trips",
-                     [Field("value", 32, Access.R, desc="Remaining cycles")], offset=3),
-            Register("key", "Kick and arm keys (kick 0x5A5A5A5A; arm: 0xA5A5A5A5 then "
-                     "0x5A5A5A5A)",
-                     [Field("value", 32, Access.W, desc="Key")], offset=4),
-        ], members={"fault": Out(1), "irq": Out(1)})
 
     def elaborate(self, platform):
         m = super().elaborate(platform)
@@ -109,9 +70,9 @@ class Watchdog(Peripheral):
         c_timeout = Signal()
         c_badkey = Signal()
         unlocked = Signal()
-        count = Signal(32)
-        t_eff = Signal(32)
         tval = r["timeout"]["value"].data
+        count = Signal.like(r["count"]["value"].r_data, name="count")
+        t_eff = Signal.like(tval, name="t_eff", init=0)
         m.d.comb += t_eff.eq(Mux(tval == 0, 1, tval))
         key_wr = r["key"].w_stb
         key = r["key"]["value"].w_data

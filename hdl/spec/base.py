@@ -30,7 +30,7 @@ from dataclasses import dataclass, field as dc_field, replace
 
 __all__ = ["Action", "Access", "R", "RW", "RW1C", "W1S", "W", "Field", "Register",
            "RegisterArray", "EventSource", "event_registers", "wide", "Pin", "Wire", "Core", "core",
-           "place", "DATA_WIDTH"]
+           "place", "window_addr_width", "DATA_WIDTH"]
 
 DATA_WIDTH = 32
 
@@ -406,8 +406,7 @@ class Core:
 
     @property
     def addr_width(self):
-        n_words = max(r.offset for r in self.registers) + 1
-        return max(self.min_addr_width, (n_words - 1).bit_length(), 1)
+        return window_addr_width(self.registers, self.min_addr_width)
 
     @property
     def span(self):
@@ -498,6 +497,13 @@ def place(pname, items):
             raise ValueError(f"Peripheral {pname!r}: register {reg.name!r} is a shadow of "
                              f"unknown register {reg.shadow_of!r}")
     return sorted(placed, key=lambda r: r.offset), arrays
+
+
+def window_addr_width(registers, min_addr_width=0):
+    """Word-address bits of the window holding placed ``registers`` (at least 1,
+    at least ``min_addr_width``)."""
+    n_words = max(r.offset for r in registers) + 1
+    return max(min_addr_width, (n_words - 1).bit_length(), 1)
 
 
 def _place_fields(pname, reg):

@@ -13,7 +13,7 @@ import math
 from .base import Field, Register, RegisterArray, Pin, Wire, core, R, RW, W
 
 __all__ = ["describe", "BITS", "LATCH_NS", "MARGIN_NS", "TIMING_LIMITS", "min_cycles",
-           "to_code", "zero_code", "MAX_CHANNELS"]
+           "to_code", "zero_code", "request_range", "MAX_CHANNELS"]
 
 #: Converter resolution (AD7541: 12 bits).
 BITS = 12
@@ -62,13 +62,19 @@ def zero_code(bipolar=True):
     return 1 << (BITS - 1) if bipolar else 0
 
 
+def request_range(bipolar=True):
+    """``(lo, hi)``: the requests the converter represents without saturating
+    (bipolar -2048..2047, unipolar 0..4095)."""
+    return (-(1 << (BITS - 1)), (1 << (BITS - 1)) - 1) if bipolar else (0, (1 << BITS) - 1)
+
+
 def to_code(value, bipolar=True):
     """Signed request → ``(code, saturated)`` as the converter expects it.
 
     Bipolar: offset binary, ``value`` clamped to -2048..2047, code = value +
     2048. Unipolar: ``value`` clamped to 0..4095.
     """
-    lo, hi = (-(1 << (BITS - 1)), (1 << (BITS - 1)) - 1) if bipolar else (0, (1 << BITS) - 1)
+    lo, hi = request_range(bipolar)
     v = min(max(value, lo), hi)
     return (v - lo if bipolar else v), v != value
 

@@ -165,6 +165,11 @@ def system(config: SoPCConfig | None = None) -> System:
     sinks = [s.name for s in sl if cores[s.name].irq_sink]
     if len(sinks) > 1:
         raise ValueError(f"More than one interrupt controller in the SoPC: {sinks}")
+    if sinks and irqs:
+        lines = cores[sinks[0]].wire(intc.IRQ_IN).width
+        if max(irqs) >= lines:
+            raise ValueError(f"IRQ {max(irqs)} does not fit the {lines} lines of interrupt "
+                             f"controller {sinks[0]!r}")
     conns = tuple(connections(config))
     for cn in conns:
         for (slot, wire), direction in ((cn.src, "out"), (cn.dst, "in")):
