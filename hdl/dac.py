@@ -85,12 +85,11 @@ class DAC(Peripheral):
     Parameters
     ----------
     name : str
-    channels : int
-        Number of converters, 1..4 (the robot has 3).
-    bipolar : bool
-        Offset-binary bipolar output (True, the board's circuit) or unipolar.
-    clock_hz : int
-        System clock, to derive the minimum (and default) strobe timing.
+    **params
+        Those of :func:`hdl.spec.dac.describe`: ``channels`` (converters; the
+        robot has 3), ``bipolar`` (offset-binary bipolar output, the board's
+        circuit, or unipolar), ``clock_hz`` (to derive the minimum and
+        default strobe timing).
 
     Registers: :mod:`hdl.spec.dac` (reference: ``build/registers.md``):
     per channel ``ch`` (requested value; a write marks the channel pending)
@@ -109,12 +108,11 @@ class DAC(Peripheral):
         dropped. After it falls the outputs stay at 0 V until written again.
     """
 
-    def __init__(self, *, name="dac", channels=3, bipolar=True, clock_hz=50_000_000):
-        super().__init__(spec.describe(channels=channels, bipolar=bipolar,
-                                       clock_hz=clock_hz), name=name)
-        self.channels = channels
-        self.bipolar = bipolar
-        self.clock_hz = clock_hz
+    def __init__(self, *, name="dac", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.channels = self.core.params["channels"]
+        self.bipolar = self.core.params["bipolar"]
+        self.clock_hz = self.core.params["clock_hz"]
         #: minimum strobe counts: the ``timing_min`` fields' declared values
         self.mins = {f.name: f.reset for f in self.bank["timing_min"].register.fields}
 

@@ -1,12 +1,15 @@
-"""Generate the SoPC's Verilog, ``system.h``, JSON memory map and register reference.
+"""Generate the SoPC's Verilog and every export of its description.
 
 ``omnisopc generate [--out build]`` (and ``make verilog``) writes::
 
     build/verilog/sopc.v           the whole SoPC (top module ``sopc``)
     build/verilog/<ip>.v           each IP core on its own (top module ``<ip>``)
-    build/system.h                 Nios II BSP-style header
+    build/system.h                 Nios II BSP-style header (hdl.export.system_h)
     build/memmap.json              the memory map for tools and the firmware
     build/registers.md             the register reference
+    build/omnisopc.svd             CMSIS-SVD
+    build/omnisopc.rdl             SystemRDL 2.0
+    build/hw_tcl/<ip>_hw.tcl       Platform Designer component of each IP's Verilog
 
 Every file is a pure function of the design: running it twice gives
 identical bytes (files are only rewritten when their content changes).
@@ -22,6 +25,7 @@ from pathlib import Path
 
 from amaranth.back import verilog
 
+from . import export
 from .sopc import SoPC, SoPCConfig, build, slots
 
 __all__ = ["sopc_verilog", "ip_verilog", "generate", "add_parser"]
@@ -58,16 +62,23 @@ def generate(out_dir="build", config: SoPCConfig | None = None, *, per_ip=True, 
     """Write all generated files below ``out_dir``; return the list of paths."""
     out = Path(out_dir)
     text, top = sopc_verilog(config)
-    mm = top.memory_map()
+    system = top.system
+    mm = system.memory_map
     files = {
         out / "verilog" / "sopc.v": text,
-        out / "system.h": mm.system_h(),
-        out / "memmap.json": mm.to_json(),
-        out / "registers.md": mm.markdown(),
+        out / "system.h": export.system_h(mm),
+        out / "memmap.json": export.to_json(mm),
+        out / "registers.md": export.markdown(mm),
+        out / f"{mm.name}.svd": export.svd(mm),
+        out / f"{mm.name}.rdl": export.systemrdl(mm),
     }
     if per_ip:
+        version = f"{mm.version >> 16}.{(mm.version >> 8) & 0xFF}.{mm.version & 0xFF}"
         for name, v in ip_verilog(config).items():
             files[out / "verilog" / f"{name}.v"] = v
+        for s in system.slots:
+            files[out / "hw_tcl" / f"{s.name}_hw.tcl"] = export.hw_tcl(
+                system.cores[s.name], s, version=version)
     for path, content in files.items():
         changed = _write(path, content)
         if log:
@@ -76,7 +87,7 @@ def generate(out_dir="build", config: SoPCConfig | None = None, *, per_ip=True, 
 
 
 def add_parser(sub):
-    p = sub.add_parser("generate", help="write Verilog, system.h, memmap.json, registers.md",
+    p = sub.add_parser("generate", help="write Verilog, system.h, memmap.json, registers.md, SVD, SystemRDL, _hw.tcl",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="build", help="output folder (default: build)")
     p.add_argument("--clock-hz", type=int, default=SoPCConfig.clock_hz,

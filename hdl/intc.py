@@ -28,8 +28,9 @@ class InterruptController(Peripheral):
     Parameters
     ----------
     name : str
-    lines : int
-        Number of IRQ lines, 1..32 (bit *n* of every register is line *n*).
+    **params
+        Those of :func:`hdl.spec.intc.describe` (``lines``: IRQ lines, bit *n*
+        of every register is line *n*).
 
     Members
     -------
@@ -39,9 +40,9 @@ class InterruptController(Peripheral):
         To the CPU: any pending line (``active.valid``).
     """
 
-    def __init__(self, *, name="intc", lines=32):
-        super().__init__(spec.describe(lines=lines), name=name)
-        self.lines = lines
+    def __init__(self, *, name="intc", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.lines = self.core.params["lines"]
 
     def elaborate(self, platform):
         m = super().elaborate(platform)

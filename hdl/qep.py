@@ -330,8 +330,8 @@ class QEP(Peripheral):
     ----------
     name : str
         Instance name.
-    channels : int
-        Number of channels, 1..8.
+    **params
+        Those of :func:`hdl.spec.qep.describe` (``channels``).
 
     Registers: :func:`hdl.spec.qep.describe` (global ``info``, ``snapshot``,
     ``irq_pending``, then the channel array ``ch``; reference:
@@ -345,10 +345,10 @@ class QEP(Peripheral):
     irq : Out(1), high while any channel has an enabled flag set.
     """
 
-    def __init__(self, *, name="qep", channels=3):
-        super().__init__(spec.describe(channels=channels), name=name)
-        self.channels = channels
-        self.cores = [QEPChannel() for _ in range(channels)]
+    def __init__(self, *, name="qep", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.channels = self.core.params["channels"]
+        self.cores = [QEPChannel() for _ in range(self.channels)]
 
     def elaborate(self, platform):
         m = super().elaborate(platform)

@@ -52,8 +52,7 @@ from amaranth.lib import wiring
 from amaranth.lib.wiring import In
 
 from . import avalon
-from .spec.base import (Action, Register, R, RW, RW1C, W1S, W, DATA_WIDTH, place,
-                        window_addr_width)
+from .spec.base import Register, R, RW, RW1C, W1S, W, DATA_WIDTH, place, window_addr_width
 
 __all__ = ["RegisterBank", "FieldPort", "EventManager", "ActionLogic", "ACTION_LOGIC"]
 
@@ -233,7 +232,7 @@ class RegisterBank(wiring.Component):
 
     @property
     def span(self):
-        return 4 << self.bus.signature.addr_width
+        return len(self.bus.byteenable) << self.bus.signature.addr_width     # bytes
 
     # -- logic ------------------------------------------------------------
     def elaborate(self, platform):
@@ -252,7 +251,8 @@ class RegisterBank(wiring.Component):
         ]
         # Byte-lane write mask.
         wmask = Signal(DATA_WIDTH)
-        m.d.comb += wmask.eq(Cat(b.replicate(8) for b in bus.byteenable))
+        lane = DATA_WIDTH // len(bus.byteenable)
+        m.d.comb += wmask.eq(Cat(b.replicate(lane) for b in bus.byteenable))
         wdata = bus.writedata
 
         shadows = {}

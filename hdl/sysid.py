@@ -20,16 +20,16 @@ class SysID(Peripheral):
     Parameters
     ----------
     name : str
-    version : int
-        Design version (major << 16 | minor << 8 | patch).
-    clock_hz : int
-        Frequency of the system clock, so firmware can derive timer periods.
+    **params
+        Those of :func:`hdl.spec.sysid.describe`: ``version`` (major << 16 |
+        minor << 8 | patch) and ``clock_hz`` (so firmware can derive timer
+        periods).
     """
 
-    def __init__(self, *, name="sysid", version, clock_hz):
-        super().__init__(spec.describe(version=version, clock_hz=clock_hz), name=name)
-        self.version = version
-        self.clock_hz = clock_hz
+    def __init__(self, *, name="sysid", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.version = self.core.params["version"]
+        self.clock_hz = self.core.params["clock_hz"]
 
     def elaborate(self, platform):
         m = super().elaborate(platform)

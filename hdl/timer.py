@@ -44,9 +44,10 @@ class IntervalTimer(Peripheral):
     Parameters
     ----------
     name : str
-    period : int
-        Reset value of the period registers and of the counter (cycles - 1),
-        0..2**32-1. The SoPC gives ``clock_hz // 1000 - 1`` (1 kHz tick).
+    **params
+        Those of :func:`hdl.spec.timer.describe`: ``period``, the reset value
+        of the period registers and of the counter (cycles - 1). The SoPC
+        gives ``clock_hz // 1000 - 1`` (1 kHz tick).
 
     Registers: :mod:`hdl.spec.timer` (Intel's map; reference:
     ``build/registers.md``). The counter is as wide as ``periodh:periodl``,
@@ -58,9 +59,9 @@ class IntervalTimer(Peripheral):
         TO & ITO.
     """
 
-    def __init__(self, *, name="timer", period=49_999):
-        super().__init__(spec.describe(period=period), name=name)
-        self.period = period
+    def __init__(self, *, name="timer", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.period = self.core.params["period"]
 
     def elaborate(self, platform):
         m = super().elaborate(platform)

@@ -43,8 +43,9 @@ class Watchdog(Peripheral):
     Parameters
     ----------
     name : str
-    timeout : int
-        Reset value of the ``timeout`` register, in cycles (1..2**32-1).
+    **params
+        Those of :func:`hdl.spec.watchdog.describe`: ``timeout``, the reset
+        value of the ``timeout`` register, in cycles.
 
     Registers and keys: :mod:`hdl.spec.watchdog` (reference:
     ``build/registers.md``).
@@ -58,9 +59,9 @@ class Watchdog(Peripheral):
         fault & ien.
     """
 
-    def __init__(self, *, name="watchdog", timeout=500_000):
-        super().__init__(spec.describe(timeout=timeout), name=name)
-        self.timeout = timeout
+    def __init__(self, *, name="watchdog", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.timeout = self.core.params["timeout"]
 
     def elaborate(self, platform):
         m = super().elaborate(platform)

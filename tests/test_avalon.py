@@ -7,8 +7,8 @@ from amaranth.lib.wiring import In
 
 from hdl import avalon
 from hdl.avalon import Response, ProtocolChecker, ProtocolError
-from hdl.regs import Register, Field, Access
 from hdl.peripheral import Peripheral
+from hdl.spec.base import Register, Field, Access, core
 from hdl.sim import avalon_read, avalon_write
 
 from hdlsim import run, checked_run
@@ -41,15 +41,23 @@ class WaitRAM(wiring.Component):
         return m
 
 
-class Regs(Peripheral):
-    kind = "test"
+#: the test agent's registers, described as every core's are
+REGS = core("test", "test agent", {}, [
+    Register("a", "RW word", [Field("v", 32, Access.RW, reset=0xA5A5A5A5)]),
+    Register("flags", "flags", [Field("f", 8, Access.RW1C), Field("s", 8, Access.W1S)]),
+    Register("cmd", "command", [Field("go", 1, Access.W)]),
+])
 
+
+#: byte address of register a, and of the hole after the last register, in the fabric
+REG_A = 4 * REGS.register("a").offset
+HOLE = 4 * (max(r.offset for r in REGS.registers) + 1)
+assert HOLE < REGS.span
+
+
+class Regs(Peripheral):
     def __init__(self):
-        super().__init__(name="regs", registers=[
-            Register("a", "RW word", [Field("v", 32, Access.RW, reset=0xA5A5A5A5)]),
-            Register("flags", "flags", [Field("f", 8, Access.RW1C), Field("s", 8, Access.W1S)]),
-            Register("cmd", "command", [Field("go", 1, Access.W)]),
-        ])
+        super().__init__(REGS, name="regs")
 
 
 def make_fabric(waits=3):
@@ -71,16 +79,16 @@ def test_decode_read_write_and_decodeerror(vcd_path):
     results = {}
 
     async def tb(ctx):
-        results["reset"] = await avalon_read(ctx, bus, 0x000)
+        results["reset"] = await avalon_read(ctx, bus, REG_A)
         results["w"] = await avalon_write(ctx, bus, 0x104, 0xDEADBEEF)
         results["r"] = await avalon_read(ctx, bus, 0x104)
-        results["r_regs"] = await avalon_read(ctx, bus, 0x000)
+        results["r_regs"] = await avalon_read(ctx, bus, REG_A)
         results["unmapped_r"] = await avalon_read(ctx, bus, 0x800)
         results["unmapped_w"] = await avalon_write(ctx, bus, 0xFFC, 1)
-        results["hole"] = await avalon_read(ctx, bus, 0x00C)
+        results["hole"] = await avalon_read(ctx, bus, HOLE)
         results["after"] = await avalon_read(ctx, bus, 0x104)
 
-    errors = {0x800, 0xFFC, 0x00C}
+    errors = {0x800, 0xFFC, HOLE}
     chk = checked_run(m, bus, tb, vcd=vcd_path, expect_errors=lambda a: a in errors)
     assert results["reset"] == (0xA5A5A5A5, Response.OKAY)
     assert results["w"] == Response.OKAY
@@ -138,7 +146,7 @@ def test_byteenable_lanes():
     out = []
 
     async def tb(ctx):
-        for target in (0x000, 0x108):
+        for target in (REG_A, 0x108):
             await avalon_write(ctx, bus, target, 0x00000000)
             await avalon_write(ctx, bus, target, 0x11223344, byteenable=0b0001)
             await avalon_write(ctx, bus, target, 0x55667788, byteenable=0b0100)
@@ -183,8 +191,8 @@ def test_readdata_held_after_read():
     held = []
 
     async def tb(ctx):
-        await avalon_write(ctx, bus, 0x000, 0x0BADF00D)
-        d, _ = await avalon_read(ctx, bus, 0x000)
+        await avalon_write(ctx, bus, REG_A, 0x0BADF00D)
+        d, _ = await avalon_read(ctx, bus, REG_A)
         ctx.set(bus.address, 0x7FC)     # host moves on (unmapped), no transfer
         for _ in range(3):
             held.append(ctx.get(bus.readdata))
@@ -198,7 +206,7 @@ def test_rw1c_w1s_and_command_fields():
     regs = Regs()             # on its own: the agent port is word addressed
     bus = regs.bank.bus
     out = {}
-    FLAGS, CMD = 1, 2
+    FLAGS, CMD = (REGS.register(n).offset for n in ("flags", "cmd"))   # word addresses
 
     async def tb(ctx):
         f = regs.bank["flags"]["f"]

@@ -7,7 +7,7 @@ import subprocess
 import pytest
 
 from hdl.generate import generate
-from hdl.memmap import MemoryMap
+from hdl.spec.memmap import MemoryMap, FORMAT_VERSION
 from hdl.sopc import memory_map
 from cocotb_util import _ensure_verilator_on_path, VERILATOR_ARGS, ROOT
 
@@ -40,8 +40,10 @@ def test_one_verilog_per_ip_and_expected_files(generated):
     files, _, a, _ = generated
     names = {str(p.relative_to(a)) for p in files}
     mm = memory_map()
-    expected = {"verilog/sopc.v", "system.h", "memmap.json", "registers.md"}
+    expected = {"verilog/sopc.v", "system.h", "memmap.json", "registers.md",
+                f"{mm.name}.svd", f"{mm.name}.rdl"}
     expected |= {f"verilog/{p.name}.v" for p in mm.peripherals}
+    expected |= {f"hw_tcl/{p.name}_hw.tcl" for p in mm.peripherals}
     assert names == expected
     for p in mm.peripherals:
         assert f"module {p.name}(" in (a / "verilog" / f"{p.name}.v").read_text()
@@ -61,17 +63,20 @@ def test_json_round_trip_and_exports_list_every_register(generated):
         if p.irq is not None:
             assert f"#define {P}_IRQ {p.irq}" in header
         for r in p.registers:
-            assert f"#define {P}_{r.name.upper()}_REG {r.offset // 4} " in header
             assert f"### {p.name}.{r.name} (`0x{p.base + r.offset:04x}`)" in ref
+            if len(r.path) > 1:          # arrays: macros taking the index (test_export.py)
+                continue
+            assert f"#define {P}_{r.name.upper()}_REG {r.offset // 4} " in header
             for f in r.fields:
-                assert f"#define {P}_{r.name.upper()}_{f.name.upper()}_MSK 0x{f.mask:08x}u" \
+                assert f"#define {P}_{r.name.upper()}_{f.name.upper()}_MSK (0x{f.mask:08x}u)" \
                     in header
 
 
 def test_json_rejects_unknown_format():
     d = memory_map().to_dict()
     d["format"] = 99
-    with pytest.raises(ValueError, match=r"Memory map format 99 is not supported, expected 1"):
+    with pytest.raises(ValueError, match=rf"Memory map format 99 is not supported, expected "
+                       rf"{FORMAT_VERSION}"):
         MemoryMap.from_dict(d)
 
 

@@ -65,13 +65,25 @@ def intel_constraints(board):
         "derive_clock_uncertainty",
         "# Asynchronous inputs: each goes through a 2-flop synchronizer in the design.",
         f"set_false_path -from [get_ports {{{uart}__rx__io}}]",
-        "set_false_path -from [get_ports {qep_0__*}]",
+        *(f"set_false_path -from [get_ports {{{ports}}}]" for ports in _input_ports(board)),
         "# The IRQ and heartbeat LEDs are not timed.",
         "set_false_path -to [get_ports {led_*}]",
         "# DAC pins: strobe timing is built from whole clock cycles with a margin for",
         "# output skew (hdl/dac.py, docs/dac.md), so they need no output delay constraint.",
         "",
     ])
+
+
+def _input_ports(board):
+    """Port patterns of the SoPC's board inputs (from the description): a slot
+    whose pins are all inputs as one pattern, else one per input pin."""
+    cores = board.system().cores
+    for slot in board.pin_slots():
+        pins = cores[slot].pins
+        if all(p.direction == "in" for p in pins):
+            yield f"{slot}_0__*"
+        else:
+            yield from (f"{slot}_0__{p.name}__io*" for p in pins if p.direction == "in")
 
 
 def parse_nextpnr_log(text):

@@ -26,11 +26,12 @@ from .top import Board, signal_resources
 _IO = Attrs(io_standard="3.3-V LVCMOS")
 
 
-def resources():
-    return signal_resources(
-        qep_a="3 6 9", qep_b="4 7 10", qep_index="5 8 13",
-        dac_data=" ".join(str(p) for p in range(14, 26)), dac_le="26 27 28", dac_ldac="31",
-        conn=("gpio", 0), attrs=_IO, uart=("1", "2"))
+def resources(system):
+    return signal_resources(system, {
+        "qep": {"a": "3 6 9", "b": "4 7 10", "index": "5 8 13"},
+        "dac": {"data": " ".join(str(p) for p in range(14, 26)), "le": "26 27 28",
+                "ldac": "31"},
+    }, conn=("gpio", 0), attrs=_IO, uart=("1", "2"))
 
 
 BOARD = Board(

@@ -29,11 +29,11 @@ def _g(*gpio):
     return " ".join(str(k + 1) for k in gpio)
 
 
-def resources():
-    return signal_resources(
-        qep_a=_g(0, 3, 6), qep_b=_g(1, 4, 7), qep_index=_g(2, 5, 8),
-        dac_data=_g(*range(10, 22)), dac_le=_g(22, 23, 24), dac_ldac=_g(25),
-        conn=("gpio", 0), attrs=_IO, uart=("1", "2"), uart_conn=("gpio", 5))
+def resources(system):
+    return signal_resources(system, {
+        "qep": {"a": _g(0, 3, 6), "b": _g(1, 4, 7), "index": _g(2, 5, 8)},
+        "dac": {"data": _g(*range(10, 22)), "le": _g(22, 23, 24), "ldac": _g(25)},
+    }, conn=("gpio", 0), attrs=_IO, uart=("1", "2"), uart_conn=("gpio", 5))
 
 
 BOARD = Board(

@@ -31,21 +31,15 @@ _OUT = Attrs(IO_STANDARD="SB_LVCMOS")
 _IN = Attrs(IO_STANDARD="SB_LVCMOS", PULLUP=1)
 
 
-def resources():
-    res = signal_resources(
-        qep_a="1", qep_b="2", qep_index="3",
-        dac_data="1 2 3 4 7 8 9 10", dac_le="7 8 9", dac_ldac="10",
-        conn=("pmod", 2), attrs=_OUT, in_attrs=_IN)
-    # The DAC spans two PMODs: rebuild its resource with per-subsignal connectors.
-    from amaranth.build import Resource, Subsignal, Pins
+def resources(system):
+    # The DAC spans two PMODs: its data bus on 1A (bits 7:0) and 1B (bits 11:8).
     data = " ".join([f"pmod_0:{p}" for p in (1, 2, 3, 4, 7, 8, 9, 10)] +
                     [f"pmod_1:{p}" for p in (1, 2, 3, 4)])
-    res[1] = Resource("dac", 0,
-                      Subsignal("data", Pins(data, dir="o")),
-                      Subsignal("le", Pins("7 8 9", dir="o", conn=("pmod", 1))),
-                      Subsignal("ldac", Pins("10", dir="o", conn=("pmod", 1))),
-                      _OUT)
-    return res
+    return signal_resources(system, {
+        "qep": {"a": "1", "b": "2", "index": "3"},
+        "dac": {"data": (data, None), "le": ("7 8 9", ("pmod", 1)),
+                "ldac": ("10", ("pmod", 1))},
+    }, conn=("pmod", 2), attrs=_OUT, in_attrs=_IN)
 
 
 BOARD = Board(

@@ -9,7 +9,7 @@ from amaranth.build import Resource, Subsignal, Pins, Attrs
 from amaranth.hdl import Module, Signal, Elaboratable
 from amaranth.lib import io
 
-from ..sopc import SoPCConfig
+from ..spec.soc import SoPCConfig, system
 from ..uart_bridge import BridgedSoPC
 
 __all__ = ["Board", "BoardTop", "BOARDS", "get_board", "pinout", "signal_resources"]
@@ -33,9 +33,10 @@ class Board:
         ``platform() -> amaranth.build.Platform`` (an amaranth-boards class).
     clock_hz : int
         The SoPC clock on this board.
-    pins : dict
-        ``{(resource, subsignal): [(bit, connector pin, FPGA pin, header label)]}``
-        filled by the board module, for the docs and the tests.
+    resources : callable
+        ``resources(system) -> [Resource]``: where the board pins of the
+        described SoPC (:func:`hdl.spec.soc.system`) sit, built with
+        :func:`signal_resources`.
     uart : tuple
         ``(resource name, number)`` of the UART to use.
     led : tuple
@@ -60,31 +61,60 @@ class Board:
         kwargs.setdefault("qep_channels", self.qep_channels)
         return SoPCConfig(clock_hz=self.clock_hz, **kwargs)
 
+    def system(self):
+        """The SoPC on this board, described (:func:`hdl.spec.soc.system`)."""
+        return system(self.config())
+
     def make_platform(self):
         plat = self.platform()
-        plat.add_resources(self.resources())
+        plat.add_resources(self.resources(self.system()))
         return plat
 
+    def pin_slots(self):
+        """Names of the SoPC's slots with board pins, in the order the board's
+        resources list them (each is the resource ``<slot>`` 0)."""
+        sys_ = self.system()
+        with_pins = {s.name for s in sys_.slots if sys_.cores[s.name].pins}
+        return [r.name for r in self.resources(sys_) if r.name in with_pins]
 
-def signal_resources(*, qep_a, qep_b, qep_index, dac_data, dac_le, dac_ldac, conn, attrs,
-                     in_attrs=None, uart=None, uart_conn=None):
-    """amaranth-boards resources ``qep`` 0, ``dac`` 0 (and ``uart`` 1, if given) on one connector.
 
-    Pin arguments are space-separated connector pin numbers, bit 0 first.
+_DIR = {"in": "i", "out": "o"}
+
+
+def signal_resources(system, pins, *, conn, attrs, in_attrs=None, uart=None, uart_conn=None):
+    """amaranth-boards resources ``<slot>`` 0 for the board pins of every slot of
+    ``system`` (and ``uart`` 1, if given).
+
+    ``pins`` is ``{slot: {pin: connector pins}}``, one entry per slot with pins
+    and per pin of its core's description, in the order the resources are to
+    be listed; connector pins are space-separated numbers on ``conn``, bit 0
+    first, or ``(pins, conn)`` for another connector (``conn`` ``None``: full
+    ``"<conn>_<n>:<pin>"`` names). Directions and widths come from the
+    description and are checked: a pin missing, unknown or of the wrong width
+    is an error. Inputs take ``in_attrs`` (default ``attrs``).
     """
     in_attrs = in_attrs if in_attrs is not None else attrs
-    res = [
-        Resource("qep", 0,
-                 Subsignal("a", Pins(qep_a, dir="i", conn=conn)),
-                 Subsignal("b", Pins(qep_b, dir="i", conn=conn)),
-                 Subsignal("index", Pins(qep_index, dir="i", conn=conn)),
-                 in_attrs),
-        Resource("dac", 0,
-                 Subsignal("data", Pins(dac_data, dir="o", conn=conn)),
-                 Subsignal("le", Pins(dac_le, dir="o", conn=conn)),
-                 Subsignal("ldac", Pins(dac_ldac, dir="o", conn=conn)),
-                 attrs),
-    ]
+    described = {s.name: system.cores[s.name].pins for s in system.slots
+                 if system.cores[s.name].pins}
+    if set(pins) != set(described):
+        raise ValueError(f"board pins are given for slots {sorted(pins)}, the SoPC has pins "
+                         f"on {sorted(described)}")
+    res = []
+    for slot, assigned in pins.items():
+        want = {p.name: p for p in described[slot]}
+        if set(assigned) != set(want):
+            raise ValueError(f"board pins of {slot!r}: given {sorted(assigned)}, the "
+                             f"description has {sorted(want)}")
+        subs = []
+        for p in described[slot]:
+            names, where = (assigned[p.name] if isinstance(assigned[p.name], tuple)
+                            else (assigned[p.name], conn))
+            if len(names.split()) != p.width:
+                raise ValueError(f"board pin {slot}.{p.name}: {len(names.split())} connector "
+                                 f"pins {names!r} for a {p.width}-bit pin")
+            subs.append(Subsignal(p.name, Pins(names, dir=_DIR[p.direction], conn=where),
+                                  in_attrs if p.direction == "in" else attrs))
+        res.append(Resource(slot, 0, *subs))
     if uart is not None:
         rx, tx = uart
         res.append(Resource("uart", 1,
@@ -119,25 +149,17 @@ class BoardTop(Elaboratable):
             return b
 
         uart = platform.request(*self.board.uart, dir="-")
-        qep = platform.request("qep", 0, dir="-")
-        dac = platform.request("dac", 0, dir="-")
         led = buf("led_irq", "o", platform.request(*self.board.led, dir="-"))
         rx, tx = buf("uart_rx", "i", uart.rx), buf("uart_tx", "o", uart.tx)
-        a, b = buf("qep_a", "i", qep.a), buf("qep_b", "i", qep.b)
-        index = buf("qep_index", "i", qep.index)
-        data, le = buf("dac_data", "o", dac.data), buf("dac_le", "o", dac.le)
-        ldac = buf("dac_ldac", "o", dac.ldac)
-        m.d.comb += [
-            soc.uart.rx.eq(rx.i),
-            tx.o.eq(soc.uart.tx),
-            soc.qep.a.eq(a.i),
-            soc.qep.b.eq(b.i),
-            data.o.eq(soc.dac.data),
-            le.o.eq(soc.dac.le),
-            ldac.o.eq(soc.dac.ldac),
-            led.o.eq(soc.irq),
-        ]
-        m.d.comb += soc.qep.index.eq(index.i)
+        m.d.comb += [soc.uart.rx.eq(rx.i), tx.o.eq(soc.uart.tx), led.o.eq(soc.irq)]
+        # The SoPC's board pins, as its description declares them.
+        cores = soc.sopc.system.cores
+        for slot in self.board.pin_slots():
+            res = platform.request(slot, 0, dir="-")
+            for p in cores[slot].pins:
+                b = buf(f"{slot}_{p.name}", _DIR[p.direction], getattr(res, p.name))
+                port = getattr(getattr(soc, slot), p.name)
+                m.d.comb += port.eq(b.i) if p.direction == "in" else b.o.eq(port)
         if self.board.heartbeat_led is not None:
             # ~1 Hz blink: the clock runs and the bitstream is loaded.
             hb = buf("led_heartbeat", "o", platform.request(*self.board.heartbeat_led, dir="-"))
@@ -205,7 +227,7 @@ def pinout(board: Board):
     (connector ``"-"`` for pins of on-board parts)."""
     plat = board.make_platform()
     rows = []
-    wanted = [board.uart, ("qep", 0), ("dac", 0), board.led]
+    wanted = [board.uart, *((slot, 0) for slot in board.pin_slots()), board.led]
     for name, number in wanted:
         res = plat.lookup(name, number)
         leaves = [(f"{name}.{sub.name}", sub.ios[0]) for sub in res.ios

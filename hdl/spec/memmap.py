@@ -3,7 +3,8 @@
 Built by :func:`hdl.spec.soc.system` from the core descriptions; the
 firmware, the backends and the exports (:mod:`hdl.export`) read it. Byte
 addresses throughout (a register's ``offset`` is in bytes from its core's
-base). JSON round trip: :meth:`MemoryMap.to_dict` / :meth:`MemoryMap.from_dict`.
+base). JSON round trip: :meth:`MemoryMap.to_dict` (written by
+:func:`hdl.export.to_json`) / :meth:`MemoryMap.from_dict`, :meth:`MemoryMap.from_json`.
 """
 
 from __future__ import annotations
@@ -247,9 +248,6 @@ class MemoryMap:
                         } for r in p.registers],
                 } for p in self.peripherals],
         }
-
-    def to_json(self):
-        return json.dumps(self.to_dict(), indent=2, sort_keys=False) + "\n"
 
     @classmethod
     def from_dict(cls, d):
