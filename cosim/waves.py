@@ -14,7 +14,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from amaranth.hdl import Shape
+
+from hdl.avalon import Signature as _AvalonSignature
+from hdl.spec.base import DATA_WIDTH
+from hdl.spec.soc import ADDR_WIDTH
+
 __all__ = ["WaveRecorder"]
+
+
+def _bus_widths():
+    """(name, width) of the host port's members that a transfer record fills,
+    from the SoPC's host-port signature."""
+    sig = _AvalonSignature(addr_width=ADDR_WIDTH, data_width=DATA_WIDTH)
+    return [(n, Shape.cast(sig.members[n].shape).width)
+            for n in ("address", "read", "write", "writedata", "readdata", "response")]
 
 
 class WaveRecorder:
@@ -78,8 +92,7 @@ class WaveRecorder:
                                            init=self.initial.get(name, 0))
             var["irq"] = w.register_var("sopc", "irq", "wire", size=1,
                                         init=self.initial.get("irq", 0))
-            for name, width in (("address", 16), ("read", 1), ("write", 1), ("writedata", 32),
-                                ("readdata", 32), ("response", 2)):
+            for name, width in _bus_widths():
                 var[f"bus.{name}"] = w.register_var("sopc.bus", name, "wire", size=width,
                                                     init=0)
             for i in range(3):

@@ -14,6 +14,7 @@ from amaranth.lib.wiring import In, Out
 from . import avalon
 from .regs import RegisterBank
 from .spec.base import Core
+from .spec.memmap import PeripheralDesc
 
 __all__ = ["Peripheral", "PinSignature", "members_of"]
 
@@ -89,8 +90,10 @@ class Peripheral(wiring.Component):
 
     @property
     def registers(self):
-        """The placed registers (``self.core.registers``)."""
-        return self.bank.registers
+        """The registers as the memory map describes them (byte offsets from the
+        core's base; :class:`hdl.spec.memmap.RegisterDesc`). The placed
+        description itself: ``self.core.registers``."""
+        return PeripheralDesc.of(self.name, 0, None, self.core).registers
 
     @property
     def span(self):
