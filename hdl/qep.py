@@ -9,7 +9,8 @@ Per channel: A, B and index inputs pass a two-flop synchronizer and a
 digital glitch filter, then the decoder counts (x4, x2, x1 quadrature or
 clock + direction) into a 32-bit position counter. See ``docs/qep.md`` for
 the register reference in prose; the register layout (offsets, stride, bit
-positions) comes from :mod:`hdl.model.qep`, which is also the golden model.
+positions, widths) comes from the description :mod:`hdl.spec.qep`; the golden
+model is :mod:`hdl.model.qep`.
 
 Timing and maximum edge rate
 ----------------------------
