@@ -549,6 +549,25 @@ class VerilatorBackend(HardwareBackend):
         return self._transfer(True, address, data, byteenable, pins)
 
 
+    def native_hardware(self) -> dict:
+        """What the native engine needs to drive this model from C++ without
+        Python per call (``cosim/csrc/engine/native_hardware.hpp``): the harness's
+        entry points, the model handle, the port tables and the output events
+        taken so far. The engine then owns the model's time; this object keeps
+        the library loaded and frees the model at :meth:`close`."""
+        if self._h is None:
+            raise BackendError("the verilator backend is closed")
+        fn = {name: ctypes.cast(getattr(self._lib, name), ctypes.c_void_p).value
+              for name in ("osc_cycle", "osc_advance", "osc_transfer", "osc_take_events",
+                           "osc_outputs")}
+        out_id = {n: i for i, n in enumerate(self._out_names)}
+        pending, self._events = [(c, out_id[p], v) for c, p, v in self._events], []
+        return {"kind": "verilator", "functions": fn, "handle": self._h,
+                "inputs": [n for n, _w, _ in self._table.inputs],
+                "outputs": list(self._out_names), "n_outputs": len(self._out_names),
+                "irq": len(self._out_names) - 1, "max_wait": MAX_WAIT,
+                "pending": pending, "irq_now": bool(self._irq)}
+
     def trace_window(self, path, c0, c1):
         """Write an FST of cycles ``[c0, c1]`` to ``path`` (needs ``trace=True``);
         the file is complete after :meth:`trace_close` or :meth:`close`.

@@ -13,6 +13,7 @@
 #include "bind_plant.hpp"
 #include "engine.hpp"
 #include "native_hardware.hpp"
+#include "sopc_py.hpp"
 
 namespace py = pybind11;
 
@@ -91,6 +92,41 @@ private:
     std::unordered_map<std::string, int> out_;
 };
 
+// The native golden models (hdl/model/csrc/sopc.hpp), built from the SoPC
+// description and owned by the engine: no Python between the encoders' pin
+// events and the QEP.
+class ModelHardware : public cosim::Hardware {
+public:
+    explicit ModelHardware(const py::dict& d) : m_(omni::system_desc(d)) {}
+    int64_t cycle() const override { return m_.cycle(); }
+    bool irq() const override { return m_.irq(); }
+    AdvanceResult advance(int64_t n, const PinEvent* pins, std::size_t np, bool stop_on_irq,
+                          bool stop_on_output) override {
+        const omni::AdvanceResult r = m_.advance(n, pins, np, stop_on_irq, stop_on_output);
+        return {r.cycles, int(r.reason), r.pins_used};
+    }
+    BusResult read(uint32_t address, const PinEvent* pins, std::size_t np) override {
+        return bus(m_.read(address, pins, np));
+    }
+    BusResult write(uint32_t address, uint32_t data, unsigned be, const PinEvent* pins,
+                    std::size_t np) override {
+        return bus(m_.write(address, data, be, pins, np));
+    }
+    void take_outputs(std::vector<OutEvent>& out) override {
+        ev_.clear();
+        m_.take_output_events(ev_);
+        for (const auto& e : ev_) out.push_back({e.cycle, e.port, e.value});
+    }
+    uint32_t peek(uint32_t address) override { return m_.peek(address); }
+
+private:
+    static BusResult bus(const omni::BusResult& r) {
+        return {r.data, int(r.response), int64_t(r.cycles), r.pins_used};
+    }
+    omni::SoPCModel m_;
+    std::vector<omni::OutputEvent> ev_;
+};
+
 py::array_t<double> state_array(const cosim::State& s) {
     py::array_t<double> a(cosim::N_STATES);
     std::copy(s.begin(), s.end(), a.mutable_data());
@@ -123,6 +159,10 @@ py::list transfers_list(const std::vector<cosim::Transfer>& ts) {
 }
 
 }  // namespace
+
+std::unique_ptr<cosim::Hardware> cosim::native_model(const py::dict& d) {
+    return std::make_unique<ModelHardware>(d);
+}
 
 void bind_engine(py::module_& m) {
     py::class_<PyEngine>(m, "Engine", R"(The co-simulation engine (cosim/csrc/engine/engine.hpp).
@@ -246,6 +286,9 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                  return l;
              }, "Encoder statistics per channel since the last resync.")
         .def("encoder_counts", [](const PyEngine& p) { return p.e->encoders().counts(); })
+        .def("peek", [](PyEngine& p, uint32_t address) { return p.e->peek(address); },
+             py::arg("address"),
+             "What a read of ``address`` returns now, without bus cycles (model backend).")
         .def("waves", [](const PyEngine& p) {
                  const auto& w = p.e->waves;
                  py::dict before, out;

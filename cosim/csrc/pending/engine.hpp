@@ -78,6 +78,11 @@ public:
     virtual bool irq() const = 0;
     //! Append every output change since the last call to ``out``.
     virtual void take_outputs(std::vector<OutEvent>& out) = 0;
+    //! What a read of ``address`` returns now, without bus cycles (diagnostics).
+    virtual uint32_t peek(uint32_t /*address*/) {
+        throw std::logic_error("peek: only the native model backend can look without a "
+                               "transfer");
+    }
 };
 
 class EngineError : public std::runtime_error {
@@ -157,6 +162,7 @@ public:
 
     //! The plant state at the current cycle (integrated from the window start).
     State state_now() const;
+    uint32_t peek(uint32_t address) { return hw_->peek(address); }
 
     // -- statistics and logs ------------------------------------------------------
     int64_t windows = 0, cuts = 0, bus_cycles = 0, bus_transfers = 0, resyncs = 0;

@@ -1,0 +1,83 @@
+"""The co-simulation engine: plant, encoder pins, SoPC, firmware and analog side
+on one virtual clock of FPGA cycles (DESIGN.md decisions 1, 3 and 7).
+
+The engine is native (``cosim/csrc/engine/engine.hpp``, where its timing
+model is explained: plant windows, the encoders' exact edge cycles, the cut
+at every DAC latch, the transfer margin). The firmware (Python) sees it as
+its platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
+(``read32``, ``write32``); :func:`hardware_side` builds it over a backend:
+
+* ``model``: the native golden models, built from the system description and
+  owned by the engine, so nothing but the firmware is Python;
+* ``verilator``: the Verilated RTL through its batch harness's C API, called
+  from C++ (the Python backend object keeps the model alive);
+* any other :class:`cosim.backend.HardwareBackend` (``pysim``) through
+  Python calls, exact and slow.
+
+Which SoPC ports the robot's encoders and the DAC board connect to is the
+board's wiring (:data:`ENCODER_PORTS`, :data:`DAC_PORTS`).
+"""
+
+from __future__ import annotations
+
+from hdl.spec import dac as dac_spec
+
+from . import _engine
+from .analog import AnalogParams, drive_volts
+
+__all__ = ["hardware_side", "EngineError", "ENCODER_PORTS", "DAC_PORTS", "WAVE_OUTPUTS"]
+
+EngineError = _engine.EngineError
+
+#: the board: the encoders' A, B and index lines go to these SoPC input ports
+ENCODER_PORTS = ("qep__a", "qep__b", "qep__index")
+#: the DAC board's data bus, first-rank latch enables and second-rank clock
+DAC_PORTS = ("dac__data", "dac__le", "dac__ldac")
+
+
+def _hardware(backend, config):
+    """``(hardware argument of the native engine, input names, output names)``."""
+    if backend.name == "model":
+        from .model_backend import native_description
+        d = native_description(config)
+        d["kind"] = "model"
+        return d, [p[0] for p in d["inputs"]], [p[0] for p in d["outputs"]] + ["irq"]
+    native = getattr(backend, "native_hardware", None)
+    if native is not None:
+        d = native()
+        return d, list(d["inputs"]), list(d["outputs"])
+    return backend, list(backend.input_ports), list(backend.output_ports) + ["irq"]
+
+
+def hardware_side(*, backend, config, plant_params, x0, encoders, analog: AnalogParams,
+                  plant_step, dac_channels=3):
+    """The native engine over ``backend`` (see the module docstring).
+
+    Parameters
+    ----------
+    backend : cosim.backend.HardwareBackend
+        Its memory map is the firmware's; ``model`` is replaced by the native
+        models inside the engine.
+    config : hdl.spec.soc.SoPCConfig
+    plant_params : cosim.plant.PlantParams
+    x0 : ndarray (12,)
+        Initial plant state.
+    encoders : sequence of cosim.encoder.EncoderParams
+        One per wheel.
+    analog : cosim.analog.AnalogParams
+        DAC board and amplifier: the motor voltage of every code.
+    plant_step : int
+        Plant window, cycles.
+    """
+    hw, inputs, outputs = _hardware(backend, config)
+    volts = [drive_volts(c, analog) for c in range(1 << dac_spec.BITS)]
+    wiring = {"inputs": inputs, "outputs": outputs, "encoder_ports": list(ENCODER_PORTS),
+              "dac_ports": list(DAC_PORTS)}
+    return _engine.Engine(
+        hw, plant_params, x0, [float(p.scale) for p in encoders],
+        [p.quarters_per_rev if p.index else 0 for p in encoders], dac_channels,
+        bool(analog.bipolar), volts, int(plant_step), int(config.clock_hz), wiring)
+
+
+#: the outputs a wave recorder shows (every SoPC output but the IRQ, which it adds)
+WAVE_OUTPUTS = DAC_PORTS
