@@ -9,7 +9,8 @@ Per channel: A, B and index inputs pass a two-flop synchronizer and a
 digital glitch filter, then the decoder counts (x4, x2, x1 quadrature or
 clock + direction) into a 32-bit position counter. See ``docs/qep.md`` for
 the register reference in prose; the register layout (offsets, stride, bit
-positions) comes from :mod:`hdl.model.qep`, which is also the golden model.
+positions) comes from the description :mod:`hdl.spec.qep`; the golden model is
+:mod:`hdl.model.qep`.
 
 Timing and maximum edge rate
 ----------------------------
@@ -71,7 +72,7 @@ from amaranth.lib.wiring import In, Out
 
 from .peripheral import Peripheral
 from .regs import Register, Field, Access
-from .model import qep as L
+from .spec import qep as L
 
 __all__ = ["QEPPins", "QEPChannel", "QEP", "MAX_EDGE_RATE_PER_CLOCK"]
 
@@ -101,12 +102,12 @@ def _check_channels(channels):
 
 class QEPChannel(wiring.Component):
     """One decoder channel without registers (the core logic; see the module
-    docstring and :class:`hdl.model.qep.QEPChannelModel`, its golden model).
+    docstring and :mod:`hdl.model.qep`, its golden model).
 
     Ports: raw pins ``a``, ``b``, ``index``; configuration ``ctrl``, ``max``,
     ``ut_period``, ``wd_timeout``; one-cycle commands ``load`` (with
     ``load_val``), ``snap``, ``rearm``, ``clr_perr``; register values out;
-    ``events`` (one bit per flag of :data:`hdl.model.qep.FLAGS`, pulsed in
+    ``events`` (one bit per flag of :data:`hdl.spec.qep.FLAGS`, pulsed in
     the cycle whose edge sets the flag).
     """
 

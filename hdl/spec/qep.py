@@ -6,14 +6,25 @@ The RTL (:mod:`hdl.qep`), the native golden model (through the generated
 
 Channel register group: word offsets from ``CH_BASE + i * CH_STRIDE``;
 global registers ``info``, ``snapshot``, ``irq_pending`` at the window start.
+
+The layout tables below (:data:`GLOBAL_REGS`, :data:`CH_REGS`, the
+``(shift, width)`` tables of the fields :data:`CTRL`, :data:`STATUS`, ...,
+the ``MODE_*`` values, :func:`reg_offset`) are derived from :func:`describe`
+for the RTL, the Python face of the model and the tests; the native model
+reads the same layout from the generated ``layout.hpp``.
 """
 
 from __future__ import annotations
 
 from .base import Field, Register, RegisterArray, EventSource, event_registers, Pin, core, R, RW, W
 
-__all__ = ["describe", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE", "MAX_CHANNELS", "MODES",
-           "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W", "UPPS_MAX"]
+__all__ = ["describe", "check_channels", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE",
+           "MAX_CHANNELS", "MODES", "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W",
+           "UPPS_MAX"]
+# Also here, derived from the description, and left out of __all__ (the C++
+# layout generator emits the __all__ integers, and it has these already):
+# GLOBAL_REGS, CH_REGS, CTRL, STATUS, CMD, CAP_PERIOD, SNAP_CAP, INFO,
+# MODE_X4, MODE_X2, MODE_X1, MODE_DIR, NFLAGS, CAP_MAX, PERR_MAX, reg_offset.
 
 #: Maximum number of channels of one QEP block.
 MAX_CHANNELS = 8
@@ -122,12 +133,17 @@ def _channel():
     ]
 
 
-def describe(*, channels=3):
-    """The QEP block with ``channels`` channels (1..8)."""
+def check_channels(channels):
+    """``ValueError`` unless ``channels`` is a valid channel count (1..8)."""
     if isinstance(channels, bool) or not isinstance(channels, int) or \
             not 1 <= channels <= MAX_CHANNELS:
         raise ValueError(f"QEP channels must be an integer in 1..{MAX_CHANNELS}, not "
                          f"{channels!r}")
+
+
+def describe(*, channels=3):
+    """The QEP block with ``channels`` channels (1..8)."""
+    check_channels(channels)
     items = [
         Register("info", "Block geometry", [
             Field("channels", 4, R, shift=0, reset=channels, desc="number of channels"),
@@ -150,3 +166,36 @@ def describe(*, channels=3):
                       Pin("b", channels, "in", "encoder B, bit i = channel i"),
                       Pin("index", channels, "in", "encoder index, bit i = channel i")),
                 irq=True, events=EVENTS, clock="counts one transition per clock")
+
+
+# -- the layout as tables, derived from the description --------------------------------
+def _layout():
+    c = describe(channels=MAX_CHANNELS)
+    glob = {r.name: r for r in c.registers if len(r.path) == 1}
+    elem = {r.path[2]: r for r in c.registers if r.path[:2] == ("ch", 0)}
+
+    def fields(r):
+        return {f.name: (f.shift, f.width) for f in r.fields}
+    return ({name: r.offset for name, r in glob.items()},
+            {name: r.offset - CH_BASE for name, r in elem.items()},
+            {name: fields(elem[name]) for name in ("ctrl", "status", "cmd", "cap_period",
+                                                   "snap_cap")},
+            fields(glob["info"]), elem["ctrl"].field("mode").enum)
+
+
+GLOBAL_REGS, CH_REGS, _FIELDS, INFO, _MODES = _layout()
+#: (shift, width) of the fields of the channel registers ctrl, status, cmd,
+#: cap_period, snap_cap (INFO: of the global info register)
+CTRL, STATUS, CMD, CAP_PERIOD, SNAP_CAP = (_FIELDS[r] for r in ("ctrl", "status", "cmd",
+                                                               "cap_period", "snap_cap"))
+MODE_X4, MODE_X2, MODE_X1, MODE_DIR = (_MODES[m] for m in ("x4", "x2", "x1", "dir"))
+NFLAGS = len(FLAGS)
+CAP_MAX = (1 << CAP_W) - 1
+PERR_MAX = (1 << PERR_W) - 1
+
+
+def reg_offset(name, channel=None):
+    """Word offset of a global register (``channel=None``) or of a channel's."""
+    if channel is None:
+        return GLOBAL_REGS[name]
+    return CH_BASE + CH_STRIDE * channel + CH_REGS[name]

@@ -16,8 +16,14 @@
 //   caller then ticks the core to that cycle and asks again.
 // * Pins and wires are addressed by their index in the core's description
 //   (layout::<kind>::PIN_<NAME>, WIRE_<NAME> in the generated layout.hpp).
+// * The interrupt sink of the SoPC (the core whose description says
+//   irq_sink) takes the irq of every core with an IRQ number through
+//   set_irq_in (bit n = IRQ n), as the RTL's irq_in port.
+// * A core's `cycle` is the SoPC's cycle it has been ticked to (all cores
+//   start at 0), so pin events carry the same cycles for every core.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -25,6 +31,15 @@
 namespace omni {
 
 inline constexpr int64_t NEVER = INT64_MAX;
+
+// A pin change: `value` driven on input `port` from the start of cycle
+// `cycle` (edge cycle + 1 is the first to sample it). `port` indexes the
+// SoPC's input ports (cosim/backend.py conventions).
+struct PinEvent {
+    int64_t cycle;
+    int32_t port;
+    uint32_t value;
+};
 
 // byteenable (0..15) -> 32-bit mask of its byte lanes
 inline uint32_t lane_mask(unsigned byteenable) {
@@ -53,6 +68,25 @@ public:
     virtual uint32_t pin(int /*index*/) const { return 0; }
     virtual void set_wire(int /*index*/, uint32_t /*value*/) {}
     virtual uint32_t wire(int /*index*/) const { return 0; }
+    // the interrupt sink's input vector (only the irq_sink core uses it)
+    virtual void set_irq_in(uint32_t /*vector*/) {}
+
+    // Fast path over a run of pin events on this core's pins (optional; a
+    // core that has one says so with has_pin_run). events[k..n) are
+    // time-ordered, all on this core's pins (pin_of[event.port] is the pin
+    // index), their cycles after `cycle` (the events of the current cycle are
+    // applied already, with set_pin). It applies them and advances, as
+    // set_pin and tick would, up to `limit` at most (events at `limit` are
+    // not applied), and stops before anything it cannot prove leaves the
+    // irq, the output pins and the output wires unchanged; they may change
+    // only at the last edge it takes (the caller looks at them there).
+    // Returns the first event not applied; `cycle` is where the core is (the
+    // events of that cycle are not applied yet). The default takes nothing.
+    virtual bool has_pin_run() const { return false; }
+    virtual size_t take_pin_run(const PinEvent* /*events*/, size_t k, size_t /*n*/,
+                                const int* /*pin_of*/, int64_t /*limit*/) {
+        return k;
+    }
     // deep copy (tests compare a model with a copy stepped another way)
     virtual CoreModel* clone() const = 0;
 };

@@ -1,0 +1,153 @@
+// Golden model of the QEP decoder block (hdl/qep.py), exact to the cycle.
+//
+// The RTL is `hdl.qep.QEP`: `channels` (1..8) copies of `QEPChannel` behind
+// one register bank. Every register value, flag, irq cycle and event is the
+// RTL's; tests/test_qep.py and tests/cocotb/cocotb_qep.py check this model
+// against the RTL cycle by cycle. The register layout (word offsets, field
+// positions, widths, event bits) is read from the generated layout.hpp
+// (hdl/spec/qep.py); none of it is typed here.
+//
+// Cycle semantics (core.hpp; the same as the RTL):
+// * read() returns what a bus read whose first cycle is now returns (the state
+//   after the edges so far); reads have no side effects.
+// * write() is applied at the next clock edge, together with the hardware
+//   update of that edge: command fields (load, cmd, snapshot, irq_force) act at
+//   that edge; a new RW configuration value is used by the logic from the
+//   following cycle; a RW1C clear and a hardware set of the same flag at the
+//   same edge leave the flag set.
+// * tick(n) advances n edges with the current pins. With the pins constant it
+//   steps only until the synchronizers and filters have settled, then jumps
+//   arithmetically (unit timer, capture prescaler and timer, watchdog), which
+//   is identical to stepping one by one.
+//
+// Fast paths (docs/performance.md), all exact:
+// * settledness is cached per channel (`uns_`): a settled channel stays
+//   settled until one of its pins changes;
+// * advance_quiet(): while the input pipelines settle after an edge only the
+//   filters of the unsettled channels are stepped; the cycles in which no
+//   filter output changes are owed and paid with one jump();
+// * next_event_bound(): a lower bound of next_event() that never copies;
+// * take_pin_run(): a run of encoder edges in O(1) each (see there).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core.hpp"
+#include "layout.hpp"
+
+namespace omni {
+
+namespace qep {
+
+// Two-flop synchronizer and digital glitch filter of one input
+// (hdl/qep.py QEPChannel._filter): `s1`, `s2` the synchronizer flops, `out`
+// the filtered value, `cnt` the count of samples that differ from it.
+struct Filter {
+    uint32_t s1 = 0, s2 = 0, out = 0, cnt = 0;
+
+    bool settled(uint32_t pin) const {
+        return s1 == pin && s2 == pin && out == pin && cnt == 0;
+    }
+};
+
+// The commands of a bus write that act at an edge (W fields).
+struct Commands {
+    bool load = false;
+    uint32_t load_value = 0;
+    bool snap = false, rearm = false, clr_perr = false;
+};
+
+// State of one channel (hdl/qep.py QEPChannel) under the RTL's names, and its
+// next-state function.
+struct Channel {
+    // configuration (RW registers) and the RW1C flags
+    uint32_t ctrl = 0, max = 0, ut_period = 0, wd_timeout = 0, irq_en = 0, flags = 0;
+    // inputs
+    Filter fa, fb, fi;
+    // counter, index, unit timer, capture unit, watchdog, snapshot
+    uint32_t pos = 0, dir = 0, idx_pos = 0, idx_seen = 0, perr_count = 0;
+    uint32_t ut_cnt = 0, acc = 0, ut_pos = 0, ut_delta = 0;
+    uint32_t pre = 0, timer = 0, upc = 0, cdir = 0;
+    uint32_t cap_period = 0, cap_povf = 0, cap_pdchg = 0;
+    uint32_t wd = 0;
+    uint32_t snap_pos = 0, snap_delta = 0, snap_cap = 0;
+
+    uint32_t status() const;
+    uint32_t cap_period_reg() const;
+    bool pending() const { return (flags & irq_en) != 0; }
+    bool settled(uint32_t a, uint32_t b, uint32_t i) const {
+        return fa.settled(a) && fb.settled(b) && fi.settled(i);
+    }
+    // One clock edge with pins a, b, i and the commands of a bus write at this
+    // edge (nullptr: none); returns the event bits set at this edge.
+    uint32_t step(uint32_t a, uint32_t b, uint32_t i, const Commands* cmd = nullptr);
+    // n edges with settled inputs and no bus commands; the event bits set.
+    uint32_t jump(int64_t n);
+    // With settled inputs: edges until one of the event `bits` next fires
+    // (NEVER if none of them will).
+    int64_t cycles_to_event(uint32_t bits) const;
+};
+
+}  // namespace qep
+
+class QepModel : public CoreModel {
+public:
+    explicit QepModel(int channels);
+
+    int channels() const { return n_; }
+    qep::Channel& ch(int k) { return ch_[k]; }
+    const qep::Channel& ch(int k) const { return ch_[k]; }
+
+    // -- CoreModel --------------------------------------------------------------
+    bool has_register(int word) const override;
+    uint32_t read(int word) override;
+    void write(int word, uint32_t data, unsigned byteenable) override;
+    void tick(int64_t n) override;
+    bool irq() const override;
+    int64_t next_event(int64_t limit) override;
+    int64_t next_event_bound(int64_t limit) override;
+    void set_pin(int index, uint32_t value) override;
+    uint32_t pin(int index) const override;
+    bool has_pin_run() const override { return true; }
+    size_t take_pin_run(const PinEvent* events, size_t k, size_t n, const int* pin_of,
+                        int64_t limit) override;
+    CoreModel* clone() const override { return new QepModel(*this); }
+
+    // Up to nmax edges with the pins held and no bus write queued, stopping
+    // before an edge when the inputs have settled and, when `irq0` (the irq
+    // now) is low, right after the edge at which the irq rises. Returns the
+    // edges done; `rose` says whether the irq rose.
+    int64_t advance_quiet(int64_t nmax, bool irq0, bool* rose = nullptr);
+
+private:
+    struct Write {
+        int word;
+        uint32_t data;
+        unsigned byteenable;
+    };
+    // register of a word offset: channel (-1: global) and register offset in
+    // its group; false for a hole
+    bool decode(int word, int* k, int* reg) const;
+    void step_writes();
+    bool settled_now();
+    void pins_of(int k, uint32_t* a, uint32_t* b, uint32_t* i) const;
+    bool edges_quiet(uint32_t changed, uint32_t da, uint32_t db, uint32_t di, int64_t t,
+                     int64_t horizon, bool watch) const;
+    void edges_take(uint32_t changed, const uint32_t vec[3], int64_t t, int64_t at[]);
+    static int64_t settled_event(const QepModel& m, bool irq0, int64_t k, int64_t limit);
+    static int64_t first_irq_edge(const qep::Channel& c, uint32_t pa, uint32_t pb,
+                                  uint32_t pi, int64_t horizon);
+
+    int n_;
+    uint32_t all_;
+    qep::Channel ch_[layout::qep::MAX_CHANNELS];
+    uint32_t a_ = 0, b_ = 0, index_ = 0;
+    // bit k set: channel k's inputs may not have settled (a cache of
+    // Channel::settled: a settled channel stays settled until one of its pins
+    // changes, so only the flagged channels are ever re-checked)
+    uint32_t uns_ = 0;
+    std::vector<Write> writes_;
+};
+
+}  // namespace omni
