@@ -11,7 +11,9 @@ layout from the one declaration (:mod:`hdl.spec`) and type none of it:
   ``REG_FIELD_<ENUM>`` for named values;
 * ``EV_<SOURCE>`` (bit of the event registers), ``N_EVENTS``; ``PIN_<NAME>``,
   ``WIRE_<NAME>`` (index in the core's pin and wire lists) and their widths;
-* ``N_WORDS``: words of the window; the constants of the kind's module.
+* ``N_WORDS``: words of the window; the constants of the kind's module
+  (upper-case ints and floats of its ``__all__``; a dict of numbers, such as
+  ``LATCH_NS``, as one ``NAME_KEY`` per entry).
 
 Parameters that change widths (channel counts) are taken at their largest,
 so every mask covers every build; array counts are run-time parameters.
@@ -78,15 +80,31 @@ def _kind_lines(kind):
         out.append(f"inline constexpr int N_EVENTS = {len(c.events)};")
     for name in getattr(mod, "__all__", ()):
         v = getattr(mod, name)
-        emitted = f" {name} = "
-        if any(emitted in line for line in out):
-            continue                    # already there as a layout constant (CH_BASE ...)
-        if name.isupper() and isinstance(v, int) and not isinstance(v, bool):
-            t, sfx = (("int64_t", "LL") if abs(v) >= 1 << 32 else
-                      ("uint32_t", "u") if v >= 1 << 31 else ("int", ""))
-            out.append(f"inline constexpr {t} {name} = {v}{sfx};")
+        if not name.isupper():
+            continue
+        # a dict of numbers (LATCH_NS) gives one constant per key: NAME_KEY
+        items = ([(f"{name}_{k.upper()}", x) for k, x in v.items()]
+                 if isinstance(v, dict) and all(_is_number(x) for x in v.values())
+                 else [(name, v)])
+        for cname, x in items:
+            if _is_number(x) and not any(f" {cname} = " in line for line in out):
+                out.append(_constant(cname, x))   # (else already a layout constant: CH_BASE)
     out.append(f"}}  // namespace {kind}")
     return out
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _constant(name, v):
+    """``inline constexpr`` C++ definition of an int or float constant (floats
+    written with Python's shortest round-trip repr, so C++ reads the same double)."""
+    if isinstance(v, float):
+        return f"inline constexpr double {name} = {v!r};"
+    t, sfx = (("int64_t", "LL") if abs(v) >= 1 << 32 else
+              ("uint32_t", "u") if v >= 1 << 31 else ("int", ""))
+    return f"inline constexpr {t} {name} = {v}{sfx};"
 
 
 def cpp_layout() -> str:

@@ -1,13 +1,13 @@
 """Description of the Nios-style interrupt controller (behaviour: :mod:`hdl.intc`).
 
 It is the SoPC's interrupt sink (``irq_sink``): the SoPC gathers the irq of
-every core with an IRQ number into its ``irq_in`` vector (bit n = IRQ n),
-and its own irq is the CPU's interrupt line.
+every core with an IRQ number into its ``irq_in`` vector (bit n = IRQ n; the
+core's one in-wire), and its own irq is the CPU's interrupt line.
 """
 
 from __future__ import annotations
 
-from .base import Field, Register, core, R, RW
+from .base import Field, Register, Wire, core, R, RW
 
 __all__ = ["describe"]
 
@@ -31,4 +31,6 @@ def describe(*, lines=32):
                   Field("valid", 1, R, shift=31, desc="Some line is pending")], offset=4),
     ]
     return core("interrupt_controller", "Nios-style interrupt controller: status, enable, "
-                "pending, software IRQs", dict(lines=lines), items, irq=True, irq_sink=True)
+                "pending, software IRQs", dict(lines=lines), items, irq=True, irq_sink=True,
+                wires=(Wire("irq_in", lines, "in",
+                            "the IRQ lines of the cores (bit n = IRQ n), gathered by the SoPC"),))
