@@ -7,7 +7,7 @@ from .regs import Register, Field, Access
 
 __all__ = ["SysID", "SYSID_MAGIC", "SCRATCH_RESET"]
 
-from .model.sysid import SYSID_MAGIC, SCRATCH_RESET
+from .spec.sysid import SYSID_MAGIC, SCRATCH_RESET
 
 
 class SysID(Peripheral):

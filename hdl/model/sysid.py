@@ -1,49 +1,29 @@
-"""Golden model of :class:`hdl.sysid.SysID`: constant ID registers and a scratch word."""
+"""Golden model of :class:`hdl.sysid.SysID`: constant ID registers and a scratch
+word. Native: ``hdl/model/csrc/sysid.hpp``; the constants are in
+:mod:`hdl.spec.sysid`."""
 
 from __future__ import annotations
 
-from . import lanes as _lanes
+from hdl.spec import sysid as _spec
 
-__all__ = ["SysIDModel", "SYSID_MAGIC", "SCRATCH_RESET"]
+from . import NativeModel, _cores
 
-#: ASCII "OMNI"
-SYSID_MAGIC = 0x4F4D4E49
-#: Reset value of the scratch register
-SCRATCH_RESET = 0x12345678
-
-#: word offsets, as declared in hdl/sysid.py
-ID, VERSION, CLOCK_HZ, SCRATCH = range(4)
+__all__ = ["SysIDModel"]
 
 
+class SysIDModel(NativeModel, _cores.SysID):
+    """Cycle-exact model of the System ID core.
 
+    Parameters
+    ----------
+    version : int
+        Design version (major << 16 | minor << 8 | patch).
+    clock_hz : int
+        System clock frequency (Hz).
+    """
 
-class SysIDModel:
-    """Parameters are those of :class:`hdl.sysid.SysID` (``version``, ``clock_hz``)."""
+    __slots__ = ()
 
-    def __init__(self, *, version, clock_hz, name="sysid"):
-        self._values = {ID: SYSID_MAGIC, VERSION: version, CLOCK_HZ: clock_hz}
-        self.scratch = SCRATCH_RESET
-        self._write = None
-        self.cycle = 0
-
-    irq = False
-
-    def read(self, offset: int) -> int:
-        if offset == SCRATCH:
-            return self.scratch
-        return self._values.get(offset, 0)
-
-    def write(self, offset: int, data: int, byteenable: int = 0xF) -> None:
-        self._write = (offset, data, byteenable)
-
-    def tick(self, n: int = 1) -> None:
-        if n > 0 and self._write is not None:
-            offset, data, be = self._write
-            self._write = None
-            if offset == SCRATCH:
-                m = _lanes(be)
-                self.scratch = (self.scratch & ~m) | (data & m)
-        self.cycle += n
-
-    def next_event(self, limit: int):
-        return None
+    def __init__(self, *, version, clock_hz):
+        _spec.describe(version=version, clock_hz=clock_hz)
+        super().__init__(version, clock_hz)

@@ -3,6 +3,9 @@
 
 namespace py = pybind11;
 
+void bind_sysid(py::module_&);
+
 PYBIND11_MODULE(_cores, m) {
     m.doc() = "Cycle-exact native golden models of the omnisopc IP cores";
+    bind_sysid(m);
 }
