@@ -4,8 +4,10 @@
 namespace py = pybind11;
 
 void bind_sysid(py::module_&);
+void bind_intc(py::module_&);
 
 PYBIND11_MODULE(_cores, m) {
     m.doc() = "Cycle-exact native golden models of the omnisopc IP cores";
     bind_sysid(m);
+    bind_intc(m);
 }
