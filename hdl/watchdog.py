@@ -34,12 +34,9 @@ from amaranth.lib.wiring import Out
 from .peripheral import Peripheral
 from .regs import Register, Field, Access
 
-__all__ = ["Watchdog", "KICK_KEY", "UNLOCK_KEY"]
+from .spec.watchdog import KICK_KEY, UNLOCK_KEY
 
-#: Written to ``key``: kicks an armed watchdog; second step of the arm sequence.
-KICK_KEY = 0x5A5A5A5A
-#: Written to ``key``: first step of the arm sequence (a fault while armed).
-UNLOCK_KEY = 0xA5A5A5A5
+__all__ = ["Watchdog", "KICK_KEY", "UNLOCK_KEY"]
 
 
 class Watchdog(Peripheral):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from hdl.model.watchdog import KICK_KEY, UNLOCK_KEY   # plain constants, no Signals
+from hdl.spec.watchdog import KICK_KEY, UNLOCK_KEY   # plain constants, no Signals
 
 from ._base import Driver, check_int, check_bool
 

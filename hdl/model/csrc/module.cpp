@@ -6,10 +6,12 @@ namespace py = pybind11;
 void bind_sysid(py::module_&);
 void bind_intc(py::module_&);
 void bind_timer(py::module_&);
+void bind_watchdog(py::module_&);
 
 PYBIND11_MODULE(_cores, m) {
     m.doc() = "Cycle-exact native golden models of the omnisopc IP cores";
     bind_sysid(m);
     bind_intc(m);
     bind_timer(m);
+    bind_watchdog(m);
 }
