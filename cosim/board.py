@@ -8,14 +8,21 @@ bipolar output goes through the power amplifier (:mod:`cosim.analog`).
 
 :class:`DACBoard` turns the backend's output events ``(cycle, port, value)``
 into latch events and motor voltages; the engine asks ``on_output`` for every
-output change and re-reads ``voltages()`` when it returns True.
+output change and re-reads ``voltages()`` when it returns True. The latches
+are the one board model, :class:`hdl.model.dac.BoardLatches` (native); the
+volts are :func:`cosim.analog.drive_volts` of the converter codes.
 """
 
 from __future__ import annotations
 
+from hdl.model.dac import BoardLatches
+
 from .analog import AnalogParams, drive_volts
 
 __all__ = ["DACBoard"]
+
+#: SoPC output port -> latch port (the DAC slot's pins, ``dac__<pin>``)
+_PORTS = {f"dac__{name}": i for name, i in BoardLatches.PORTS.items()}
 
 
 class DACBoard:
@@ -29,43 +36,35 @@ class DACBoard:
         applied here: the voltage steps at the LDAC edge (the AD7541 settles
         in about 1 µs, far below the plant's time constants).
     channels : int
+
+    Attributes
+    ----------
+    latches : hdl.model.dac.BoardLatches
     """
 
     def __init__(self, params: AnalogParams, channels=3):
         self.p = params
         self.channels = channels
-        zero = 2048 if params.bipolar else 0
-        self.data = 0
-        self.le = 0
-        self.ldac = 0
-        self.staged = [zero] * channels
-        self.codes = [zero] * channels
-        self._volts = [drive_volts(c, params) for c in self.codes]
-        self.latch_events = []      # (cycle, channel, code)
+        self.latches = BoardLatches(channels=channels, bipolar=params.bipolar)
+        self._volts = [drive_volts(c, params) for c in self.latches.codes]
 
     def on_output(self, cycle, port, value):
         """Apply one output change; True when a motor voltage may have changed."""
-        if port == "dac__data":
-            self.data = value
-        elif port == "dac__le":
-            self.le = value
-        elif port == "dac__ldac":
-            rising = value and not self.ldac
-            self.ldac = value
-            if rising:
-                self.codes = list(self.staged)
-                self._volts = [drive_volts(c, self.p) for c in self.codes]
-                for ch, code in enumerate(self.codes):
-                    self.latch_events.append((cycle, ch, code))
-                return True
+        i = _PORTS.get(port)
+        if i is None or not self.latches.on_pin(cycle, i, value):
             return False
-        else:
-            return False
-        # First ranks are transparent while LE is high.
-        for ch in range(self.channels):
-            if self.le >> ch & 1:
-                self.staged[ch] = self.data
-        return False
+        self._volts = [drive_volts(c, self.p) for c in self.latches.codes]
+        return True
+
+    @property
+    def latch_events(self):
+        """``(cycle, channel, code)`` of every channel at every LDAC rising edge."""
+        return self.latches.latch_events
+
+    @property
+    def codes(self):
+        """The converters' codes (second ranks)."""
+        return self.latches.codes
 
     def voltages(self):
         return list(self._volts)

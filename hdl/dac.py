@@ -58,9 +58,9 @@ from .regs import Register, Field, Access
 __all__ = ["DACPins", "DAC", "LATCH_NS", "MARGIN_NS", "min_cycles", "to_code", "zero_code",
            "BITS"]
 
-# The data-sheet figures and the pure conversions live in the golden model's
-# module (no Amaranth there), so the model and the RTL share one source.
-from .model.dac import BITS, LATCH_NS, MARGIN_NS, min_cycles, to_code, zero_code  # noqa: E402
+# The data-sheet figures and the pure conversions live in the core's
+# description (no Amaranth there), so the models and the RTL share one source.
+from .spec.dac import BITS, LATCH_NS, MARGIN_NS, min_cycles, to_code, zero_code  # noqa: E402
 
 
 class DACPins(wiring.Signature):

@@ -6,7 +6,7 @@ import random
 import pytest
 
 from hdl.dac import DAC, min_cycles, to_code, zero_code, LATCH_NS, MARGIN_NS
-from hdl.model.dac import DACModel
+from hdl.model.dac import DACModel, BoardLatches
 from hdl.sim import avalon_read, avalon_write
 
 from hdlsim import run
@@ -131,24 +131,28 @@ def test_strobe_durations_meet_datasheet_in_ns():
 
 
 class Board:
-    """The assumed board: transparent first rank per channel, common LDAC second rank."""
+    """The assumed board (the golden board model, :class:`hdl.model.dac.BoardLatches`:
+    transparent first rank per channel, common LDAC second rank) on the sampled pins;
+    ``changes`` records (cycle, channels whose converter code changed)."""
 
-    def __init__(self, n=3, zero=2048):
-        self.rank1 = [zero] * n
-        self.rank2 = [zero] * n
-        self.prev_ldac = 0
-        self.changes = []   # (cycle, channels whose converter code changed)
+    def __init__(self, n=3):
+        self.latches = BoardLatches(channels=n)
+        self.changes = []
+
+    @property
+    def rank1(self):
+        return self.latches.staged
+
+    @property
+    def rank2(self):
+        return self.latches.codes
 
     def clock(self, cycle, data, le, ldac):
-        for c in range(len(self.rank1)):
-            if le >> c & 1:
-                self.rank1[c] = data
-        if ldac and not self.prev_ldac:
-            changed = [c for c in range(len(self.rank1)) if self.rank2[c] != self.rank1[c]]
-            self.rank2 = list(self.rank1)
+        before = self.latches.codes
+        if self.latches.sample(cycle, data, le, ldac):
+            changed = [c for c, code in enumerate(self.latches.codes) if code != before[c]]
             if changed:
                 self.changes.append((cycle, changed))
-        self.prev_ldac = ldac
 
 
 def test_simultaneous_update_lands_in_one_cycle():

@@ -65,12 +65,6 @@ async def model_vs_rtl(ctx, dut, model, ops, *, pins=(), inputs=()):
         check(f"after op {i} {op}")
 
 
-def _state(m):
-    # native models: state(); the Python ones still here: their attributes
-    return m.state() if hasattr(m, "state") else \
-        {k: v for k, v in vars(m).items() if k != "_write"}
-
-
 def tick_equivalence(make, ops, seed):
     """Apply ``ops`` to two models: one with ``tick(n)``, one with n × ``tick(1)``;
     their full state (``state()``: every state variable and the cycle) must
@@ -91,7 +85,7 @@ def tick_equivalence(make, ops, seed):
             a.tick(2); b.tick(1); b.tick(1)
         elif op[0] == "set":
             setattr(a, op[1], op[2]); setattr(b, op[1], op[2])
-        assert _state(a) == _state(b), f"tick(n) and n x tick(1) differ after {op}"
+        assert a.state() == b.state(), f"tick(n) and n x tick(1) differ after {op}"
         # next_event is exact: stepping that many cycles changes the irq / pins.
     return a
 

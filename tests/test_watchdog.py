@@ -6,6 +6,7 @@ import pytest
 
 from hdl.watchdog import Watchdog, KICK_KEY, UNLOCK_KEY
 from hdl.model.watchdog import WatchdogModel
+from hdl.model.dac import BoardLatches
 from hdl.dac import zero_code
 from hdl.sopc import SoPC, memory_map
 from hdl.sim import avalon_read, avalon_write
@@ -151,19 +152,15 @@ def test_sopc_fault_forces_dac_to_zero_volts():
     latched = {}
 
     async def board(ctx):
-        """Two-rank latches on the pins: first rank transparent, second on LDAC."""
-        rank1 = [zero] * 3
-        rank2 = [zero] * 3
-        prev_ldac = 0
+        """Two-rank latches on the pins (the golden board model): first rank
+        transparent, second on LDAC."""
+        latches = BoardLatches(channels=3)
+        cycle = 0
         async for _, _, data, le, ldac in ctx.tick().sample(dut.dac.data, dut.dac.le,
                                                              dut.dac.ldac):
-            for c in range(3):
-                if le >> c & 1:
-                    rank1[c] = data
-            if ldac and not prev_ldac:
-                rank2 = list(rank1)
-            prev_ldac = ldac
-            latched["codes"] = list(rank2)
+            cycle += 1
+            latches.sample(cycle, data, le, ldac)
+            latched["codes"] = latches.codes
 
     async def tb(ctx):
         bus = dut.bus

@@ -7,6 +7,7 @@ from cocotb.triggers import RisingEdge, FallingEdge, ReadOnly, ClockCycles
 
 from hdl.sopc import memory_map
 from hdl.dac import LATCH_NS, MARGIN_NS, zero_code
+from hdl.model.dac import BoardLatches
 from hdl.watchdog import KICK_KEY, UNLOCK_KEY
 
 from avalon_bfm import start, CLOCK_NS
@@ -17,16 +18,16 @@ ZERO = zero_code(True)
 
 class TB:
     """Clock/reset, a cycle counter with a per-cycle trace of the DAC pins and
-    irq, a board model of the two-rank latches, and raw bus writes whose edge
-    is known."""
+    irq, the board's two-rank latches on the DAC pins (the golden board model,
+    :class:`hdl.model.dac.BoardLatches`), and raw bus writes whose edge is
+    known."""
 
     def __init__(self, dut):
         self.dut = dut
         self.cycle = 0
         self.trace = []         # (cycle, data, le, ldac, irq) after each edge
         self.first_cycles = []  # c: cycle c+1 is the first cycle of a write
-        self.rank1 = [ZERO] * 3
-        self.rank2 = [ZERO] * 3
+        self.board = BoardLatches(channels=3, bipolar=True)
         self.ldac_rises = []    # (cycle, channels whose converter code changed)
 
     async def start(self):
@@ -36,7 +37,6 @@ class TB:
 
     async def _monitor(self):
         dut = self.dut
-        prev = 0
         while True:
             await RisingEdge(dut.clk)
             await ReadOnly()
@@ -46,14 +46,11 @@ class TB:
             self.trace.append((self.cycle, d, le, ldac, int(dut.irq.value)))
             if str(dut.bus__write.value) == "1" and str(dut.bus__waitrequest.value) == "1":
                 self.first_cycles.append(self.cycle)
-            for c in range(3):
-                if le >> c & 1:
-                    self.rank1[c] = d
-            if ldac and not prev:
-                changed = [c for c in range(3) if self.rank1[c] != self.rank2[c]]
-                self.rank2 = list(self.rank1)
-                self.ldac_rises.append((self.cycle, changed))
-            prev = ldac
+            before = self.board.codes
+            if self.board.sample(self.cycle, d, le, ldac):
+                after = self.board.codes
+                self.ldac_rises.append((self.cycle, [c for c in range(3)
+                                                     if after[c] != before[c]]))
 
     async def write_raw(self, addr, data):
         """A write driven by hand; returns the cycle number of its first edge."""
@@ -140,13 +137,13 @@ async def dac_simultaneous_update(dut):
     for c, v in enumerate((-2048, 5, 3000)):
         await tb.wr("dac", f"ch{c}", v)
     await ClockCycles(dut.clk, 100)
-    assert tb.ldac_rises == [] and tb.rank2 == [ZERO] * 3
+    assert tb.ldac_rises == [] and tb.board.codes == [ZERO] * 3
     status = await tb.rd("dac", "status")
     assert status >> 4 & 7 == 7 and status >> 8 & 7 == 0b100     # pending; ch2 saturated
     await tb.wr("dac", "ctrl", 0b11)                   # sim | update
     await ClockCycles(dut.clk, 100)
     assert len(tb.ldac_rises) == 1 and tb.ldac_rises[0][1] == [0, 1, 2]
-    assert tb.rank2 == [0, ZERO + 5, 4095]
+    assert tb.board.codes == [0, ZERO + 5, 4095]
 
 
 @cocotb.test()
@@ -193,7 +190,7 @@ async def watchdog_trips_exactly_and_forces_zero(dut):
     for c, v in enumerate((400, -400, 40)):
         await tb.wr("dac", f"ch{c}", v)
     await ClockCycles(dut.clk, 250)
-    assert tb.rank2 == [ZERO + 400, ZERO - 400, ZERO + 40]
+    assert tb.board.codes == [ZERO + 400, ZERO - 400, ZERO + 40]
     await tb.wr("watchdog", "key", UNLOCK_KEY)
     mark = tb.cycle
     await tb.write_raw(MM.addr("watchdog", "key"), KICK_KEY)
@@ -209,7 +206,7 @@ async def watchdog_trips_exactly_and_forces_zero(dut):
         await tb.wr("dac", "ch1", 1500)
         await ClockCycles(dut.clk, 20)
     await ClockCycles(dut.clk, 100)
-    assert tb.rank2 == [ZERO] * 3
+    assert tb.board.codes == [ZERO] * 3
     assert (await tb.rd("watchdog", "status")) == 0b0110          # fault | timeout
     # re-arm needs the sequence; a lone kick does nothing
     await tb.wr("watchdog", "key", KICK_KEY)
@@ -220,7 +217,7 @@ async def watchdog_trips_exactly_and_forces_zero(dut):
     assert not int(dut.irq.value)
     await tb.wr("dac", "ch1", 9)
     await ClockCycles(dut.clk, 100)
-    assert tb.rank2 == [ZERO, ZERO + 9, ZERO]
+    assert tb.board.codes == [ZERO, ZERO + 9, ZERO]
 
 
 @cocotb.test()

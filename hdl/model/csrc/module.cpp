@@ -7,6 +7,7 @@ void bind_sysid(py::module_&);
 void bind_intc(py::module_&);
 void bind_timer(py::module_&);
 void bind_watchdog(py::module_&);
+void bind_dac(py::module_&);
 
 PYBIND11_MODULE(_cores, m) {
     m.doc() = "Cycle-exact native golden models of the omnisopc IP cores";
@@ -14,4 +15,5 @@ PYBIND11_MODULE(_cores, m) {
     bind_intc(m);
     bind_timer(m);
     bind_watchdog(m);
+    bind_dac(m);
 }
