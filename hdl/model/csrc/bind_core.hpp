@@ -2,10 +2,12 @@
 // irq and next-event methods of omni::CoreModel with the Python models'
 // conventions (next_event gives None for "none within limit", data is taken
 // modulo 2**32, byteenable defaults to all four lanes), and a copy
-// constructor (copy.deepcopy of the Python classes goes through it).
+// constructor (copy.deepcopy of the Python classes goes through it), and
+// state() from the model's visit_state.
 #pragma once
 
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include "core.hpp"
 
@@ -45,7 +47,15 @@ py::class_<T> bind_core(py::module_& m, const char* name, const char* doc) {
         .def(
             "next_event_bound",
             [](T& t, int64_t limit) { return event_or_none(t.next_event_bound(limit)); },
-            py::arg("limit"), "next_event, or earlier (never later): tick to it and ask again.");
+            py::arg("limit"), "next_event, or earlier (never later): tick to it and ask again.")
+        .def(
+            "state",
+            [](const T& t) {
+                py::dict d;
+                t.visit_state([&d](const char* name, const auto& value) { d[name] = value; });
+                return d;
+            },
+            "Every state variable by name (and the cycle), for tests.");
     return c;
 }
 

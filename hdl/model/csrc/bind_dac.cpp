@@ -2,6 +2,9 @@
 // latches of dac_board.hpp on its pins) and hdl.model._cores.DACBoard.
 #include <pybind11/stl.h>
 
+#include <tuple>
+#include <vector>
+
 #include "bind_core.hpp"
 #include "dac.hpp"
 #include "dac_board.hpp"
@@ -32,6 +35,15 @@ public:
     uint32_t wire(int index) const override { return dac.wire(index); }
     int64_t next_event(int64_t limit) override { return dac.next_event(limit); }
     CoreModel* clone() const override { return new DACOnBoard(*this); }
+
+    // the core's state and the board's latch events
+    template <class F>
+    void visit_state(F&& f) const {
+        dac.visit_state(f);
+        std::vector<std::tuple<int64_t, int, uint32_t>> events;
+        for (const auto& e : board.latch_events) events.emplace_back(e.cycle, e.channel, e.code);
+        f("latch_events", events);
+    }
 
     void tick(int64_t n) override {
         omni::check_tick(n);
@@ -84,33 +96,7 @@ void bind_dac(py::module_& m) {
             "min_timing", [](const DACOnBoard& d) {
                 return py::make_tuple(d.dac.mins.t[0], d.dac.mins.t[1], d.dac.mins.t[2],
                                       d.dac.mins.t[3]);
-            }, "(setup, pulse, hold, settle) minimum cycles at this clock.")
-        .def("state", [](const DACOnBoard& o) {
-            const DAC& d = o.dac;
-            py::dict s;
-            s["cycle"] = d.cycle;
-            s["values"] = codes_list(d.values, d.channels);
-            s["sim"] = d.sim;
-            s["timing"] = py::make_tuple(d.timing.t[0], d.timing.t[1], d.timing.t[2],
-                                         d.timing.t[3]);
-            s["phase"] = d.phase;
-            s["cnt"] = d.cnt;
-            s["ch"] = d.ch;
-            s["rem"] = d.rem;
-            s["pending"] = d.pending;
-            s["update_req"] = d.update_req;
-            s["safe_done"] = d.safe_done;
-            s["seq_forced"] = d.seq_forced;
-            s["data"] = d.data;
-            s["le"] = d.le;
-            s["ldac"] = d.ldac;
-            s["staged"] = codes_list(d.staged, d.channels);
-            s["out"] = codes_list(d.out, d.channels);
-            s["force_safe"] = d.force_safe;
-            s["latch_events"] = events_list(o.board);
-            return s;
-        }, "Every state variable of the core (names of hdl/dac.py) and the board's latch "
-           "events, for tests.");
+            }, "(setup, pulse, hold, settle) minimum cycles at this clock.");
 
     py::class_<DACBoard>(m, "DACBoard", "The DAC board's two-rank latches (dac_board.hpp)")
         .def(py::init<int64_t, bool>(), py::arg("channels"), py::arg("bipolar"))

@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 #include "bus.hpp"
 #include "core.hpp"
@@ -226,6 +227,21 @@ public:
     }
 
     CoreModel* clone() const override { return new DAC(*this); }
+
+    // every state variable by name (hdl/dac.py's), e.g. for tests and dumps;
+    // per-channel registers as vectors of `channels` values
+    template <class F>
+    void visit_state(F&& f) const {
+        auto per_channel = [this](const uint32_t* v) {
+            return std::vector<uint32_t>(v, v + channels);
+        };
+        f("cycle", cycle), f("values", per_channel(values)), f("sim", sim);
+        f("timing", std::vector<uint32_t>(timing.t, timing.t + N_TIMING));
+        f("phase", phase), f("cnt", cnt), f("ch", ch), f("rem", rem), f("pending", pending);
+        f("update_req", update_req), f("safe_done", safe_done), f("seq_forced", seq_forced);
+        f("data", data), f("le", le), f("ldac", ldac), f("staged", per_channel(staged));
+        f("out", per_channel(out)), f("force_safe", force_safe);
+    }
 
     // One clock edge (hdl/dac.py elaborate).
     void step() {

@@ -98,6 +98,12 @@ public:
     }
 
     CoreModel* clone() const override { return new InterruptController(*this); }
+
+    // every state variable by name (hdl/intc.py's), e.g. for tests and dumps
+    template <class F>
+    void visit_state(F&& f) const {
+        f("cycle", cycle), f("irq_in", irq_in), f("enable", enable), f("swirq", swirq);
+    }
 };
 
 }  // namespace omni

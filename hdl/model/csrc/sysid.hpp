@@ -64,6 +64,12 @@ public:
 
     CoreModel* clone() const override { return new SysID(*this); }
 
+    // every state variable by name, e.g. for tests and dumps
+    template <class F>
+    void visit_state(F&& f) const {
+        f("cycle", cycle), f("version", version), f("clock_hz", clock_hz), f("scratch", scratch);
+    }
+
 private:
     static void check(const char* what, int64_t value) {
         if (value < 0 || value > int64_t(UINT32_MAX))

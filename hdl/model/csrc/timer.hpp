@@ -148,6 +148,14 @@ public:
 
     CoreModel* clone() const override { return new IntervalTimer(*this); }
 
+    // every state variable by name (hdl/timer.py's), e.g. for tests and dumps
+    template <class F>
+    void visit_state(F&& f) const {
+        f("cycle", cycle), f("periodl", periodl), f("periodh", periodh), f("counter", counter);
+        f("snapshot", snapshot), f("force_reload", force_reload), f("running", running);
+        f("delayed_zero", delayed_zero), f("to", to), f("ito", ito), f("cont", cont);
+    }
+
     // One clock edge (hdl/timer.py elaborate).
     void step() {
         const BusWrite w = pending_write;

@@ -117,6 +117,14 @@ public:
 
     CoreModel* clone() const override { return new Watchdog(*this); }
 
+    // every state variable by name (hdl/watchdog.py's), e.g. for tests and dumps
+    template <class F>
+    void visit_state(F&& f) const {
+        f("cycle", cycle), f("timeout", timeout), f("armed", armed), f("fault", fault);
+        f("c_timeout", c_timeout), f("c_badkey", c_badkey), f("unlocked", unlocked);
+        f("count", count), f("ien", ien);
+    }
+
     // One clock edge (hdl/watchdog.py elaborate).
     void step() {
         const BusWrite w = pending_write;
