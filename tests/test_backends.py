@@ -161,21 +161,14 @@ def sparse_stimulus(mm, seed, n_ops=150):
 
 @pytest.mark.parametrize("seed", [11, 12, 13])
 def test_model_fast_edges_match_per_cycle_path(seed):
-    """The QEP's O(1)-per-edge path (QEPModel.advance_edges) against the
-    per-cycle path of the same model: identical reads, IRQ edges, stops."""
+    """The QEP's O(1)-per-edge path (the native QEP model's take_pin_run)
+    against the per-cycle path of the same model: identical reads, IRQ edges,
+    stops."""
     slow = ModelBackend(CONFIG, fast_edges=False)
     ops = sparse_stimulus(slow.memory_map, seed)
     want = replay(slow, ops)
+    assert slow.fast_path_stats["calls"] == 0
     fast = ModelBackend(CONFIG)
-    calls = []
-    model = fast.cores["qep"].model
-    orig = model.advance_edges
-
-    def counted(events, k, *args):
-        k2, at = orig(events, k, *args)
-        calls.append(k2 - k)
-        return k2, at
-    model.advance_edges = counted
     got = replay(fast, ops)
     for i, (w, g) in enumerate(zip(want[0], got[0])):
         assert w == g, f"entry {i}: per-cycle {w} != fast {g}"
@@ -183,6 +176,66 @@ def test_model_fast_edges_match_per_cycle_path(seed):
     assert got[1] == want[1]
     assert got[2] == want[2]
     # the stimulus must exercise both the fast path and its refusals
-    assert sum(calls) > 1000
-    assert calls.count(0) > 10
+    stats = fast.fast_path_stats
+    assert stats["events"] > 1000
+    assert stats["refused"] > 10
     assert any(e[1] == "irq" for e in want[1])
+
+
+def _restart_after_stop(be):
+    """A QEP timer that has stopped (expired watchdog, saturated capture timer)
+    restarted by an encoder edge, and an index edge that resets the position
+    just before a counting edge, each with only that flag's interrupt enabled."""
+    mm = be.memory_map
+
+    def q(reg):
+        return mm.addr("qep", reg)
+    log = []
+
+    def adv(n, pins=()):
+        c = be.cycle
+        r = be.advance(n, [(c + o, p, v) for o, p, v in pins], stop_on_irq=True)
+        log.append((r.cycles, r.reason, be.cycle, be.irq))
+    be.write(mm.addr("intc", "enable"), 0b111)
+    # ch0: the watchdog expires, its flag is cleared, one A edge restarts it
+    be.write(q("ch0_wd_timeout"), 50)
+    be.write(q("ch0_irq_en"), F_WD)
+    adv(200)
+    be.write(q("ch0_flags"), 0x3FF)
+    adv(500, [(5, "qep__a", 1)])
+    be.write(q("ch0_irq_en"), 0)
+    # ch1: the capture timer saturates (ccps 0); an edge's unit position event restarts it
+    be.write(q("ch1_irq_en"), F_CAP_OVF)
+    adv(70000)
+    be.write(q("ch1_flags"), 0x3FF)
+    adv(70000, [(5, "qep__a", 0b11)])
+    be.write(q("ch1_irq_en"), 0)
+    # ch2: wrap at 37, filter 5, reset on every index; the index edge moves the
+    # position to 0 while a down edge is in the pipeline: underflow
+    be.write(q("ch2_ctrl"), (5 << 8) | (1 << 6) | (1 << 4))
+    be.write(q("ch2_max"), 37)
+    be.write(q("ch2_load"), 20)
+    be.write(q("ch2_irq_en"), F_UNF)
+    adv(20)
+    adv(300, [(5, "qep__index", 0b100), (7, "qep__b", 0b100)])
+    log.append(be.read(q("ch2_pos")).data)
+    return log, be.take_output_events()
+
+
+F_UNF, F_CAP_OVF, F_WD = 1 << 1, 1 << 7, 1 << 9
+
+
+def test_model_irq_after_timer_restart():
+    """Regression: the Python model's irq bound and edge fast path took an edge
+    to only postpone the QEP's timers, but it restarts a stopped one (expired
+    watchdog, saturated capture timer), and its bound missed an index reset of
+    the position just before a counting edge: the irq rose hundreds of cycles
+    late (or, on the per-cycle path, not until the next bus access)."""
+    rtl = PysimBackend(CONFIG)
+    try:
+        want = _restart_after_stop(rtl)
+    finally:
+        rtl.close()
+    assert [r[1] for r in want[0][:-1]] == ["irq", "irq", "irq", "irq", "done", "irq"]
+    for fast in (True, False):
+        assert _restart_after_stop(ModelBackend(CONFIG, fast_edges=fast)) == want

@@ -135,9 +135,9 @@ def test_qep_count_tracks_the_wheel_angle_at_every_window_cut(monkeypatch):
         now = self.backend.cycle
         x = self.x if now == self.w0 else pm.step(self.x, u_used, self.w0 * self._dt,
                                                   (now - self.w0) * self._dt, self.params)
-        q = self.backend.cores["qep"]
-        self.backend._sync(q, now)
-        pos = np.array([(c.pos + 2**31) % 2**32 - 2**31 for c in q.model.ch])
+        mm = self.backend.memory_map
+        pos = np.array([(self.backend.peek(mm.addr("qep", f"ch{k}_pos")) + 2**31) % 2**32
+                        - 2**31 for k in range(3)])
         d = pos - np.floor(k * pm.wheel_angles(x))
         if seen["off"] is None:
             seen["off"] = d

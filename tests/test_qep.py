@@ -651,8 +651,7 @@ def test_model_tick_n_equals_n_ticks():
     rng = random.Random(7)
     for trial in range(24):
         m1 = _random_model(rng)
-        m2 = QEPModel(channels=3)
-        m2.__dict__.update(__import__("copy").deepcopy(m1.__dict__))
+        m2 = __import__("copy").deepcopy(m1)
         for _ in range(8):
             m1.a = m2.a = rng.getrandbits(3)
             m1.b = m2.b = rng.getrandbits(3)
@@ -677,8 +676,7 @@ def test_model_next_event():
         m.a, m.b, m.index = rng.getrandbits(3), rng.getrandbits(3), rng.getrandbits(3)
         n = m.next_event(1 << 22)
         if n is None:
-            ref = QEPModel(channels=3)
-            ref.__dict__.update(__import__("copy").deepcopy(m.__dict__))
+            ref = __import__("copy").deepcopy(m)
             irq0 = ref.irq
             ref.tick(1 << 22)
             assert ref.irq == irq0 or m.irq

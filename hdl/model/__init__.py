@@ -2,9 +2,11 @@
 state and pin. They import no Amaranth, and the ``model`` co-simulation
 backend composes them into a model of the whole SoPC.
 
-The models of the sysid, intc, timer, watchdog and DAC cores are native
+The models of the sysid, intc, timer, watchdog, DAC and QEP cores are native
 (C++ in ``hdl/model/csrc/``, the extension :mod:`hdl.model._cores`); their
-modules here are thin Python classes over the native ones.
+modules here are thin Python classes over the native ones. The composition
+of the SoPC (the ``model`` backend, :mod:`cosim.model_backend`) is native too
+(``csrc/sopc.cpp``).
 """
 
 #: byteenable (0..15) -> 32-bit mask of the enabled byte lanes

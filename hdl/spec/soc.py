@@ -144,6 +144,45 @@ class System:
         return {f"{s.name}__{p.name}": p.width for s in self.slots
                 for p in self.cores[s.name].pins if p.direction == direction}
 
+    def plain(self):
+        """The system as plain data (dicts, lists, tuples of ints and strings), for
+        the native SoPC model (``hdl/model/csrc/sopc.hpp``, ``SystemDesc``):
+
+        * ``slots``: per slot ``name``, ``kind``, ``base`` and ``span`` (bytes),
+          ``words`` (the word offsets that hold a register), ``params`` (the
+          core's construction parameters, defaults included, as ints), ``irq``
+          (its IRQ number or None);
+        * ``connections``: ``(src slot, src wire, dst slot, dst wire)``, slots
+          and wires by index;
+        * ``irq_sink``: ``(slot, wire)``: the interrupt sink and its one
+          in-wire, which takes the IRQ vector (bit n = IRQ n); None without one;
+        * ``inputs``, ``outputs``: the board pins in port order, as
+          ``("<slot>__<pin>", slot, pin index in its core, width)``.
+        """
+        index = {s.name: i for i, s in enumerate(self.slots)}
+
+        def wire(slot, name):
+            return [w.name for w in self.cores[slot].wires].index(name)
+
+        def ports(direction):
+            return [(f"{s.name}__{p.name}", index[s.name], i, p.width) for s in self.slots
+                    for i, p in enumerate(self.cores[s.name].pins) if p.direction == direction]
+        sink = self.irq_sink
+        if sink is not None:
+            ins = [i for i, w in enumerate(self.cores[sink].wires) if w.direction == "in"]
+            if len(ins) != 1:
+                raise ValueError(f"interrupt sink {sink!r}: expected one in-wire (the IRQ "
+                                 f"vector), not {len(ins)}")
+            sink = (index[sink], ins[0])
+        return dict(
+            slots=[dict(name=s.name, kind=s.kind, base=s.base, span=self.cores[s.name].span,
+                        words=sorted(r.offset for r in self.cores[s.name].registers),
+                        params={k: int(v) for k, v in self.cores[s.name].params.items()},
+                        irq=s.irq) for s in self.slots],
+            connections=[(index[c.src[0]], wire(*c.src), index[c.dst[0]], wire(*c.dst))
+                         for c in self.connections],
+            irq_sink=sink, inputs=ports("in"), outputs=ports("out"))
+
 
 def system(config: SoPCConfig | None = None) -> System:
     """Describe the SoPC built with ``config``; every declaration is checked."""

@@ -9,6 +9,7 @@ void bind_timer(py::module_&);
 void bind_watchdog(py::module_&);
 void bind_dac(py::module_&);
 void bind_qep(py::module_&);
+void bind_sopc(py::module_&);
 
 PYBIND11_MODULE(_cores, m) {
     m.doc() = "Cycle-exact native golden models of the omnisopc IP cores";
@@ -18,4 +19,5 @@ PYBIND11_MODULE(_cores, m) {
     bind_watchdog(m);
     bind_dac(m);
     bind_qep(m);
+    bind_sopc(m);
 }

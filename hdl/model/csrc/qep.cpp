@@ -1,6 +1,8 @@
 // Golden model of the QEP decoder block: see qep.hpp.
 #include "qep.hpp"
 
+#include "bus.hpp"
+
 #include <algorithm>
 #include <stdexcept>
 #include <string>
@@ -301,11 +303,12 @@ int64_t Channel::cycles_to_event(uint32_t bits) const {
 
 // -- the block --------------------------------------------------------------------
 
-QepModel::QepModel(int channels) : n_(channels), all_((1u << channels) - 1) {
+QepModel::QepModel(int64_t channels) : n_(int(channels)), all_(0) {
     if (channels < 1 || channels > L::MAX_CHANNELS)
         throw std::invalid_argument("QEP channels must be an integer in 1.." +
                                     std::to_string(L::MAX_CHANNELS) + ", not " +
                                     std::to_string(channels));
+    all_ = (1u << n_) - 1;
     writes_.reserve(4);
 }
 
@@ -556,6 +559,7 @@ bool QepModel::settled_now() {
 }
 
 void QepModel::tick(int64_t n) {
+    check_tick(n);
     if (n > 0 && !writes_.empty()) {
         step_writes();      // the edge that takes the queued writes
         n -= 1;

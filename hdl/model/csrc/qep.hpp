@@ -31,6 +31,9 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
+#include <string>
+#include <tuple>
 #include <vector>
 
 #include "core.hpp"
@@ -93,7 +96,7 @@ struct Channel {
 
 class QepModel : public CoreModel {
 public:
-    explicit QepModel(int channels);
+    explicit QepModel(int64_t channels);
 
     int channels() const { return n_; }
     qep::Channel& ch(int k) { return ch_[k]; }
@@ -113,6 +116,42 @@ public:
     size_t take_pin_run(const PinEvent* events, size_t k, size_t n, const int* pin_of,
                         int64_t limit) override;
     CoreModel* clone() const override { return new QepModel(*this); }
+
+    // every state variable by name (the channels': visit_channel), for tests and dumps
+    template <class F>
+    void visit_state(F&& f) const {
+        f("cycle", cycle), f("a", a_), f("b", b_), f("index", index_), f("uns", uns_);
+        std::vector<std::tuple<int, uint32_t, unsigned>> w;
+        for (const Write& x : writes_) w.emplace_back(x.word, x.data, x.byteenable);
+        f("writes", w);
+        for (int k = 0; k < n_; ++k) {
+            std::map<std::string, uint32_t> c;
+            visit_channel(k, [&c](const char* name, uint32_t v) { c[name] = v; });
+            f(("ch" + std::to_string(k)).c_str(), c);
+        }
+    }
+    // every state variable of channel k under the RTL's names (hdl/qep.py
+    // QEPChannel), the filters' as fa_s1, fa_s2, fa_out, fa_cnt, fb_..., fi_...
+    template <class F>
+    void visit_channel(int k, F&& f) const {
+        const qep::Channel& c = ch_[k];
+        f("ctrl", c.ctrl), f("max", c.max), f("ut_period", c.ut_period);
+        f("wd_timeout", c.wd_timeout), f("irq_en", c.irq_en), f("flags", c.flags);
+        f("pos", c.pos), f("dir", c.dir), f("idx_pos", c.idx_pos), f("idx_seen", c.idx_seen);
+        f("perr_count", c.perr_count), f("ut_cnt", c.ut_cnt), f("acc", c.acc);
+        f("ut_pos", c.ut_pos), f("ut_delta", c.ut_delta), f("pre", c.pre), f("timer", c.timer);
+        f("upc", c.upc), f("cdir", c.cdir), f("cap_period", c.cap_period);
+        f("cap_povf", c.cap_povf), f("cap_pdchg", c.cap_pdchg), f("wd", c.wd);
+        f("snap_pos", c.snap_pos), f("snap_delta", c.snap_delta), f("snap_cap", c.snap_cap);
+        const qep::Filter* fs[3] = {&c.fa, &c.fb, &c.fi};
+        static const char* names[3][4] = {{"fa_s1", "fa_s2", "fa_out", "fa_cnt"},
+                                          {"fb_s1", "fb_s2", "fb_out", "fb_cnt"},
+                                          {"fi_s1", "fi_s2", "fi_out", "fi_cnt"}};
+        for (int j = 0; j < 3; ++j) {
+            f(names[j][0], fs[j]->s1), f(names[j][1], fs[j]->s2);
+            f(names[j][2], fs[j]->out), f(names[j][3], fs[j]->cnt);
+        }
+    }
 
     // Up to nmax edges with the pins held and no bus write queued, stopping
     // before an edge when the inputs have settled and, when `irq0` (the irq
