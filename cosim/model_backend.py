@@ -27,6 +27,7 @@ from __future__ import annotations
 from hdl.avalon import Response
 from hdl.model import _cores
 from hdl.sopc import SoPCConfig, memory_map
+from hdl.spec.base import DATA_WIDTH
 from hdl.spec.soc import system
 
 from .backend import HardwareBackend, AdvanceResult, BusResult, BackendError
@@ -67,17 +68,18 @@ class ModelBackend(HardwareBackend):
     def __init__(self, config=None, *, fast_edges=True, **_options):
         config = config or SoPCConfig()
         desc = native_description(config)
-        self._soc = _cores.SoPC(desc)
         super().__init__(memory_map(config), config.clock_hz)
+        self._soc = _cores.SoPC(desc)
         self._check_windows(desc)
         self._in_w = {name: w for name, _, _, w in desc["inputs"]}
         self._out_w = {name: w for name, _, _, w in desc["outputs"]}
         self._out_names = list(self._out_w)
         self.fast_edges = fast_edges
+        self.cycle, self._irq = self._soc.cycle, self._soc.irq
 
     def _check_windows(self, desc):
         """The RTL's memory map (the firmware's) and the description must agree."""
-        have = [(s["name"], s["base"], s["span"], [4 * w for w in s["words"]])
+        have = [(s["name"], s["base"], s["span"], [DATA_WIDTH // 8 * w for w in s["words"]])
                 for s in desc["slots"]]
         want = [(p.name, p.base, p.span, sorted(r.offset for r in p.registers))
                 for p in self.memory_map.peripherals]
@@ -86,17 +88,9 @@ class ModelBackend(HardwareBackend):
                                f"from the RTL memory map's {want!r}")
 
     # -- state ---------------------------------------------------------------------
-    @property
-    def cycle(self) -> int:
-        """Clock edges since reset."""
-        return self._soc.cycle
-
-    @cycle.setter
-    def cycle(self, value):
-        if value != self._soc.cycle:
-            raise AttributeError(f"the model backend's cycle is read-only (now "
-                                 f"{self._soc.cycle}, not {value!r})")
-
+    # ``cycle`` and the irq level (``_irq``, read by ``irq``) are plain attributes,
+    # refreshed from the native model after every operation (the engine reads
+    # them all the time).
     @property
     def fast_edges(self) -> bool:
         """Whether runs of encoder edges take the QEP model's fast path."""
@@ -111,10 +105,6 @@ class ModelBackend(HardwareBackend):
         """The edge fast path's use so far: ``calls``, pin ``events`` taken, and
         the calls that took none (``refused``)."""
         return self._soc.fast_path_stats
-
-    @property
-    def irq(self) -> bool:
-        return self._soc.irq
 
     @property
     def outputs(self) -> dict:
@@ -139,24 +129,25 @@ class ModelBackend(HardwareBackend):
         r = self._soc.advance(n, pins, stop_on_irq, stop_on_output)
         if r is None:
             self._bad_pins(pins, n)
-        return AdvanceResult(*r)
+        cycles, reason, used, self.cycle, self._irq = r
+        return AdvanceResult(cycles, reason, used)
 
     def read(self, address, pins=()):
-        start = self._soc.cycle
+        start = self.cycle
         r = self._soc.transfer(False, address, 0, 0xF, pins)
         if r is None:
             self._bad_pins(pins, 0)
-        data, resp, cycles, used = r
+        data, resp, cycles, used, self.cycle, self._irq = r
         if self.record_transfers:
             self.transfers.append((start, "read", address, data, resp))
         return BusResult(data, _RESPONSES[resp], cycles, used)
 
     def write(self, address, data, byteenable=0xF, pins=()):
-        start = self._soc.cycle
+        start = self.cycle
         r = self._soc.transfer(True, address, data & 0xFFFF_FFFF, byteenable & 0xF, pins)
         if r is None:
             self._bad_pins(pins, 0)
-        _, resp, cycles, used = r
+        _, resp, cycles, used, self.cycle, self._irq = r
         if self.record_transfers:
             self.transfers.append((start, "write", address, data, resp))
         return BusResult(0, _RESPONSES[resp], cycles, used)

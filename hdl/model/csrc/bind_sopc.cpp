@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "sopc.hpp"
+#include "sopc_py.hpp"
 
 namespace py = pybind11;
 
@@ -103,7 +104,8 @@ struct PySoPC {
         if (!parse(pins)) return py::none();
         const omni::AdvanceResult r =
             model.advance(n, buf.data(), buf.size(), stop_on_irq, stop_on_output);
-        return py::make_tuple(r.cycles, reasons[int(r.reason)], r.pins_used);
+        return py::make_tuple(r.cycles, reasons[int(r.reason)], r.pins_used, model.cycle(),
+                              model.irq());
     }
 
     py::object transfer(bool write, int64_t address, uint32_t data, unsigned byteenable,
@@ -111,7 +113,8 @@ struct PySoPC {
         if (!parse(pins)) return py::none();
         const omni::BusResult r =
             model.transfer(write, address, data, byteenable, buf.data(), buf.size());
-        return py::make_tuple(r.data, r.response, r.cycles, r.pins_used);
+        return py::make_tuple(r.data, r.response, r.cycles, r.pins_used, model.cycle(),
+                              model.irq());
     }
 
     py::list take_output_events() {
@@ -129,73 +132,23 @@ struct PySoPC {
     }
 };
 
-template <class T>
-T get(const py::dict& d, const char* key) {
-    if (!d.contains(key))
-        throw py::value_error(std::string("SoPC description: key '") + key + "' missing");
-    return d[key].cast<T>();
-}
-
-std::vector<omni::PortDesc> ports(const py::list& l) {
-    std::vector<omni::PortDesc> out;
-    for (py::handle h : l) {
-        auto t = h.cast<std::tuple<std::string, int, int, int>>();
-        out.push_back({std::get<0>(t), std::get<1>(t), std::get<2>(t), std::get<3>(t)});
-    }
-    return out;
-}
-
-omni::SystemDesc describe(const py::dict& d) {
-    omni::SystemDesc s;
-    for (py::handle h : get<py::list>(d, "slots")) {
-        py::dict sd = h.cast<py::dict>();
-        omni::SlotDesc slot;
-        slot.name = get<std::string>(sd, "name");
-        slot.kind = get<std::string>(sd, "kind");
-        slot.base = get<uint32_t>(sd, "base");
-        slot.span = get<uint32_t>(sd, "span");
-        slot.words = get<std::vector<int>>(sd, "words");
-        slot.params = get<std::map<std::string, int64_t>>(sd, "params");
-        py::object irq = sd.contains("irq") ? py::object(sd["irq"]) : py::object(py::none());
-        slot.irq = irq.is_none() ? -1 : irq.cast<int>();
-        s.slots.push_back(std::move(slot));
-    }
-    for (py::handle h : get<py::list>(d, "connections")) {
-        auto t = h.cast<std::tuple<int, int, int, int>>();
-        s.connections.push_back({std::get<0>(t), std::get<1>(t), std::get<2>(t), std::get<3>(t)});
-    }
-    py::object sink = d.contains("irq_sink") ? py::object(d["irq_sink"]) : py::object(py::none());
-    if (!sink.is_none()) {
-        auto t = sink.cast<std::tuple<int, int>>();
-        s.irq_sink = std::get<0>(t);
-        s.irq_sink_wire = std::get<1>(t);
-    }
-    s.inputs = ports(get<py::list>(d, "inputs"));
-    s.outputs = ports(get<py::list>(d, "outputs"));
-    py::dict bus = get<py::dict>(d, "bus");
-    s.bus.transfer_cycles = get<int>(bus, "transfer_cycles");
-    s.bus.error_cycles = get<int>(bus, "error_cycles");
-    s.bus.okay = get<uint32_t>(bus, "okay");
-    s.bus.slverr = get<uint32_t>(bus, "slverr");
-    s.bus.decodeerror = get<uint32_t>(bus, "decodeerror");
-    return s;
-}
-
 }  // namespace
 
 void bind_sopc(py::module_& m) {
     py::class_<PySoPC>(m, "SoPC", "Native SoPC model: the cores behind one host port "
                                   "(cosim/model_backend.py)")
-        .def(py::init([](const py::dict& d) { return new PySoPC(describe(d)); }),
+        .def(py::init([](const py::dict& d) { return new PySoPC(omni::system_desc(d)); }),
              py::arg("description"))
         .def_property_readonly("cycle", [](const PySoPC& s) { return s.model.cycle(); })
         .def_property_readonly("irq", [](const PySoPC& s) { return s.model.irq(); })
         .def("advance", &PySoPC::advance, py::arg("n"), py::arg("pins"),
              py::arg("stop_on_irq"), py::arg("stop_on_output"),
-             "(cycles, reason, pins used), or None if a pin event is invalid")
+             "(cycles, reason, pins used, cycle now, irq now), or None if a pin event is "
+             "invalid")
         .def("transfer", &PySoPC::transfer, py::arg("write"), py::arg("address"),
              py::arg("data"), py::arg("byteenable"), py::arg("pins"),
-             "(data, response, cycles, pins used), or None if a pin event is invalid")
+             "(data, response, cycles, pins used, cycle now, irq now), or None if a pin event "
+             "is invalid")
         .def("peek", [](PySoPC& s, int64_t address) { return s.model.peek(address); },
              py::arg("address"))
         .def("outputs", &PySoPC::outputs)

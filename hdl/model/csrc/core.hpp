@@ -17,8 +17,8 @@
 // * Pins and wires are addressed by their index in the core's description
 //   (layout::<kind>::PIN_<NAME>, WIRE_<NAME> in the generated layout.hpp).
 // * The interrupt sink of the SoPC (the core whose description says
-//   irq_sink) takes the irq of every core with an IRQ number through
-//   set_irq_in (bit n = IRQ n), as the RTL's irq_in port.
+//   irq_sink) takes the irq of every core with an IRQ number on its one
+//   in-wire (set_wire; bit n = IRQ n), as the RTL's irq_in port.
 // * A core's `cycle` is the SoPC's cycle it has been ticked to (all cores
 //   start at 0), so pin events carry the same cycles for every core.
 #pragma once
@@ -68,8 +68,6 @@ public:
     virtual uint32_t pin(int /*index*/) const { return 0; }
     virtual void set_wire(int /*index*/, uint32_t /*value*/) {}
     virtual uint32_t wire(int /*index*/) const { return 0; }
-    // the interrupt sink's input vector (only the irq_sink core uses it)
-    virtual void set_irq_in(uint32_t /*vector*/) {}
 
     // Fast path over a run of pin events on this core's pins (optional; a
     // core that has one says so with has_pin_run). events[k..n) are

@@ -676,11 +676,13 @@ int64_t QepModel::first_irq_edge(const qep::Channel& c, uint32_t pa, uint32_t pb
 // D = 2 + max(filt, 1) edges (two synchronizer flops, then the filter count),
 // and the channel is settled again after that edge. The D - 1 edges before it
 // change no filter output, so they are one jump(); the counting edge is one
-// full step(). This is taken only when no other pin event comes within those
-// D cycles and that edge cannot set an enabled flag (phase error, index,
-// capture, wrap) nor restart a timer whose enabled flag it would set later (a
-// saturated capture timer, an expired watchdog); otherwise it stops before the
-// event, for the per-cycle path. It only starts with no bus write queued and
+// full step(). This is taken only when no other pin event of the same
+// channel comes within those D cycles (see "Clusters" below for the other
+// channels' events), the counting edge lands by `stop`, and that edge cannot
+// set an enabled flag (phase error, index, capture, wrap) nor restart a timer
+// whose enabled flag it would set later (a saturated capture timer, an
+// expired watchdog); otherwise it stops before the event, for the per-cycle
+// path. It only starts with no bus write queued and
 // every channel either settled or with its pins changed at the current cycle
 // from a settled state. While the irq is low it never goes past the first
 // cycle at which a timer could raise an enabled flag (cycles_to_event, which
@@ -688,7 +690,9 @@ int64_t QepModel::first_irq_edge(const qep::Channel& c, uint32_t pa, uint32_t pb
 // capture timer, never a stopped one); a high irq stays high without bus
 // writes.
 //
-// (hdl/model/qep.py before the native model missed the restart of a stopped
+// (The Python model before this one also refused an edge when another
+// channel's pin event came within its D cycles; clusters take those.
+// hdl/model/qep.py before the native model missed the restart of a stopped
 // timer, here and in first_irq_edge, and the reset of the position by an
 // index edge in first_irq_edge: its irq then rose late; see
 // tests/test_backends.py::test_model_irq_after_timer_restart.)
@@ -726,11 +730,11 @@ void QepModel::edges_take(uint32_t changed, const uint32_t vec[3], int64_t t, in
     for (uint32_t m = changed; m; m &= m - 1) {
         const int kk = lowest(m);
         qep::Channel& c = ch_[kk];
-        const int64_t gap = t - at[kk];
-        if (gap) c.flags |= c.jump(gap);
         const uint32_t pa = vec[0] >> kk & 1, pb = vec[1] >> kk & 1, pi = vec[2] >> kk & 1;
         const int64_t n1 = filt_len(c.ctrl);
         // the filters that see a change, as they stand before the counting edge
+        // (jump() does not read the filters, so the edges from at[kk] up to the
+        // counting edge are one jump)
         qep::Filter* fs[3] = {&c.fa, &c.fb, &c.fi};
         const uint32_t ps[3] = {pa, pb, pi};
         for (int j = 0; j < 3; ++j) {
@@ -739,11 +743,35 @@ void QepModel::edges_take(uint32_t changed, const uint32_t vec[3], int64_t t, in
                 fs[j]->cnt = uint32_t(n1 - 1);
             }
         }
-        c.flags |= c.jump(n1 + 1);
+        c.flags |= c.jump(t - at[kk] + n1 + 1);
         c.flags |= c.step(pa, pb, pi);
         at[kk] = t + n1 + 2;
     }
 }
+
+// Clusters. Channels are independent of each other (no bus write is queued,
+// so no snapshot; the irq is the OR of the channels' flags, and no edge taken
+// sets an enabled flag), so each channel's edges can be taken in closed form
+// on their own, the other channels' pin events in between or not. A channel
+// can take an edge only when settled, i.e. at least D cycles after its
+// previous change. A group of pin events (those of one cycle) that comes
+// while every channel is settled and is followed by no other within its D
+// cycles is taken on its own (the rule above). Otherwise it starts a
+// cluster: the groups that follow while some channel is still settling.
+// They are taken channel by channel; if one of them cannot be (a change on a
+// channel still settling, an edge that could set an enabled flag, an edge
+// landing after `stop`), the whole cluster is undone and the run stops at its
+// first group, where every channel is settled: the per-cycle path takes it
+// from there. So the per-cycle path only ever sees what it saw before: a
+// cluster is taken whole or not at all.
+struct QepModel::Checkpoint {
+    int64_t t;
+    size_t k;
+    uint32_t vec[3];
+    uint32_t uns;
+    int64_t at[L::MAX_CHANNELS];
+    qep::Channel ch[L::MAX_CHANNELS];
+};
 
 size_t QepModel::take_pin_run(const PinEvent* events, size_t k, size_t nev, const int* pin_of,
                               int64_t limit) {
@@ -779,11 +807,54 @@ size_t QepModel::take_pin_run(const PinEvent* events, size_t k, size_t nev, cons
     uint32_t vec[3] = {a_, b_, index_};
     int64_t at[L::MAX_CHANNELS];
     for (int j = 0; j < n_; ++j) at[j] = start;
+    int64_t busy = start;           // every channel is settled from `busy` on
+    bool in_cluster = false;
+    Checkpoint cp;
+    // The changes `changed` (xa, xb, xi) to the pins `nw` at cycle t, the next
+    // group at t_next: taken (true) or not (false: stop at the cluster start).
+    auto group = [&](uint32_t changed, uint32_t xa, uint32_t xb, uint32_t xi, int64_t t,
+                     const uint32_t nw[3], int64_t t_next, size_t k_here) -> bool {
+        if (t >= busy) {
+            in_cluster = false;
+            if (!edges_quiet(changed, xa, xb, xi, t, std::min(stop, t_next), watch)) {
+                // not alone before the next group: a cluster starts here, or a refusal
+                if (!edges_quiet(changed, xa, xb, xi, t, stop, watch)) return false;
+                cp.t = t;
+                cp.k = k_here;
+                std::copy(vec, vec + 3, cp.vec);
+                cp.uns = uns_;
+                std::copy(at, at + n_, cp.at);
+                std::copy(ch_, ch_ + n_, cp.ch);
+                in_cluster = true;
+            }
+        } else {
+            for (uint32_t m = changed; m; m &= m - 1)
+                if (at[lowest(m)] > t) return false;    // that channel is still settling
+            if (!edges_quiet(changed, xa, xb, xi, t, stop, watch)) return false;
+        }
+        std::copy(nw, nw + 3, vec);
+        edges_take(changed, nw, t, at);
+        for (uint32_t m = changed; m; m &= m - 1) busy = std::max(busy, at[lowest(m)]);
+        return true;
+    };
+    // stop at the start of the cluster (or at this group)
+    auto refuse = [&](int64_t t, size_t k_here) {
+        if (in_cluster) {
+            stop = cp.t;
+            k = cp.k;
+            std::copy(cp.vec, cp.vec + 3, vec);
+            uns_ = cp.uns;
+            std::copy(cp.at, cp.at + n_, at);
+            std::copy(cp.ch, cp.ch + n_, ch_);
+        } else {
+            stop = t;
+            k = k_here;
+        }
+    };
     if (fresh) {
-        int64_t horizon = stop;
-        if (k < nev && events[k].cycle < horizon) horizon = events[k].cycle;
-        if (!edges_quiet(fresh, da, db, di, start, horizon, watch)) return k;
-        edges_take(fresh, vec, start, at);
+        const uint32_t nw[3] = {vec[0], vec[1], vec[2]};
+        const int64_t t_next = k < nev ? events[k].cycle : NEVER;
+        if (!group(fresh, da, db, di, start, nw, t_next, k)) return k;
         uns_ = 0;
     }
     while (k < nev) {
@@ -795,20 +866,16 @@ size_t QepModel::take_pin_run(const PinEvent* events, size_t k, size_t nev, cons
             nw[pin_of[events[j].port]] = events[j].value;
             ++j;
         }
-        int64_t horizon = stop;
-        if (j < nev && events[j].cycle < horizon) horizon = events[j].cycle;
         const uint32_t xa = nw[0] ^ vec[0], xb = nw[1] ^ vec[1], xi = nw[2] ^ vec[2];
         const uint32_t changed = (xa | xb | xi) & all_;
-        if (!edges_quiet(changed, xa, xb, xi, t, horizon, watch)) {
-            stop = t;
+        const int64_t t_next = j < nev ? events[j].cycle : NEVER;
+        if (!group(changed, xa, xb, xi, t, nw, t_next, k)) {
+            refuse(t, k);
             break;
         }
-        vec[0] = nw[0];
-        vec[1] = nw[1];
-        vec[2] = nw[2];
-        edges_take(changed, nw, t, at);
         k = j;
     }
+    if (stop <= start) return k;    // the fresh group's cluster was undone: nothing taken
     for (int j = 0; j < n_; ++j)
         if (stop > at[j]) ch_[j].flags |= ch_[j].jump(stop - at[j]);
     a_ = vec[0];

@@ -160,6 +160,7 @@ public:
     int64_t advance_quiet(int64_t nmax, bool irq0, bool* rose = nullptr);
 
 private:
+    struct Checkpoint;
     struct Write {
         int word;
         uint32_t data;

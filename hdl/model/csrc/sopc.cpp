@@ -356,7 +356,7 @@ BusResult SoPCModel::transfer(bool write, int64_t address, uint32_t data, unsign
     size_t k = 0;
     run(start + cycles, pins, npins, false, false, &k);
     if (record_transfers)
-        transfers.push_back({start, write, uint32_t(address), write ? data : rdata, resp});
+        transfers.push_back({start, cycles, write, uint32_t(address), write ? data : rdata, resp});
     return {rdata, resp, cycles, k};
 }
 

@@ -106,6 +106,7 @@ struct OutputEvent {
 
 struct Transfer {
     int64_t start;
+    int cycles;
     bool write;
     uint32_t address, data, response;
 };
