@@ -57,7 +57,9 @@ struct DacTimingSet {
 
 // Minimum setup, pulse, hold, settle cycles at `clock_hz` from the latch and
 // converter data-sheet figures (hdl.spec.dac.min_cycles, evaluated the same
-// way in IEEE doubles); every value is at least 1.
+// way in IEEE doubles); every value is at least 1. A clock whose minimum
+// does not fit its field of the timing register is refused, with the
+// message of hdl.spec.dac.describe.
 inline DacTimingSet dac_min_cycles(int64_t clock_hz) {
     if (clock_hz <= 0)
         throw std::invalid_argument("clock_hz must be a positive integer, not " +

@@ -77,7 +77,8 @@ public:
             case lay_timer::PERIODL: return periodl;
             case lay_timer::PERIODH: return periodh;
             case lay_timer::SNAPL: return snapshot & lay_timer::SNAPL_VALUE_MASK;
-            case lay_timer::SNAPH: return snapshot >> lay_timer::SNAPL_VALUE_WIDTH & lay_timer::SNAPH_VALUE_MASK;
+            case lay_timer::SNAPH:
+                return snapshot >> lay_timer::SNAPL_VALUE_WIDTH & lay_timer::SNAPH_VALUE_MASK;
             default: return 0;  // a hole
         }
     }
