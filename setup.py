@@ -29,8 +29,11 @@ CXXFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fvisibility=hidden",
             "-Wall", "-Wno-unused-function"]
 
 
-def _sources(folder):
-    return sorted(str(p.relative_to(ROOT)) for p in (ROOT / folder).glob("*.cpp"))
+def _sources(folder, *, bindings=True):
+    """The C++ sources of ``folder``; without its Python bindings (``bind_*``,
+    ``module.cpp``) when another extension compiles them in."""
+    return sorted(str(p.relative_to(ROOT)) for p in (ROOT / folder).glob("*.cpp")
+                  if bindings or not (p.name.startswith("bind_") or p.name == "module.cpp"))
 
 
 class build_ext(_build_ext):
@@ -46,8 +49,10 @@ class build_ext(_build_ext):
         super().run()
 
 
-def _ext(name, folder):
-    return Pybind11Extension(name, _sources(folder), cxx_std=17,
+def _ext(name, folder, *extra):
+    return Pybind11Extension(name, _sources(folder) + [s for d in extra for s in
+                                                         _sources(d, bindings=False)],
+                             cxx_std=17,
                              include_dirs=[str(GEN), "hdl/model/csrc", "cosim/csrc/engine"],
                              extra_compile_args=CXXFLAGS,
                              depends=[str(p.relative_to(ROOT)) for d in
@@ -56,5 +61,6 @@ def _ext(name, folder):
 
 
 setup(ext_modules=[_ext("hdl.model._cores", "hdl/model/csrc"),
-                   _ext("cosim._engine", "cosim/csrc/engine")],
+                   # the engine holds the SoPC model directly: the core models again
+                   _ext("cosim._engine", "cosim/csrc/engine", "hdl/model/csrc")],
       cmdclass={"build_ext": build_ext})

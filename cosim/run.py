@@ -37,14 +37,13 @@ from firmware.app import AppConfig, build_app
 from firmware.control import make_controller
 from firmware.hal import HAL
 from firmware.rtos import Kernel
-from hdl.sopc import SoPCConfig
+from hdl.spec.soc import SoPCConfig, memory_map
 
 from . import plant as pl
 from .analog import AnalogParams
 from .backend import make_backend, BACKENDS
-from .board import DACBoard
-from .encoder import EncoderBank, EncoderParams
-from .engine import HardwareSide
+from .encoder import EncoderParams
+from .engine import fill_waves, hardware_side
 from .metrics import combine_cases, compute_metrics
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -56,28 +55,6 @@ class CoSimResult:
     out_dir: Path | None
     metrics: dict
     telemetry: list = field(default_factory=list)
-
-
-class _Encoders:
-    """:class:`cosim.encoder.EncoderBank` with the engine's reset/resync names."""
-
-    def __init__(self, bank: EncoderBank):
-        self.bank = bank
-        self.resyncs = 0
-
-    def reset(self, angles):
-        self.bank.reset(list(angles), cycle=0)
-
-    def levels(self, cycle):
-        """Pin events that set every encoder pin to the bank's state at ``cycle``."""
-        return [(cycle, port, v) for port, v in zip(self.bank.ports, self.bank.vectors())]
-
-    def resync(self, cycle, angles):
-        self.resyncs += 1
-        self.bank.reset(list(angles), cycle=cycle)
-
-    def pin_events(self, c0, c1, a0, r0, a1, r1):
-        return self.bank.pin_events(c0, c1, list(a0), list(r0), list(a1), list(r1))
 
 
 class _Progress:
@@ -118,21 +95,23 @@ def _hardware(sc: Scenario, clock_hz=None, control_hz=None):
 
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
-                   waves=None, trace=False) -> tuple[dict, dict]:
+                   waves=None, trace=False, configure=None) -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
     interrupted caller can still save what was done. ``waves`` is a
     :class:`cosim.waves.WaveRecorder` to fill. With ``trace``, the
     report also holds every bus transfer and every output event (the
-    backend-equivalence test compares them).
+    backend-equivalence test compares them). ``configure(side)`` is called with
+    the native engine before the firmware starts (tests switch on its
+    diagnostics there).
     """
     hw = hw or sc.hardware
     clock, rate = hw.clock_hz, hw.control_hz
     period = clock // rate
     config = SoPCConfig(clock_hz=clock)
-    be = make_backend(backend, config)
-    be.record_transfers = trace
+    # the model backend lives inside the native engine; the others are objects
+    be = None if backend == "model" else make_backend(backend, config)
     try:
         rng = random.Random(seed)
         x0 = pl.initial_state(case.pose0, params=sc.plant)
@@ -140,15 +119,18 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         enc = EncoderParams(lines=lines, gear_ratio=float(hw.gear_ratio))
         # a random encoder phase: the wheel sits somewhere between two counts
         x0[6:9] = [rng.random() * 2 * np.pi / enc.counts_per_wheel_rev for _ in range(3)]
-        bank = _Encoders(EncoderBank(3, enc, clock_hz=clock))
         analog = AnalogParams(vref=hw.dac_vref, bipolar=True, amp_gain=hw.u_max / hw.dac_vref,
                               v_sat=hw.u_max, clock_hz=clock)
-        board = DACBoard(analog)
-        step = plant_step or period // 2
-        side = HardwareSide(backend=be, plant_params=sc.plant, x0=x0, encoders=bank,
-                            analog=board, plant_step=step, recorder=waves)
+        side = hardware_side(backend=be or "model", config=config, plant_params=sc.plant,
+                             x0=x0, encoders=[enc] * 3, analog=analog,
+                             plant_step=plant_step or period // 2)
+        side.trace = trace
+        if waves is not None:
+            side.set_waves(waves.c0, waves.c1)
+        if configure is not None:
+            configure(side)
         kernel = Kernel(side, ticks_per_sec=rate)
-        hal = HAL(side, be.memory_map)
+        hal = HAL(side, be.memory_map if be is not None else memory_map(config))
         ctrl = make_controller(controller, case.reference, 1.0 / rate, hw.u_max,
                                **sc.controller_params(controller))
         cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0))
@@ -175,24 +157,29 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         tel = _assemble(truth, app.telemetry())
         report = app.report()
         cycles = side.now()
+        stats = side.encoder_stats()
         report["engine"] = {
-            "backend": be.name, "cycles": cycles, "wall_s": wall,
+            "backend": backend, "cycles": cycles, "wall_s": wall,
             "cycles_per_s": cycles / wall if wall else None,
             "real_time_factor": (cycles / clock) / wall if wall else None,
             "plant_windows": side.windows, "window_cuts": side.cuts,
-            "bus_cycles": side.bus_cycles, "bus_transfers": hal.reads + hal.writes,
-            "latch_events": len(board.latch_events),
-            "encoder_events": sum(s.events for s in bank.bank.stats),
-            "encoder_merged_edges": sum(s.merged for s in bank.bank.stats),
-            "encoder_resyncs": bank.resyncs,
+            "bus_cycles": side.bus_cycles, "bus_transfers": side.bus_transfers,
+            "latch_events": len(side.latch_events()),
+            "encoder_events": sum(s["events"] for s in stats),
+            "encoder_merged_edges": sum(s["merged"] for s in stats),
+            "encoder_resyncs": side.resyncs,
         }
         if trace:
-            report["trace"] = {"transfers": list(be.transfers),
-                               "outputs": list(side.output_log),
-                               "latches": list(board.latch_events)}
+            report["trace"] = {"transfers": [(c, k, a, d, r)
+                                             for c, _n, k, a, d, r in side.transfers()],
+                               "outputs": side.output_log(),
+                               "latches": side.latch_events()}
+        if waves is not None:
+            fill_waves(side, waves)
         return tel, report
     finally:
-        be.close()
+        if be is not None:
+            be.close()
 
 
 def _assemble(truth, fw):

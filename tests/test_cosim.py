@@ -117,52 +117,80 @@ def test_cli_errors_name_the_flag(capsys):
     assert "--clock-hz '-5', expected a positive integer" in capsys.readouterr().err
 
 
-def test_qep_count_tracks_the_wheel_angle_at_every_window_cut(monkeypatch):
+def test_qep_count_tracks_the_wheel_angle_at_every_window_cut():
     """At every plant-window cut (each DAC latch) the QEP position equals the
     encoder count of the plant's wheel angle (but for the edges still in the
-    QEP's input pipeline): no crossing is lost or added when the window restarts. Regression: pin events at the cut cycle
-    itself were dropped, and at the rose's 11 m radius (≈ 280 k counts/s per
-    wheel) the counts drifted by tens of counts in seconds (measured: 8 lost
-    on wheel 1 in 0.5 s), which showed as millimetres of dead-reckoning drift."""
-    from cosim import engine, plant as pm
+    QEP's input pipeline): no crossing is lost or added when the window
+    restarts. Regression: pin events at the cut cycle itself were dropped, and
+    at the rose's 11 m radius (≈ 280 k counts/s per wheel) the counts drifted
+    by tens of counts in seconds (measured: 8 lost on wheel 1 in 0.5 s),
+    which showed as millimetres of dead-reckoning drift."""
+    from cosim import plant as pm
     from cosim.run import run_case_cosim
+    from hdl.spec.soc import memory_map
     sc = load_scenario("rose")
     k = sc.hardware.counts_per_rev * sc.hardware.gear_ratio / (2 * np.pi)
-    seen = {"off": None, "cuts": 0, "bad": []}      # bad: (cycle, count - angle) off by any
-    orig = engine.HardwareSide._restart_window
+    mm = memory_map()
+    probes = [mm.addr("qep", ("ch", c, "pos")) for c in range(3)]
+    sides = []
 
-    def check(self, u_used):
-        now = self.backend.cycle
-        x = self.x if now == self.w0 else pm.step(self.x, u_used, self.w0 * self._dt,
-                                                  (now - self.w0) * self._dt, self.params)
-        mm = self.backend.memory_map
-        pos = np.array([(self.backend.peek(mm.addr("qep", f"ch{k}_pos")) + 2**31) % 2**32
-                        - 2**31 for k in range(3)])
+    def configure(side):
+        side.trace_cuts = True
+        side.cut_probes = probes
+        sides.append(side)
+    run_case_cosim(sc, sc.cases[0], "improved", 0.5, configure=configure)
+    cuts = sides[0].cut_states()
+    assert len(cuts) > 900
+    off, worst = None, 0
+    for _, x, pos in cuts:
+        pos = np.array([(p + 2**31) % 2**32 - 2**31 for p in pos])
         d = pos - np.floor(k * pm.wheel_angles(x))
-        if seen["off"] is None:
-            seen["off"] = d
-        elif np.any(d != seen["off"]):
-            seen["bad"].append((now, d - seen["off"]))
-        seen["cuts"] += 1
-        return orig(self, u_used)
-    monkeypatch.setattr(engine.HardwareSide, "_restart_window", check)
-    run_case_cosim(sc, sc.cases[0], "improved", 0.5)
-    assert seen["cuts"] > 900
+        if off is None:
+            off = d
+        worst = max(worst, int(np.abs(d - off).max()))
     # an edge of the last few cycles (the cut cycle's own events, the QEP's
     # synchronizer and filter latency) is not counted yet: one count at most
-    assert max((np.abs(d).max() for _, d in seen["bad"]), default=0) <= 1
+    assert worst <= 1
 
 
-def test_initial_pin_levels_use_the_banks_ports():
-    """Regression: the initial levels were always named ``qep__*`` (the adapter
-    asked for an attribute the bank does not have), whatever its ports."""
-    from cosim.encoder import EncoderBank
-    from cosim.run import _Encoders
-    enc = _Encoders(EncoderBank(3, port_prefix="enc__"))
-    enc.reset([0.0, 1.0, 2.0])
-    levels = enc.levels(7)
-    assert [p for _, p, _ in levels] == ["enc__a", "enc__b", "enc__index"]
-    assert [v for _, _, v in levels] == list(enc.bank.vectors())
+def test_initial_pin_levels_on_the_encoder_ports():
+    """Regression: the initial encoder levels were always named ``qep__*``
+    whatever the encoder bank's ports; now the engine takes the board's
+    encoder ports (cosim.engine.ENCODER_PORTS) for the levels and the edges
+    alike. The first pin events a backend gets are the levels, on those ports."""
+    from cosim.backend import make_backend
+    from cosim.encoder import EncoderBank, EncoderParams
+    from cosim.engine import ENCODER_PORTS, hardware_side
+    from cosim.analog import AnalogParams
+    from cosim import plant as pm
+    from hdl.spec.soc import SoPCConfig
+
+    class Recording:
+        def __init__(self, be):
+            self.be, self.pins = be, []
+
+        def __getattr__(self, name):
+            return getattr(self.be, name)
+
+        def advance(self, n, pins=(), **kw):
+            self.pins += list(pins)
+            return self.be.advance(n, pins, **kw)
+
+    sc, hw = short()
+    cfg = SoPCConfig(clock_hz=CLOCK)
+    rec = Recording(make_backend("pysim", cfg))
+    x0 = pm.initial_state((0.1, 0.2, 0.3), params=sc.plant)
+    x0[6:9] = [0.01, 0.5, 1.0]
+    enc = EncoderParams(lines=500, gear_ratio=20.0)
+    try:
+        side = hardware_side(backend=rec, config=cfg, plant_params=sc.plant, x0=x0,
+                             encoders=[enc] * 3, analog=AnalogParams(), plant_step=1000)
+        side.advance(10, False)
+    finally:
+        rec.be.close()
+    bank = EncoderBank(3, enc)
+    bank.reset(pm.wheel_angles(x0))
+    assert rec.pins[:3] == [(0, p, v) for p, v in zip(ENCODER_PORTS, bank.vectors())]
 
 
 def test_metrics_report_the_rtos_deadline_misses(monkeypatch, tmp_path):

@@ -17,6 +17,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "core.hpp"
+
 namespace cosim {
 
 //! One channel: quarter states per radian of wheel angle, signed
@@ -50,13 +52,11 @@ struct EncoderEvent {
 //! The ports of EncoderBank::pin_events, in their order within a cycle.
 enum EncoderPort : int { PORT_A = 0, PORT_B = 1, PORT_INDEX = 2 };
 
-//! A port write: from ``cycle`` on, port ``port`` (EncoderPort) holds the
-//! vector ``value`` (bit i = channel i).
-struct PinEvent {
-    int64_t cycle;
-    int port;
-    uint32_t value;
-};
+//! A port write: from ``cycle`` on, port ``port`` (EncoderPort here; the
+//! engine renumbers it to the SoPC's input port) holds the vector ``value``
+//! (bit i = channel i). The SoPC model's own pin event, so the engine hands
+//! the queue to the hardware without copying.
+using PinEvent = omni::PinEvent;
 
 //! |quarter state| bound, 2**52 (see the header comment).
 constexpr int64_t QUARTER_LIMIT = int64_t(1) << 52;

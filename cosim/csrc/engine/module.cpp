@@ -5,9 +5,11 @@ namespace py = pybind11;
 
 void bind_plant(py::module_& m);  // bind_plant.hpp
 void bind_encoder(py::module_& m);
+void bind_engine(py::module_& m);
 
 PYBIND11_MODULE(_engine, m) {
     m.doc() = "Native plant, encoders and co-simulation engine of omnisopc";
     bind_plant(m);
     bind_encoder(m);
+    bind_engine(m);
 }

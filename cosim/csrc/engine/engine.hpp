@@ -172,9 +172,16 @@ public:
     //! (cycle, U1, U2, U3) at every voltage change
     std::vector<std::array<double, 4>> voltage_log;
     WaveLog waves;
-    //! per cut (trace_cuts): cycle and the plant state there, before the restart
+    //! per cut (trace_cuts): the cycle, the plant state there and what a read of
+    //! each of ``cut_probes`` returns (Hardware::peek), before the restart
     bool trace_cuts = false;
-    std::vector<std::pair<int64_t, State>> cut_states;
+    std::vector<uint32_t> cut_probes;
+    struct Cut {
+        int64_t cycle;
+        State x;
+        std::vector<uint32_t> probes;
+    };
+    std::vector<Cut> cut_states;
 
     const omni::DACBoard& board() const { return board_; }
     const EncoderBank& encoders() const { return enc_; }

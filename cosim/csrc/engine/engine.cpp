@@ -84,7 +84,11 @@ void Engine::restart_window(const std::array<double, 3>& u_used) {
     const int64_t now = hw_->cycle();
     if (now > w0_) x_ = step(x_, u_used.data(), double(w0_) * dt_, double(now - w0_) * dt_,
                              params_);
-    if (trace_cuts) cut_states.emplace_back(now, x_);
+    if (trace_cuts) {
+        Cut c{now, x_, {}};
+        for (uint32_t a : cut_probes) c.probes.push_back(hw_->peek(a));
+        cut_states.push_back(std::move(c));
+    }
     enc_.reset(wheel_angles(x_), now);
     ++resyncs;
     w0_ = w1_ = now;

@@ -269,12 +269,14 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                      l.append(py::make_tuple(int64_t(v[0]), v[1], v[2], v[3]));
                  return l;
              })
+        .def_property("cut_probes", [](const PyEngine& p) { return p.e->cut_probes; },
+                      [](PyEngine& p, std::vector<uint32_t> v) { p.e->cut_probes = std::move(v); })
         .def("cut_states", [](const PyEngine& p) {
                  py::list l;
                  for (const auto& c : p.e->cut_states)
-                     l.append(py::make_tuple(c.first, state_array(c.second)));
+                     l.append(py::make_tuple(c.cycle, state_array(c.x), c.probes));
                  return l;
-             }, "With trace_cuts: (cycle, plant state) at every window cut.")
+             }, "With trace_cuts: (cycle, plant state, probe reads) at every window cut.")
         .def("encoder_stats", [](const PyEngine& p) {
                  py::list l;
                  for (const auto& s : p.e->encoders().stats())
