@@ -1,8 +1,8 @@
 """Serial bus backend: the firmware's :class:`firmware.hal.Bus` over a UART to a board.
 
-The FPGA side is ``hdl.uart_bridge.UARTBridge`` (the frame format, CRC and
-status codes are documented there and in ``docs/fpga.md``). This module only
-reads plain constants from it, never a Signal::
+The FPGA side is ``hdl.uart_bridge.UARTBridge``; both ends take the frame
+format, CRC and status codes from the pure protocol module
+:mod:`hdl.spec.uart_protocol` (documented in ``docs/fpga.md``)::
 
     from firmware.serial_bus import SerialBus
     bus = SerialBus.open("/dev/ttyUSB1", baudrate=1_000_000)
@@ -23,7 +23,9 @@ write to a W1C or command register acts twice).
 
 from __future__ import annotations
 
-from hdl.uart_bridge import (REP_SYNC, Status, crc8, request_bytes, MAX_OUTSTANDING)
+from hdl.spec.uart_protocol import (REP_SYNC, REPLY_HEADER_LEN, REPLY_LEN, READ_REPLY_LEN,
+                                    STATUS_RESERVED, Status, crc8, parse_status, request_bytes,
+                                    MAX_OUTSTANDING)
 
 __all__ = ["SerialBus", "SerialBusError", "SerialTimeout", "ReplyCRCError", "BridgeError",
            "ReplyError"]
@@ -48,7 +50,7 @@ class ReplyError(SerialBusError):
 
 
 class BridgeError(SerialBusError):
-    """The bridge rejected the request (``code`` is a :class:`hdl.uart_bridge.Status`)."""
+    """The bridge rejected the request (``code`` is a :class:`hdl.spec.uart_protocol.Status`)."""
 
     def __init__(self, code, op, address):
         self.code = Status(code)
@@ -217,10 +219,10 @@ class SerialBus:
                 self.stats["reply_errors"] += 1
                 raise _Unsure(ReplyError(f"{op} at {address:#06x}: no reply sync byte in "
                                          f"{_FRAME_GARBAGE_LIMIT} bytes"))
-            head = b + self._read_exact(2, "reply header", op, address)
+            head = b + self._read_exact(REPLY_HEADER_LEN - 1, "reply header", op, address)
             status, rtag = head[1], head[2]
-            code, has_data, response = status >> 4, (status >> 2) & 1, status & 3
-            n = 5 if has_data else 1
+            code, has_data, response = parse_status(status)
+            n = (READ_REPLY_LEN if has_data else REPLY_LEN) - REPLY_HEADER_LEN
             rest = self._read_exact(n, "reply body", op, address)
             frame = head + rest
             if crc8(frame[:-1]) != frame[-1]:
@@ -235,7 +237,7 @@ class SerialBus:
                 # unless it names no tag (the bridge lost the frame before its tag).
                 if rtag != 0:
                     continue
-            if code not in {s.value for s in Status} or (status & 0x08):
+            if code not in {s.value for s in Status} or (status & STATUS_RESERVED):
                 self.stats["reply_errors"] += 1
                 raise _Unsure(ReplyError(f"{op} at {address:#06x}: impossible status "
                                          f"{status:#04x}"))
@@ -246,5 +248,5 @@ class SerialBus:
                 self.stats["reply_errors"] += 1
                 raise _Unsure(ReplyError(f"{op} at {address:#06x}: reply "
                                          f"{'with' if has_data else 'without'} data"))
-            value = int.from_bytes(frame[3:7], "big") if has_data else 0
+            value = int.from_bytes(frame[REPLY_HEADER_LEN:-1], "big") if has_data else 0
             return value, response

@@ -70,8 +70,6 @@ keeps no more than :data:`MAX_OUTSTANDING` requests outstanding.
 
 from __future__ import annotations
 
-import enum
-
 from amaranth.hdl import Module, Signal, Cat, Const, Mux
 from amaranth.lib import wiring
 from amaranth.lib.cdc import FFSynchronizer
@@ -79,81 +77,14 @@ from amaranth.lib.fifo import SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
 from . import avalon
+from .spec.uart_protocol import (REQ_SYNC, REP_SYNC, CMD_READ, CMD_WRITE, CRC_POLY, MIN_DIVIDER,
+                                 RX_DEPTH, TX_DEPTH, MAX_OUTSTANDING, Status, crc8,
+                                 request_bytes, reply_bytes, divider_for)
 
 __all__ = ["UARTPins", "UARTRx", "UARTTx", "UARTBridge", "Status", "REQ_SYNC", "REP_SYNC",
            "CMD_READ", "CMD_WRITE", "CRC_POLY", "crc8", "divider_for", "MIN_DIVIDER",
            "MAX_OUTSTANDING", "request_bytes", "reply_bytes", "BridgedSoPC", "UARTModel",
            "SimSerial"]
-
-REQ_SYNC = 0xA5
-REP_SYNC = 0x5A
-CMD_READ = 0x01
-CMD_WRITE = 0x02
-CRC_POLY = 0x07
-#: Smallest supported clock cycles per bit.
-MIN_DIVIDER = 4
-#: FIFO depths (bytes) of the receive and reply buffers.
-RX_DEPTH = 16
-TX_DEPTH = 16
-#: Requests a host may keep in flight without overrunning the bridge's FIFOs.
-MAX_OUTSTANDING = 2
-
-
-class Status(enum.IntEnum):
-    """``CODE`` field of a reply's ``STATUS`` byte."""
-    DONE = 0
-    CRC = 1
-    COMMAND = 2
-    ALIGN = 3
-    TIMEOUT = 4
-    FRAMING = 5
-
-
-def crc8(data, crc=0):
-    """CRC-8 (poly 0x07, init ``crc``, no reflection, no final XOR) of ``data`` bytes."""
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ CRC_POLY) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc
-
-
-def request_bytes(op, tag, address, data=0, byteenable=0xF):
-    """The request frame (``op`` "read" or "write") as bytes, CRC included."""
-    if op == "read":
-        body = bytes([REQ_SYNC, CMD_READ, tag, address >> 8 & 0xFF, address & 0xFF])
-    elif op == "write":
-        body = bytes([REQ_SYNC, (byteenable & 0xF) << 4 | CMD_WRITE, tag,
-                      address >> 8 & 0xFF, address & 0xFF]) + (data & 0xFFFF_FFFF).to_bytes(4, "big")
-    else:
-        raise ValueError(f"op must be 'read' or 'write', not {op!r}")
-    return body + bytes([crc8(body)])
-
-
-def reply_bytes(code, tag, response=0, data=None):
-    """A reply frame as the bridge sends it (for models and tests)."""
-    status = int(code) << 4 | (4 if data is not None else 0) | (response & 3)
-    body = bytes([REP_SYNC, status, tag]) + (b"" if data is None else data.to_bytes(4, "big"))
-    return body + bytes([crc8(body)])
-
-
-def divider_for(clock_hz, baud, *, tolerance=0.02):
-    """Clock cycles per bit for ``baud`` at ``clock_hz``; ``ValueError`` if the
-    rate error exceeds ``tolerance`` or the divider is below :data:`MIN_DIVIDER`."""
-    if not isinstance(clock_hz, int) or clock_hz <= 0:
-        raise ValueError(f"clock_hz must be a positive integer, not {clock_hz!r}")
-    if not isinstance(baud, int) or baud <= 0:
-        raise ValueError(f"baud must be a positive integer, not {baud!r}")
-    div = round(clock_hz / baud)
-    if div < MIN_DIVIDER:
-        raise ValueError(f"baud {baud} at {clock_hz} Hz needs {clock_hz / baud:.2f} cycles per "
-                         f"bit; at least {MIN_DIVIDER} are required")
-    err = abs(clock_hz / div - baud) / baud
-    if err > tolerance:
-        raise ValueError(f"baud {baud} at {clock_hz} Hz: divider {div} gives "
-                         f"{clock_hz / div:.0f} baud, {err:.1%} off (limit {tolerance:.0%})")
-    return div
-
 
 def _check_divider(divider):
     if not isinstance(divider, int) or isinstance(divider, bool) or divider < MIN_DIVIDER:
