@@ -38,6 +38,7 @@ from firmware.control import make_controller
 from firmware.hal import HAL
 from firmware.rtos import Kernel
 from hdl.sopc import SoPCConfig
+from hdl.spec import soc as spec
 
 from . import plant as pl
 from .analog import AnalogParams
@@ -150,7 +151,8 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         side = HardwareSide(backend=be, plant_params=sc.plant, x0=x0, encoders=bank,
                             analog=board, plant_step=step, recorder=waves)
         kernel = Kernel(side, ticks_per_sec=rate)
-        hal = HAL(side, be.memory_map)
+        # the firmware's addresses, fields and enums: the Signal-free description
+        hal = HAL(side, spec.memory_map(spec.SoPCConfig(clock_hz=clock)))
         ctrl = make_controller(controller, case.reference, 1.0 / rate, hw.u_max,
                                **sc.controller_params(controller))
         cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0))

@@ -9,14 +9,14 @@ from firmware.cost import CostMeter, NIOS2F_FPH2_50MHZ
 from firmware.hal import HAL
 from firmware.rtos import Kernel
 from firmware.trajectory import rose
-from hdl.sopc import SoPCConfig, memory_map
+from hdl.spec.soc import SoPCConfig, memory_map
 
-from test_drivers import SimPlatform, make_backend, quad_events
+from test_drivers import SimPlatform, firmware_map, make_backend, quad_events
 
 
 def make_app(backend, *, control_hz, controller="adaptive", **kw):
     p = SimPlatform(backend)
-    hal = HAL(p, backend.memory_map)
+    hal = HAL(p, firmware_map(backend))
     extra = {k: kw.pop(k) for k in ("extra_cycles", "controller_ops") if k in kw}
     cfg = AppConfig(clock_hz=backend.clock_hz, control_hz=control_hz, u_max=120.0,
                     pose0=(11.0, 0.0, 0.0), **kw)

@@ -15,6 +15,7 @@ from firmware.drivers.sysid import MAGIC
 from firmware.hal import HAL
 from firmware.rtos import Kernel
 from hdl.sopc import SoPCConfig
+from hdl.spec import soc as spec
 from hdl.sysid import SYSID_MAGIC
 
 CLOCK = 1_000_000
@@ -41,6 +42,11 @@ def make_backend(clock_hz=CLOCK, vcd=None):
         be._in = ins
         be._in_w = {k: len(v) for k, v in ins.items()}
     return be
+
+
+def firmware_map(backend):
+    """The register description the firmware is built with, for ``backend``'s SoPC."""
+    return spec.memory_map(spec.SoPCConfig(clock_hz=backend.clock_hz))
 
 
 class SimPlatform:
@@ -117,7 +123,7 @@ def quad_events(start, steps, *, gap=4, state=(0, 0, 0)):
 def sim():
     be = make_backend()
     p = SimPlatform(be)
-    yield p, HAL(p, be.memory_map)
+    yield p, HAL(p, firmware_map(be))
     be.close()
 
 
@@ -314,7 +320,7 @@ def test_rtos_ticks_follow_the_hardware_timer():
     be = make_backend()
     try:
         p = SimPlatform(be)
-        hal = HAL(p, be.memory_map)
+        hal = HAL(p, firmware_map(be))
         tmr, intc = IntervalTimer(hal), InterruptController(hal)
         period = 1000       # > the ISR path (~450 cycles of entry, tick, exit)
         tick_cycles = []

@@ -10,7 +10,7 @@ import pytest
 from firmware.hal import HAL, BusError, DECODEERROR, OKAY
 from firmware.serial_bus import (BridgeError, ReplyCRCError, ReplyError, SerialBus,
                                  SerialBusError, SerialTimeout)
-from hdl.sopc import memory_map
+from hdl.spec.soc import memory_map
 from hdl.uart_bridge import SimSerial, Status
 
 MM = memory_map()

@@ -1,14 +1,19 @@
-"""Shared plumbing of the device drivers: the HAL, the peripheral's register
-description and an optional :class:`~firmware.cost.CostMeter`.
+"""Shared plumbing of the device drivers: the HAL, the peripheral's registers
+as objects and an optional :class:`~firmware.cost.CostMeter`.
 
 Every driver takes ``hal`` (a :class:`firmware.hal.HAL`) and the instance
-name of its peripheral in the memory map; all addresses and fields come from
-there. Bus accesses advance simulated time by themselves (the HAL's bus is
-the co-simulated SoPC). The driver's *own* code (argument checks, packing
-fields, conversions) is charged, when a ``meter`` is given, as one function
-call plus a handful of ALU operations per method: cheap to count, and what
-``-O2`` code of a C driver would roughly execute. The caller turns the meter
-into time with ``yield os.compute(meter.take())``.
+name of its peripheral in the memory map, and gets its registers handed over
+as objects (:meth:`firmware.hal.HAL.regs`): addresses, fields and enums all
+come from the register description. Bus accesses advance simulated time by
+themselves (the HAL's bus is the co-simulated SoPC). The driver's *own* code
+(argument checks, packing fields, conversions) is charged, when a ``meter``
+is given, as one function call plus a handful of ALU operations per method:
+cheap to count, and what ``-O2`` code of a C driver would roughly execute.
+The caller turns the meter into time with ``yield os.compute(meter.take())``.
+
+The methods the control loop calls every period take the addresses and the
+cycle charges they need from attributes computed once at construction, as a
+C driver keeps its base address and register offsets in constants.
 """
 
 from __future__ import annotations
@@ -50,7 +55,14 @@ class Driver:
     kind : str
         Expected ``kind`` of that peripheral (checked).
     meter : CostMeter, optional
-        Charged with the driver's own CPU cycles.
+        Charged with the driver's own CPU cycles; fixed for the driver's life
+        (the per-method charges are priced with its cost table once).
+
+    Attributes
+    ----------
+    regs : firmware.hal.PeripheralRegs
+        The peripheral's registers.
+    desc : hdl.spec.memmap.PeripheralDesc
     """
 
     kind = "abstract"
@@ -70,27 +82,33 @@ class Driver:
         self.hal = hal
         self.name = name
         self.desc = p
-        self.meter = meter
+        self.regs = hal.regs(name)
+        self._meter = meter
         self.clock_hz = mm.clock_hz
+        # the HAL's access functions, bound once (the hot paths call them directly)
+        self._rd = hal.read_at
+        self._wr = hal.write_at
+        #: cycles of a method that charges the default (one call + ALU_PER_CALL)
+        self._call_cycles = self._cost()
+
+    @property
+    def meter(self) -> CostMeter | None:
+        return self._meter
 
     @property
     def irq(self) -> int | None:
         """IRQ line of the peripheral (memory map), or ``None``."""
         return self.desc.irq
 
+    def _cost(self, calls: int = 1, alu: int = 0) -> int:
+        """Cycles of ``calls`` function calls and ``alu`` ALU operations (default
+        :attr:`ALU_PER_CALL` per call) on the meter's cost table; 0 without a meter."""
+        if self._meter is None:
+            return 0
+        return CostMeter(self._meter.model).call(calls).iops(
+            alu=alu or self.ALU_PER_CALL * calls).take()
+
     def _charge(self, calls: int = 1, alu: int = 0) -> None:
-        if self.meter is not None:
-            self.meter.call(calls).iops(alu=alu or self.ALU_PER_CALL * calls)
-
-    # register access by name
-    def _rd(self, reg: str) -> int:
-        return self.hal.read(self.name, reg)
-
-    def _wr(self, reg: str, value: int) -> None:
-        self.hal.write(self.name, reg, value)
-
-    def _fields(self, reg: str) -> dict:
-        return self.hal.read_fields(self.name, reg)
-
-    def _pack(self, reg: str, **fields) -> int:
-        return self.hal.pack(self.name, reg, **fields)
+        if self._meter is not None:
+            self._meter.cycles(self._call_cycles if calls == 1 and not alu
+                               else self._cost(calls, alu))

@@ -5,15 +5,17 @@ Codes and volts
 The channel registers take a *signed request* in converter LSBs; the IP turns
 it into the converter code (bipolar: offset binary, ``code = value + 2**(bits-1)``,
 requests outside ``-2**(bits-1) .. 2**(bits-1)-1`` saturate; unipolar:
-``0 .. 2**bits - 1``). The board's bipolar AD7541 circuit gives
+``0 .. 2**bits - 1``; :func:`hdl.spec.dac.to_code`). The board's bipolar
+AD7541 circuit gives
 
     bipolar:   V = vref * value / 2**(bits-1)  = vref * (code - 2**(bits-1)) / 2**(bits-1)
     unipolar:  V = vref * value / 2**bits
 
-so full scale is ``-vref .. vref * (1 - 2**-(bits-1))``. ``vref``, ``bits`` and
+so full scale is ``-vref .. vref * (1 - 2**-(bits-1))``. ``vref`` and
 ``bipolar`` are driver parameters (the firmware's build configuration); they
 must match the board (``cosim.analog``) — the driver does not import it.
-Volts are rounded to the nearest LSB.
+``bits`` must be the converter's (:data:`hdl.spec.dac.BITS`, the width of
+``out*.code``). Volts are rounded to the nearest LSB.
 
 Simultaneous update: in ``sim`` mode writes to the channel registers only
 stage; :meth:`update` (``ctrl.update``) sends every pending channel with one
@@ -25,6 +27,9 @@ from __future__ import annotations
 
 import math
 from typing import NamedTuple
+
+from firmware.cost import CostMeter
+from hdl.spec import dac as _spec
 
 from ._base import Driver, check_int, check_bool
 
@@ -48,37 +53,59 @@ class DAC(Driver):
     vref : float
         Full-scale voltage of the converter circuit, V (> 0).
     bits : int
-        Converter resolution (the IP has 12).
+        Converter resolution (the IP has :data:`hdl.spec.dac.BITS`).
     bipolar : bool
         Offset-binary bipolar circuit (True) or unipolar.
+
+    Attributes
+    ----------
+    channels : int
+        From the memory map's ``ch`` register array.
+    lo, hi : int
+        The converter's request range (signed LSBs).
+    lsb : float
+        Volts per LSB.
+    zero : int
+        The code of 0 V (:func:`hdl.spec.dac.zero_code`).
     """
 
     kind = "dac"
 
-    def __init__(self, hal, name: str = "dac", *, vref: float = 10.0, bits: int = 12,
+    def __init__(self, hal, name: str = "dac", *, vref: float = 10.0, bits: int = _spec.BITS,
                  bipolar: bool = True, meter=None):
         super().__init__(hal, name, meter=meter)
         if isinstance(vref, bool) or not isinstance(vref, (int, float)) or \
                 not math.isfinite(vref) or not vref > 0:
             raise ValueError(f"DAC vref {vref!r}, expected a finite voltage > 0 V")
-        width = self.desc["out0"].field("code").width
+        r = self.regs
+        width = r.out[0].field("code").width
         if check_int("DAC bits", bits, 1, 16) != width:
             raise ValueError(f"DAC bits {bits!r}, expected {width} (the converter code "
                              f"width in the memory map)")
         self.vref = float(vref)
         self.bits = bits
         self.bipolar = check_bool("DAC bipolar", bipolar)
-        self.channels = sum(1 for r in self.desc.registers
-                            if r.name.startswith("ch") and r.name[2:].isdigit())
+        self.channels = n = r._desc.array("ch").count
+        self.zero = _spec.zero_code(self.bipolar)
         if self.bipolar:
             self.lo, self.hi = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
             self.lsb = self.vref / (1 << (bits - 1))
-            self.zero = 1 << (bits - 1)
         else:
             self.lo, self.hi = 0, (1 << bits) - 1
             self.lsb = self.vref / (1 << bits)
-            self.zero = 0
         self._sim = False
+        # write_values(): the request field, the channel addresses, the update words
+        value = r.ch[0].field("value")
+        self._req_lo, self._req_hi = -(1 << (value.width - 1)), (1 << (value.width - 1)) - 1
+        self._req_mask, self._req_shift = (1 << value.width) - 1, value.shift
+        self._ch_addrs = tuple(c.address for c in r.ch)
+        self._ctrl_addr = r.ctrl.address
+        self._update_word = {sim: r.ctrl.pack(sim=int(sim), update=1) for sim in (False, True)}
+        # one write_value() per channel, one update() in simultaneous mode
+        self._values_cycles = {sim: (n + sim) * self._call_cycles for sim in (False, True)}
+        # scale, round and clamp per channel
+        self._volts_cycles = (0 if meter is None else
+                              CostMeter(meter.model).fops(mul=n, f2i=n, cmp=2 * n).take())
 
     # -- conversions (pure) -------------------------------------------------------
     def volts_to_value(self, volts: float) -> int:
@@ -94,8 +121,7 @@ class DAC(Driver):
         return value * self.lsb
 
     def value_to_code(self, value: int) -> int:
-        return check_int("DAC value", value, self.lo, self.hi) - self.lo \
-            if self.bipolar else check_int("DAC value", value, self.lo, self.hi)
+        return _spec.to_code(check_int("DAC value", value, self.lo, self.hi), self.bipolar)[0]
 
     def code_to_volts(self, code: int) -> float:
         code = check_int("DAC code", code, 0, (1 << self.bits) - 1)
@@ -109,7 +135,7 @@ class DAC(Driver):
         """Simultaneous mode: channel writes stage, :meth:`update` sends."""
         self._charge()
         self._sim = check_bool("enabled", enabled)
-        self._wr("ctrl", self._pack("ctrl", sim=int(enabled)))
+        self.regs.ctrl.write_fields(sim=int(enabled))
 
     def set_timing(self, *, setup: int | None = None, pulse: int | None = None,
                    hold: int | None = None, settle: int | None = None) -> dict:
@@ -117,44 +143,58 @@ class DAC(Driver):
         below ``timing_min`` are clamped by the hardware. Returns the timing written."""
         self._charge()
         cur = self.timing()
+        reg = self.regs.timing
         new = {}
         for k, v in (("setup", setup), ("pulse", pulse), ("hold", hold), ("settle", settle)):
-            w = self.desc["timing"].field(k).width
+            w = reg.field(k).width
             new[k] = cur[k] if v is None else check_int(f"DAC timing {k}", v, 1,
                                                          (1 << w) - 1)
-        self._wr("timing", self._pack("timing", **new))
+        reg.write_fields(**new)
         return new
 
     def timing(self) -> dict:
-        return self._fields("timing")
+        return self.regs.timing.read_fields()
 
     def timing_min(self) -> dict:
-        return self._fields("timing_min")
+        return self.regs.timing_min.read_fields()
 
     # -- output -------------------------------------------------------------------------
+    def _request(self, value) -> int:
+        """``value`` as a request the channel register holds, or ``ValueError``."""
+        if value.__class__ is int and self._req_lo <= value <= self._req_hi:
+            return value
+        return check_int("DAC value", value, self._req_lo, self._req_hi)
+
     def write_value(self, ch: int, value: int) -> None:
         """Request ``value`` (signed LSBs) on channel ``ch`` (sent now unless in
         simultaneous mode). Out-of-range requests saturate in hardware."""
         self._charge()
         ch = self._check_ch(ch)
-        w = self.desc[f"ch{ch}"].field("value").width
-        self._wr(f"ch{ch}", self._pack(f"ch{ch}", value=check_int(
-            "DAC value", value, -(1 << (w - 1)), (1 << (w - 1)) - 1)))
+        self._wr(self._ch_addrs[ch],
+                 (self._request(value) & self._req_mask) << self._req_shift)
 
     def update(self) -> None:
         """Send every pending channel with one LDAC (simultaneous mode)."""
         self._charge()
-        self._wr("ctrl", self._pack("ctrl", sim=int(self._sim), update=1))
+        self._wr(self._ctrl_addr, self._update_word[self._sim])
 
     def write_values(self, values) -> list:
-        """Write one request per channel, then (simultaneous mode) one update."""
+        """Write one request per channel, then (simultaneous mode) one update.
+
+        Every value is checked before the first write, so a bad one writes nothing.
+        """
         values = list(values)
         if len(values) != self.channels:
             raise ValueError(f"DAC values {values!r}, expected {self.channels} values")
-        for c, v in enumerate(values):
-            self.write_value(c, v)
+        req = [self._request(v) for v in values]
+        m = self._meter
+        if m is not None:
+            m.cycles(self._values_cycles[self._sim])
+        wr, mask, shift = self._wr, self._req_mask, self._req_shift
+        for a, v in zip(self._ch_addrs, req):
+            wr(a, (v & mask) << shift)
         if self._sim:
-            self.update()
+            wr(self._ctrl_addr, self._update_word[True])
         return values
 
     def write_volts(self, volts) -> list:
@@ -163,19 +203,28 @@ class DAC(Driver):
         volts = list(volts)
         if len(volts) != self.channels:
             raise ValueError(f"DAC voltages {volts!r}, expected {self.channels} values")
-        if self.meter is not None:   # scale, round, clamp per channel
-            self.meter.fops(mul=self.channels, f2i=self.channels, cmp=2 * self.channels)
-        return self.write_values([self.volts_to_value(float(v)) for v in volts])
+        m = self._meter
+        if m is not None:
+            m.cycles(self._volts_cycles)
+        lsb, lo, hi, floor, finite = self.lsb, self.lo, self.hi, math.floor, math.isfinite
+        out = []
+        for v in volts:
+            x = float(v)
+            if not finite(x):
+                raise ValueError(f"DAC voltage {x!r}, expected a finite number")
+            q = floor(x / lsb + 0.5)          # as volts_to_value
+            out.append(lo if q < lo else hi if q > hi else q)
+        return self.write_values(out)
 
     def status(self) -> DACStatus:
         self._charge()
-        f = self._fields("status")
+        f = self.regs.status.read_fields()
         return DACStatus(bool(f["busy"]), bool(f["forced"]), f["pending"], f["sat"])
 
     def code(self, ch: int) -> int:
         """Code in converter ``ch`` (after the last LDAC)."""
         self._charge()
-        return self.hal.read_fields(self.name, f"out{self._check_ch(ch)}")["code"]
+        return self.regs.out[self._check_ch(ch)].read_fields()["code"]
 
     def codes(self) -> list:
         return [self.code(c) for c in range(self.channels)]
@@ -183,4 +232,4 @@ class DAC(Driver):
     def staged(self, ch: int) -> int:
         """Code in the first-rank latch of ``ch``."""
         self._charge()
-        return self.hal.read_fields(self.name, f"out{self._check_ch(ch)}")["staged"]
+        return self.regs.out[self._check_ch(ch)].read_fields()["staged"]

@@ -30,8 +30,9 @@ class InterruptController(Driver):
 
     def __init__(self, hal, name: str = "intc", *, meter=None):
         super().__init__(hal, name, meter=meter)
-        self.lines = self.desc["enable"].field("mask").width
+        self.lines = self.regs.enable.field("mask").width
         self._enable = None
+        self._pending_addr = self.regs.pending.address
 
     def line_of(self, peripheral: str) -> int:
         """IRQ line of ``peripheral`` from the memory map."""
@@ -53,9 +54,9 @@ class InterruptController(Driver):
         self._charge()
         m = self._mask(lines)
         if self._enable is None:
-            self._enable = self._rd("enable")
+            self._enable = self.regs.enable.read()
         self._enable |= m
-        self._wr("enable", self._enable)
+        self.regs.enable.write(self._enable)
         return self._enable
 
     def disable(self, *lines) -> int:
@@ -63,45 +64,49 @@ class InterruptController(Driver):
         self._charge()
         m = self._mask(lines)
         if self._enable is None:
-            self._enable = self._rd("enable")
+            self._enable = self.regs.enable.read()
         self._enable &= ~m
-        self._wr("enable", self._enable)
+        self.regs.enable.write(self._enable)
         return self._enable
 
     def set_enabled(self, mask: int) -> None:
         """Write the whole enable mask."""
         self._charge()
         self._enable = check_int("enable mask", mask, 0, (1 << self.lines) - 1)
-        self._wr("enable", self._enable)
+        self.regs.enable.write(self._enable)
 
     def enabled(self) -> int:
         self._charge()
-        self._enable = self._rd("enable")
+        self._enable = self.regs.enable.read()
         return self._enable
 
     def pending(self) -> int:
         """Pending lines, ``(raw | swirq) & enable``, as a bit mask (1 read)."""
-        self._charge()
-        return self._rd("pending")
+        m = self._meter
+        if m is not None:
+            m.cycles(self._call_cycles)
+        return self._rd(self._pending_addr)
 
     def raw(self) -> int:
         """Raw level of the hardware lines (enabled or not)."""
         self._charge()
-        return self._rd("status")
+        return self.regs.status.read()
 
     def active(self) -> int | None:
         """Lowest pending line, or ``None`` (1 read: the fast dispatcher)."""
         self._charge()
-        f = self._fields("active")
+        f = self.regs.active.read_fields()
         return f["num"] if f["valid"] else None
 
     def force(self, *lines) -> None:
         """Raise software IRQ ``lines`` (ORed into the raw lines)."""
         self._charge()
-        self._wr("swirq", self._rd("swirq") | self._mask(lines))
+        r = self.regs.swirq
+        r.write(r.read() | self._mask(lines))
 
     def ack(self, *lines) -> None:
         """Clear software-forced ``lines``. Hardware lines are acknowledged at
         their source."""
         self._charge()
-        self._wr("swirq", self._rd("swirq") & ~self._mask(lines))
+        r = self.regs.swirq
+        r.write(r.read() & ~self._mask(lines))

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from hdl.spec.sysid import SYSID_MAGIC
+
 from ._base import Driver, check_int
 
 __all__ = ["SysID", "SysIDInfo", "SysIDError", "MAGIC"]
 
-#: The magic number the firmware expects: ASCII "OMNI" (the firmware's own
-#: copy, as a C build would have it from its headers).
-MAGIC = int.from_bytes(b"OMNI", "big")
+#: The magic number the firmware expects: ASCII "OMNI" (from the register
+#: description, as a C build would have it from its generated headers).
+MAGIC = SYSID_MAGIC
 
 
 class SysIDError(RuntimeError):
@@ -44,9 +46,9 @@ class SysID(Driver):
     def info(self) -> SysIDInfo:
         """Read magic, version and clock (3 bus reads)."""
         self._charge()
-        v = self._fields("version")
-        return SysIDInfo(self._rd("id"), (v["major"], v["minor"], v["patch"]),
-                         self._rd("clock_hz"))
+        r = self.regs
+        v = r.version.read_fields()
+        return SysIDInfo(r.id.read(), (v["major"], v["minor"], v["patch"]), r.clock_hz.read())
 
     def check(self, *, clock_hz: int | None = None, version: int | None = None) -> SysIDInfo:
         """Check the magic number and the clock (default: the memory map's).
@@ -72,5 +74,5 @@ class SysID(Driver):
         """Write (if given) then read back the scratch register."""
         self._charge()
         if value is not None:
-            self._wr("scratch", check_int("scratch value", value, 0, 2**32 - 1))
-        return self._rd("scratch")
+            self.regs.scratch.write(check_int("scratch value", value, 0, 2**32 - 1))
+        return self.regs.scratch.read()

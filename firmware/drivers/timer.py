@@ -38,14 +38,20 @@ class IntervalTimer(Driver):
         super().__init__(hal, name, meter=meter)
         self._ito = False
         self._cont = False
+        r = self.regs
+        self._status_addr = r.status.address
+        # the period and snapshot value is split over two 16-bit halves
+        self._half = r.periodl.field("value").width
+        self._half_mask = (1 << self._half) - 1
 
     # -- period -------------------------------------------------------------
     def set_period(self, cycles: int) -> None:
         """Time-out every ``cycles`` clock cycles (2..2**32). Stops the timer."""
         self._charge()
-        n = check_int("timer period", cycles, 2, 2**32)
-        self._wr("periodl", (n - 1) & 0xFFFF)
-        self._wr("periodh", (n - 1) >> 16)
+        n = check_int("timer period", cycles, 2,
+                      1 << (self._half + self.regs.periodh.field("value").width))
+        self.regs.periodl.write((n - 1) & self._half_mask)
+        self.regs.periodh.write((n - 1) >> self._half)
 
     def set_frequency(self, hz: int) -> int:
         """Time-out at ``hz`` (must divide the clock exactly); returns the period
@@ -61,7 +67,8 @@ class IntervalTimer(Driver):
     def period(self) -> int:
         """Period in cycles (reads ``periodl``, ``periodh``)."""
         self._charge()
-        return ((self._rd("periodh") & 0xFFFF) << 16 | (self._rd("periodl") & 0xFFFF)) + 1
+        r, k = self.regs, self._half_mask
+        return ((r.periodh.read() & k) << self._half | (r.periodl.read() & k)) + 1
 
     # -- run control ----------------------------------------------------------
     def start(self, *, irq: bool = True, continuous: bool = True) -> None:
@@ -70,33 +77,34 @@ class IntervalTimer(Driver):
         self._charge()
         self._ito = check_bool("irq", irq)
         self._cont = check_bool("continuous", continuous)
-        self._wr("control", self._pack("control", ito=int(irq), cont=int(continuous),
-                                       start=1))
+        self.regs.control.write_fields(ito=int(irq), cont=int(continuous), start=1)
 
     def stop(self) -> None:
         """Stop the counter (ITO and CONT keep their values)."""
         self._charge()
-        self._wr("control", self._pack("control", ito=int(self._ito), cont=int(self._cont),
-                                       stop=1))
+        self.regs.control.write_fields(ito=int(self._ito), cont=int(self._cont), stop=1)
 
     def set_irq(self, enabled: bool) -> None:
         """Change ITO without starting or stopping."""
         self._charge()
         self._ito = check_bool("enabled", enabled)
-        self._wr("control", self._pack("control", ito=int(enabled), cont=int(self._cont)))
+        self.regs.control.write_fields(ito=int(enabled), cont=int(self._cont))
 
     def ack(self) -> None:
         """Clear TO (and so the IRQ): any write to ``status``."""
-        self._charge()
-        self._wr("status", 0)
+        m = self._meter
+        if m is not None:
+            m.cycles(self._call_cycles)
+        self._wr(self._status_addr, 0)
 
     def status(self) -> TimerStatus:
         self._charge()
-        f = self._fields("status")
+        f = self.regs.status.read_fields()
         return TimerStatus(bool(f["to"]), bool(f["run"]))
 
     def snapshot(self) -> int:
         """Coherent sample of the down-counter (a write to ``snapl``, 2 reads)."""
         self._charge()
-        self._wr("snapl", 0)
-        return (self._rd("snaph") & 0xFFFF) << 16 | (self._rd("snapl") & 0xFFFF)
+        r, k = self.regs, self._half_mask
+        r.snapl.write(0)
+        return (r.snaph.read() & k) << self._half | (r.snapl.read() & k)

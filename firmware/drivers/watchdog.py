@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from hdl.model.watchdog import KICK_KEY, UNLOCK_KEY   # plain constants, no Signals
+from hdl.spec.watchdog import KICK_KEY, UNLOCK_KEY
 
 from ._base import Driver, check_int, check_bool
 
@@ -37,11 +37,14 @@ class Watchdog(Driver):
 
     def __init__(self, hal, name: str = "watchdog", *, meter=None):
         super().__init__(hal, name, meter=meter)
+        self._key_addr = self.regs.key.address
 
     def set_timeout(self, cycles: int) -> None:
         """Timeout in cycles (1..2**32-1), used from the next arm or kick."""
         self._charge()
-        self._wr("timeout", check_int("watchdog timeout (cycles)", cycles, 1, 2**32 - 1))
+        reg = self.regs.timeout
+        reg.write(check_int("watchdog timeout (cycles)", cycles, 1,
+                            (1 << reg.field("value").width) - 1))
 
     def arm(self, timeout: int | None = None, *, irq: bool = True) -> None:
         """(Re-)arm: optional timeout, IRQ enable, then UNLOCK_KEY, KICK_KEY.
@@ -51,24 +54,26 @@ class Watchdog(Driver):
         if timeout is not None:
             self.set_timeout(timeout)
         self._charge()
-        self._wr("control", self._pack("control", ien=int(check_bool("irq", irq))))
-        self._wr("key", UNLOCK_KEY)
-        self._wr("key", KICK_KEY)
+        self.regs.control.write_fields(ien=int(check_bool("irq", irq)))
+        self.regs.key.write(UNLOCK_KEY)
+        self.regs.key.write(KICK_KEY)
 
     def kick(self) -> None:
         """Reload the count (one bus write)."""
-        self._charge()
-        self._wr("key", KICK_KEY)
+        m = self._meter
+        if m is not None:
+            m.cycles(self._call_cycles)
+        self._wr(self._key_addr, KICK_KEY)
 
     def status(self) -> WatchdogStatus:
         self._charge()
-        f = self._fields("status")
+        f = self.regs.status.read_fields()
         return WatchdogStatus(*(bool(f[k]) for k in WatchdogStatus._fields))
 
     def remaining(self) -> int:
         """Cycles left before the trip (0 when disarmed)."""
         self._charge()
-        return self._rd("count")
+        return self.regs.count.read()
 
     def fault(self) -> bool:
         return self.status().fault
