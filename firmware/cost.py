@@ -155,6 +155,9 @@ NIOS2F_FPH2_50MHZ = CpuCost()
 
 
 def _count(name: str, value: object) -> int:
+    # the counts the firmware passes are plain non-negative ints: one test for them
+    if value.__class__ is int and value >= 0:
+        return value  # type: ignore[return-value]
     try:
         n = operator.index(value)  # type: ignore[arg-type]
     except TypeError:
@@ -177,14 +180,28 @@ class CostMeter:
     Every method returns the meter, so calls chain. :meth:`take` returns the
     cycles accumulated since the last take and resets the pending count;
     :attr:`total` keeps the running sum over the meter's life.
+
+    A block whose op counts are constant can be priced once and charged with
+    :meth:`cycles` (the same total, to the cycle)::
+
+        JOB = CostMeter(model).fops(mul=9, add=6).call(1).take()
+        ...
+        meter.cycles(JOB)
     """
+
+    __slots__ = ("model", "_pending", "_taken", "_fop", "_fcomb")
 
     def __init__(self, model: CpuCost = NIOS2F_FPH2_50MHZ) -> None:
         if not isinstance(model, CpuCost):
             raise TypeError(f"model must be a CpuCost, not {model!r}")
         self.model = model
         self._pending = 0
-        self.total = 0
+        self._taken = 0             # cycles returned by take() so far
+        s = model.fp_dep_stall
+        # cycles of each multi-cycle FP op, dependency stall included (fops order)
+        self._fop = (model.fadd + s, model.fsub + s, model.fmul + s, model.fdiv + s,
+                     model.fsqrt + s, model.i2f + s, model.f2i + s)
+        self._fcomb = (model.fcmp, model.fneg)
 
     def __repr__(self) -> str:
         return f"<CostMeter pending={self._pending} total={self.total}>"
@@ -194,14 +211,17 @@ class CostMeter:
         """Cycles accumulated since the last :meth:`take`."""
         return self._pending
 
-    def _add(self, cycles: int) -> "CostMeter":
-        self._pending += cycles
-        self.total += cycles
-        return self
+    @property
+    def total(self) -> int:
+        """Cycles accumulated over the meter's life."""
+        return self._taken + self._pending
 
     def cycles(self, n: int) -> "CostMeter":
         """Charge a raw number of cycles."""
-        return self._add(_count("cycles", n))
+        if n.__class__ is not int or n < 0:
+            n = _count("cycles", n)
+        self._pending += n
+        return self
 
     def fops(self, *, add: int = 0, sub: int = 0, mul: int = 0, div: int = 0,
              sqrt: int = 0, cmp: int = 0, neg: int = 0, i2f: int = 0,
@@ -212,24 +232,23 @@ class CostMeter:
         :attr:`CpuCost.fp_dep_stall` each; combinational ones (cmp, neg/abs,
         min/max) do not.
         """
-        c = self.model
-        s = c.fp_dep_stall
-        multi = ((_count("add", add), c.fadd), (_count("sub", sub), c.fsub),
-                 (_count("mul", mul), c.fmul), (_count("div", div), c.fdiv),
-                 (_count("sqrt", sqrt), c.fsqrt), (_count("i2f", i2f), c.i2f),
-                 (_count("f2i", f2i), c.f2i))
-        total = sum(n * (lat + s) for n, lat in multi)
-        total += _count("cmp", cmp) * c.fcmp + _count("neg", neg) * c.fneg
-        return self._add(total)
+        a, b, m, d, q, i, f = self._fop
+        c, n = self._fcomb
+        total = (_count("add", add) * a + _count("sub", sub) * b + _count("mul", mul) * m
+                 + _count("div", div) * d + _count("sqrt", sqrt) * q
+                 + _count("i2f", i2f) * i + _count("f2i", f2i) * f
+                 + _count("cmp", cmp) * c + _count("neg", neg) * n)
+        self._pending += total
+        return self
 
     def dops(self, *, add: int = 0, sub: int = 0, mul: int = 0, div: int = 0,
              sqrt: int = 0, cmp: int = 0) -> "CostMeter":
         """Double-precision operations (libgcc soft-float; estimates)."""
         c = self.model
-        total = ((_count("add", add) + _count("sub", sub)) * c.dadd
-                 + _count("mul", mul) * c.dmul + _count("div", div) * c.ddiv
-                 + _count("sqrt", sqrt) * c.dsqrt + _count("cmp", cmp) * c.dcmp)
-        return self._add(total)
+        self._pending += ((_count("add", add) + _count("sub", sub)) * c.dadd
+                          + _count("mul", mul) * c.dmul + _count("div", div) * c.ddiv
+                          + _count("sqrt", sqrt) * c.dsqrt + _count("cmp", cmp) * c.dcmp)
+        return self
 
     def trig(self, *, sin: int = 0, cos: int = 0, tan: int = 0, atan2: int = 0,
              exp: int = 0, log: int = 0, double: bool = False) -> "CostMeter":
@@ -239,15 +258,17 @@ class CostMeter:
             lat = (c.sin, c.cos, c.tan, c.atan2, c.exp, c.log)
         else:
             lat = (c.sinf, c.cosf, c.tanf, c.atan2f, c.expf, c.logf)
-        counts = (_count("sin", sin), _count("cos", cos), _count("tan", tan),
-                  _count("atan2", atan2), _count("exp", exp), _count("log", log))
-        return self._add(sum(n * l for n, l in zip(counts, lat)))
+        self._pending += (_count("sin", sin) * lat[0] + _count("cos", cos) * lat[1]
+                          + _count("tan", tan) * lat[2] + _count("atan2", atan2) * lat[3]
+                          + _count("exp", exp) * lat[4] + _count("log", log) * lat[5])
+        return self
 
     def iops(self, *, alu: int = 0, mul: int = 0, div: int = 0) -> "CostMeter":
         """Integer ALU, multiply and divide instructions."""
         c = self.model
-        return self._add(_count("alu", alu) * c.alu + _count("mul", mul) * c.imul
-                         + _count("div", div) * c.idiv)
+        self._pending += (_count("alu", alu) * c.alu + _count("mul", mul) * c.imul
+                          + _count("div", div) * c.idiv)
+        return self
 
     def mem(self, *, load: int = 0, store: int = 0, stalls: int = 0) -> "CostMeter":
         """Loads/stores that hit the cache or TCM (not bus accesses to IP).
@@ -256,22 +277,27 @@ class CostMeter:
         (each pays :attr:`CpuCost.late_result_stall`).
         """
         c = self.model
-        return self._add(_count("load", load) * c.load + _count("store", store) * c.store
-                         + _count("stalls", stalls) * c.late_result_stall)
+        self._pending += (_count("load", load) * c.load + _count("store", store) * c.store
+                          + _count("stalls", stalls) * c.late_result_stall)
+        return self
 
     def branch(self, *, taken: int = 0, not_taken: int = 0,
                mispredict: int = 0) -> "CostMeter":
         """Conditional branches by outcome."""
         c = self.model
-        return self._add(_count("taken", taken) * c.branch_taken
-                         + _count("not_taken", not_taken) * c.branch_not_taken
-                         + _count("mispredict", mispredict) * c.branch_mispredict)
+        self._pending += (_count("taken", taken) * c.branch_taken
+                          + _count("not_taken", not_taken) * c.branch_not_taken
+                          + _count("mispredict", mispredict) * c.branch_mispredict)
+        return self
 
     def call(self, n: int = 1) -> "CostMeter":
         """``n`` function calls (call/ret plus prologue/epilogue)."""
-        return self._add(_count("n", n) * self.model.call)
+        self._pending += _count("n", n) * self.model.call
+        return self
 
     def take(self) -> int:
         """Return the pending cycles and reset them to zero."""
-        n, self._pending = self._pending, 0
+        n = self._pending
+        self._pending = 0
+        self._taken += n
         return n

@@ -36,9 +36,9 @@ before the next statement of the poster, as in uC/OS-II. Without the
 
 from __future__ import annotations
 
-import inspect
 from collections import deque
 from dataclasses import dataclass
+from types import GeneratorType
 from typing import Any, Callable, Iterator, NamedTuple, Protocol, runtime_checkable
 
 from .cost import NIOS2F_FPH2_50MHZ, CpuCost
@@ -327,12 +327,15 @@ class _Event:
         k = self._k
         if k.OSIntNesting:
             raise OSISRError(f"{call}() on {self.name!r} called from an ISR", OS_ERR_PEND_ISR)
-        return k._new_req(_Pend(call, self, _ticks("timeout", timeout), args))
+        if timeout.__class__ is not int or timeout < 0:
+            timeout = _ticks("timeout", timeout)
+        return k._new_req(_Pend(call, self, timeout, args))
 
     def _highest_waiter(self) -> _TCB | None:
-        if not self._waiters:
-            return None
-        return min(self._waiters, key=lambda t: t.prio)
+        w = self._waiters
+        if len(w) < 2:                     # the usual case: one task waits, or none
+            return w[0] if w else None
+        return min(w, key=lambda t: t.prio)
 
     # subclass hooks
     def _try(self, t: _TCB, args: tuple) -> tuple[bool, Any]:  # pragma: no cover
@@ -367,7 +370,7 @@ class Semaphore(_Event):
     def post(self) -> Err:
         """``OSSemPost``: ready the highest waiter or count up."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         w = self._highest_waiter()
         if w is not None:
             k._wake(w, OS_ERR_NONE)
@@ -380,7 +383,7 @@ class Semaphore(_Event):
     def accept(self) -> int:
         """``OSSemAccept``: the count before decrement (0 = not available)."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         c = self.count
         if c > 0:
             self.count -= 1
@@ -415,7 +418,7 @@ class Mailbox(_Event):
     def post(self, msg: Any) -> Err:
         """``OSMboxPost``: ``OS_ERR_MBOX_FULL`` if a message is already there."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         if msg is None:
             return OS_ERR_POST_NULL_PTR
         w = self._highest_waiter()
@@ -430,7 +433,7 @@ class Mailbox(_Event):
     def accept(self) -> Any:
         """``OSMboxAccept``: the message, or ``None``."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         m, self.msg = self.msg, None
         return m
 
@@ -459,7 +462,7 @@ class Queue(_Event):
 
     def _post(self, msg: Any, front: bool) -> Err:
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         if msg is None:
             return OS_ERR_POST_NULL_PTR
         w = self._highest_waiter()
@@ -485,7 +488,7 @@ class Queue(_Event):
     def accept(self) -> tuple[Any, Err]:
         """``OSQAccept``: ``(msg, OS_ERR_NONE)`` or ``(None, OS_ERR_Q_EMPTY)``."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         if self._msgs:
             return self._msgs.popleft(), OS_ERR_NONE
         return None, OS_ERR_Q_EMPTY
@@ -566,7 +569,7 @@ class FlagGroup(_Event):
         """``OSFlagAccept``: ``(flags_ready, OS_ERR_NONE | OS_ERR_FLAG_NOT_RDY)``."""
         flags, wt, c = self._check(flags, wait_type)
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         ok, res = self._try(None, (flags, wt, c or consume))  # type: ignore[arg-type]
         return res if ok else (0, OS_ERR_FLAG_NOT_RDY)
 
@@ -582,7 +585,7 @@ class FlagGroup(_Event):
             raise ValueError(f"invalid opt {opt!r}: use OS_FLAG_SET or OS_FLAG_CLR "
                              "(OS_ERR_FLAG_INVALID_OPT)")
         k = self._k
-        k._charge(k.cost.os_call + k.cost.os_flag_per_waiter * len(self._waiters))
+        k._charge(k._os_call + k._cost.os_flag_per_waiter * len(self._waiters))
         if opt == OS_FLAG_SET:
             self.flags |= flags
         else:
@@ -632,7 +635,7 @@ class Mutex(_Event):
     def post(self) -> Err:
         """``OSMutexPost``: only the owner may post."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         cur = k._cur
         if k.OSIntNesting:
             raise OSISRError(f"OSMutexPost() on {self.name!r} called from an ISR",
@@ -650,7 +653,7 @@ class Mutex(_Event):
     def accept(self) -> bool:
         """``OSMutexAccept``: True if acquired."""
         k = self._k
-        k._charge(k.cost.os_call)
+        k._charge(k._os_call)
         if self.owner is None and not k.OSIntNesting:
             self.owner = k._cur
             return True
@@ -685,6 +688,7 @@ def _cycles(name: str, v: object) -> int:
 
 _ISR = "ISR"
 _OS = "OS"
+_tuple_new = tuple.__new__
 
 
 # --------------------------------------------------------------------------
@@ -739,7 +743,8 @@ class Kernel:
         self.platform = platform
         masked = getattr(platform, "advance_masked", None)
         self._advance_masked = masked if callable(masked) else None
-        self.cost = cost
+        self._cost = cost
+        self._os_call = cost.os_call
         self.ticks_per_sec = ticks_per_sec
         self.lowest_prio = lowest_prio
         self.stat_ticks = stat_ticks
@@ -777,9 +782,22 @@ class Kernel:
         self._win_start = self._mark
         self._win_idle = 0
 
+        # The ready list as uC/OS-II keeps it (OSRdyTbl): bit p is set while the task
+        # running at priority p (its base priority, or a mutex's PIP) is ready, so the
+        # highest ready task is the lowest set bit; _hi caches it, updated whenever
+        # the ready set or a priority changes. The idle task is always ready.
         self._idle = _TCB(self, lowest_prio, "uC/OS-II Idle", None, None, None, None)
         self._prio[lowest_prio] = self._idle
         self._tcbs.append(self._idle)
+        self._at: dict[int, _TCB] = {lowest_prio: self._idle}   # current priority -> task
+        self._rdy = 1 << lowest_prio
+        self._hi = self._idle
+        self._tick_cost = cost.os_time_tick + cost.os_time_tick_per_task
+
+    @property
+    def cost(self) -> CpuCost:
+        """The cycle table (fixed for the kernel's life: its charges are priced once)."""
+        return self._cost
 
     # ------------------------------------------------------------- set-up
 
@@ -823,7 +841,7 @@ class Kernel:
             what = (f"task {owner.name!r}" if isinstance(owner, _TCB)
                     else f"mutex {owner.name!r} as its PIP")
             raise OSPrioError(f"priority {prio} is already used by {what}", OS_ERR_PRIO_EXIST)
-        if inspect.isgenerator(task):
+        if isinstance(task, GeneratorType):
             if args:
                 raise OSUsageError("args given with a generator object; pass the generator "
                                    "function instead")
@@ -831,7 +849,7 @@ class Kernel:
             default_name = task.__name__
         elif callable(task):
             gen = task(*args)
-            if not inspect.isgenerator(gen):
+            if not isinstance(gen, GeneratorType):
                 raise OSUsageError(f"task {getattr(task, '__name__', task)!r} is not a generator "
                                    f"function (it returned {gen!r})")
             default_name = getattr(task, "__name__", f"task{prio}")
@@ -851,8 +869,12 @@ class Kernel:
         self._prio[prio] = t
         self._tcbs.append(t)
         self._tcbs.sort(key=lambda x: x.base_prio)
+        self._at[prio] = t
+        self._make_ready(t, None)
+        self._tick_cost = (self._cost.os_time_tick
+                           + self._cost.os_time_tick_per_task * len(self._tcbs))
         if self.OSRunning:
-            self._charge(self.cost.os_call)
+            self._charge(self._cost.os_call)
             self._why = "post"
         return OS_ERR_NONE
 
@@ -937,7 +959,12 @@ class Kernel:
 
     def compute(self, cycles: int) -> _Compute:
         """Charge ``cycles`` of CPU time (yield it). Interruptible by the ISR."""
-        return self._new_req(_Compute(_cycles("cycles", cycles)))
+        if cycles.__class__ is not int or cycles < 0:
+            cycles = _cycles("cycles", cycles)
+        if self._outstanding is not None:
+            return self._new_req(_Compute(cycles))     # raises: the last one was not yielded
+        req = self._outstanding = _Compute(cycles)
+        return req
 
     def OSTimeDly(self, ticks: int) -> _Delay:
         """Delay the calling task ``ticks`` ticks (yield it). 0 returns at once."""
@@ -971,13 +998,13 @@ class Kernel:
 
     def OS_ENTER_CRITICAL(self) -> None:
         """Disable interrupts (nestable, like ``OS_CRITICAL_METHOD 3``)."""
-        self._charge(self.cost.os_critical)
+        self._charge(self._cost.os_critical)
         self._crit += 1
 
     def OS_EXIT_CRITICAL(self) -> None:
         if self._crit == 0:
             raise OSUsageError("OS_EXIT_CRITICAL() without a matching OS_ENTER_CRITICAL()")
-        self._charge(self.cost.wrctl)
+        self._charge(self._cost.wrctl)
         self._crit -= 1
 
     @property
@@ -989,7 +1016,7 @@ class Kernel:
 
         Called by the application's ISR when the interval timer fires.
         """
-        self._charge(self.cost.os_time_tick + self.cost.os_time_tick_per_task * len(self._tcbs))
+        self._charge(self._tick_cost)
         self.OSTime += 1
         now = self.platform.now()
         tick = self.OSTime
@@ -998,15 +1025,13 @@ class Kernel:
                 t.dly -= 1
                 if t.dly == 0:
                     if t.state == _DELAYED:
-                        t.state = _READY
-                        t.send = OS_ERR_NONE
+                        self._make_ready(t, OS_ERR_NONE)
                     elif t.state == _PEND:
                         ev = t.pend_on
                         ev._waiters.remove(t)
                         t.pend_on = None
                         t.pend_args = ()
-                        t.state = _READY
-                        t.send = ev._timeout_result()
+                        self._make_ready(t, ev._timeout_result())
             if t.period:
                 if t.job_active and not t.job_missed and tick >= t.job_deadline_tick:
                     self._miss(t, now)
@@ -1015,8 +1040,7 @@ class Kernel:
                     t.releases += 1
                     if t.state == _PERIOD:
                         self._start_job(t, now, tick)
-                        t.state = _READY
-                        t.send = OS_ERR_NONE
+                        self._make_ready(t, OS_ERR_NONE)
                     else:
                         t.backlog.append((now, tick))
         if tick % self.stat_ticks == 0:
@@ -1053,29 +1077,42 @@ class Kernel:
             raise OSUsageError("run_until() called re-entrantly (from a task or the ISR)")
         end = _cycles("cycle", cycle)
         p = self.platform
+        now, irq, idle = p.now, p.irq, self._idle
         self._in_run = True
         try:
-            while p.now() < end:
-                if self._crit == 0 and p.irq():
+            # ``c`` is the current cycle: read back after anything that may make bus
+            # transfers (ISR, task code, a switch), counted on after an advance
+            # (which moves time by exactly what it returns)
+            c = now()
+            while c < end:
+                if self._crit == 0 and irq():
                     self._interrupt()
+                    c = now()
                     continue
-                nxt = self._highest_ready()
-                if nxt is not self._cur:
-                    self._switch(nxt)
+                t = self._hi                                # the highest ready task
+                if t is not self._cur:
+                    self._switch(t)
+                    c = now()
                     continue
-                t = nxt
-                if t is self._idle:
-                    self._set_owner(t)
-                    self._advance_int(end - p.now())
+                if t is idle:
+                    if self._owner is not t:
+                        self._set_owner(t, c)
+                    c += self._adv(end - c)
                 elif t.compute_left:
-                    self._set_owner(t)
+                    if self._owner is not t:
+                        self._set_owner(t, c)
+                    n = t.compute_left
                     if self._crit:
-                        self._charge(t.compute_left)
+                        self._charge(n)
                         t.compute_left = 0
+                        c += n
                     else:
-                        t.compute_left -= self._advance_int(min(t.compute_left, end - p.now()))
+                        got = self._adv(n if n < end - c else end - c)
+                        t.compute_left = n - got
+                        c += got
                 else:
                     self._step(t)
+                    c = now()
         finally:
             self._in_run = False
             self._flush()
@@ -1084,24 +1121,40 @@ class Kernel:
     # -------------------------------------------------------- internals
 
     def _highest_ready(self) -> _TCB:
-        best = self._idle
-        for t in self._tcbs:
-            if t.state == _READY and t.prio < best.prio:
-                best = t
-        return best
+        return self._hi
 
-    def _set_owner(self, owner: object) -> None:
+    def _rescan(self) -> None:
+        r = self._rdy
+        self._hi = self._at[(r & -r).bit_length() - 1]
+
+    def _make_ready(self, t: _TCB, send: Any) -> None:
+        t.state = _READY
+        t.send = send
+        self._rdy |= 1 << t.prio
+        if t.prio < self._hi.prio:
+            self._hi = t
+
+    def _block(self, t: _TCB, state: str) -> None:
+        t.state = state
+        self._rdy &= ~(1 << t.prio)
+        if t is self._hi:
+            self._rescan()
+
+    def _set_owner(self, owner: object, now: int | None = None) -> None:
+        """Give the CPU time from now on to ``owner`` (``now``: the current cycle,
+        when the caller has just read it)."""
         if owner is self._owner:
             return
-        self._flush()
+        self._flush(now)
         self._owner = owner
 
-    def _flush(self) -> None:
-        now = self.platform.now()
+    def _flush(self, now: int | None = None) -> None:
+        if now is None:
+            now = self.platform.now()
         d = now - self._mark
         if d:
             o = self._owner
-            if isinstance(o, _TCB):
+            if o.__class__ is _TCB:
                 o.cycles += d
             elif o is _ISR:
                 self.isr_cycles += d
@@ -1110,8 +1163,9 @@ class Kernel:
         self._mark = now
 
     def _adv(self, n: int) -> int:
+        """Consume 1..``n`` cycles (``n`` >= 1), stopping early when the IRQ line is high."""
         got = self.platform.advance(n)
-        if isinstance(got, bool) or not isinstance(got, int) or not 1 <= got <= n:
+        if got.__class__ is not int or not 1 <= got <= n:
             raise PlatformError(f"platform.advance({n}) returned {got!r}; expected 1..{n}")
         return got
 
@@ -1126,10 +1180,6 @@ class Kernel:
         while n > 0:
             n -= self._adv(n)
 
-    def _advance_int(self, n: int) -> int:
-        """Consume up to ``n`` cycles, stopping early when the IRQ line is high."""
-        return self._adv(n) if n > 0 else 0
-
     def _switch(self, nxt: _TCB) -> None:
         prev = self._cur
         reason = "isr" if self._from_isr else self._why
@@ -1137,10 +1187,12 @@ class Kernel:
             reason = "start"
         if prev is not None and prev.state == _DELETED:
             reason = "exit"
-        self.trace.append(TraceEntry(self.platform.now(), prev.name if prev else None,
-                                     nxt.name, reason))
-        self._set_owner(_OS)
-        self._charge(self.cost.os_int_ctx_sw if self._from_isr else self.cost.os_ctx_sw)
+        now = self.platform.now()
+        # tuple.__new__ builds the same TraceEntry without the Python-level __new__
+        self.trace.append(_tuple_new(TraceEntry, (now, prev.name if prev else None,
+                                                  nxt.name, reason)))
+        self._set_owner(_OS, now)
+        self._charge(self._cost.os_int_ctx_sw if self._from_isr else self._cost.os_ctx_sw)
         self._from_isr = False
         self._why = "sched"
         if prev is not None:
@@ -1152,7 +1204,8 @@ class Kernel:
         self._set_owner(nxt)
 
     def _step(self, t: _TCB) -> None:
-        self._set_owner(t)
+        if self._owner is not t:
+            self._set_owner(t)
         val, t.send = t.send, None
         try:
             req = t.gen.send(val)
@@ -1160,6 +1213,17 @@ class Kernel:
             self._outstanding = None
             self._kill(t)
             return
+        if req is self._outstanding and req is not None:
+            # the usual requests, checked as below in fewer tests
+            cls = req.__class__
+            if cls is _Compute:
+                self._outstanding = None
+                t.compute_left = req.cycles
+                return
+            if cls is _Pend and not self._crit:
+                self._outstanding = None
+                self._pend(t, req)
+                return
         if isinstance(req, _Req):
             if req is not self._outstanding:
                 self._outstanding = None
@@ -1180,9 +1244,9 @@ class Kernel:
         if self._crit:
             raise OSUsageError(f"task {t.name!r} called {req.name}() inside a critical section")
         if isinstance(req, _Delay):
-            self._charge(self.cost.os_call)
+            self._charge(self._cost.os_call)
             if req.ticks:
-                t.state = _DELAYED
+                self._block(t, _DELAYED)
                 t.dly = req.ticks
                 self._why = "OSTimeDly"
             else:
@@ -1193,13 +1257,13 @@ class Kernel:
             self._pend(t, req)
 
     def _pend(self, t: _TCB, req: _Pend) -> None:
-        self._charge(self.cost.os_call)
+        self._charge(self._cost.os_call)
         ev = req.event
         ok, res = ev._try(t, req.args)
         if ok:
             t.send = res
             return
-        t.state = _PEND
+        self._block(t, _PEND)
         t.pend_on = ev
         t.pend_args = req.args
         t.dly = req.timeout
@@ -1212,17 +1276,25 @@ class Kernel:
         t.pend_on = None
         t.pend_args = ()
         t.dly = 0
-        t.state = _READY
-        t.send = result
+        self._make_ready(t, result)
         if not self.OSIntNesting:
             self._why = "post"
 
     def _set_prio(self, t: _TCB, prio: int) -> None:
+        old = t.prio
+        if self._at.get(old) is t:
+            del self._at[old]
+        self._at[prio] = t
+        if t.state == _READY:
+            self._rdy = (self._rdy & ~(1 << old)) | (1 << prio)
         t.prio = prio
+        self._rescan()
         self._why = "prio"
 
     def _kill(self, t: _TCB) -> None:
-        t.state = _DELETED
+        self._block(t, _DELETED)
+        if self._at.get(t.prio) is t:
+            del self._at[t.prio]
         if self._prio.get(t.base_prio) is t:
             del self._prio[t.base_prio]
         self._why = "exit"
@@ -1244,7 +1316,7 @@ class Kernel:
     def _period_wait(self, t: _TCB) -> None:
         if not t.period:
             raise OSUsageError(f"task {t.name!r} called wait_period() but has no period")
-        self._charge(self.cost.os_call)
+        self._charge(self._cost.os_call)
         now = self.platform.now()
         if t.job_active:
             resp = now - t.job_release_cycle
@@ -1260,7 +1332,7 @@ class Kernel:
             self._start_job(t, cycle, tick)
             t.send = OS_ERR_NONE
         else:
-            t.state = _PERIOD
+            self._block(t, _PERIOD)
             self._why = "wait_period"
 
     def _interrupt(self) -> None:
@@ -1271,9 +1343,9 @@ class Kernel:
         saved_crit, self._crit = self._crit, 0
         self.OSIntNesting += 1
         self.OSIntCtr += 1
-        self._charge(self.cost.os_int_enter)
+        self._charge(self._cost.os_int_enter)
         res = self._handler(self)
-        if inspect.isgenerator(res):
+        if res.__class__ is GeneratorType:
             val = None
             while True:
                 try:
@@ -1295,10 +1367,10 @@ class Kernel:
             raise OSUsageError(f"{bad!r} was created in the ISR but never yielded")
         if self._crit:
             raise OSUsageError("ISR returned inside a critical section")
-        self._charge(self.cost.os_int_exit)
+        self._charge(self._cost.os_int_exit)
         self.OSIntNesting -= 1
         self._crit = saved_crit
-        if self._cur is not None and self._highest_ready() is not self._cur:
+        if self._cur is not None and self._hi is not self._cur:
             self._from_isr = True
         self._set_owner(self._cur if self._cur is not None else _OS)
 
