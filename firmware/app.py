@@ -42,7 +42,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
@@ -104,6 +105,17 @@ TELEMETRY_FIELDS = (
     ("ref_pose", 3), ("Ze", 3), ("U", 3), ("U_demand", 3), ("dac_value", 3),
     ("est", 3), ("overruns", 1),
 )
+#: the integer fields of a telemetry row (the others are floats)
+_INT_FIELDS = frozenset(("job", "release_cycle", "snap_cycle", "dac_cycle", "counts",
+                         "dac_value", "overruns"))
+
+
+def _floats(v) -> list:
+    """A controller's 3-vector as Python floats (``float()`` of each element:
+    ``tolist()`` does exactly that for a float ndarray, without a loop)."""
+    if isinstance(v, np.ndarray) and v.dtype.kind == "f":
+        return v.tolist()
+    return [float(x) for x in v]
 
 
 @dataclass(frozen=True)
@@ -260,6 +272,20 @@ class App:
         self._irq_timer = self.timer.irq
         self._irq_qep = self.qep.irq
         self._irq_wd = self.wd.irq
+        # the constant blocks of the tasks, priced once on the cost table
+        cost = kernel.cost
+        o = self.controller_ops
+        #: pose rate (9 mul, 6 add), the control law, motor volts -> DAC volts (3 mul)
+        self._law_cycles = CostMeter(cost).fops(mul=9, add=6).fops(
+            add=o.get("add", 0), mul=o.get("mul", 0), div=o.get("div", 0),
+            sqrt=o.get("sqrt", 0), cmp=o.get("cmp", 0), neg=o.get("neg", 0)).trig(
+            sin=o.get("sin", 0), cos=o.get("cos", 0), atan2=o.get("atan2", 0)).call(
+            o.get("calls", 0)).cycles(extra_cycles).fops(mul=3).take()
+        #: the telemetry record: one call, 8 stores
+        self._record_cycles = CostMeter(cost).call(1).mem(store=8).take()
+        #: ISR and supervisor dispatch: one call, 3 / 4 taken branches
+        self._isr_cycles = CostMeter(cost).call(1).branch(taken=3).take()
+        self._sup_cycles = CostMeter(cost).call(1).branch(taken=4).take()
         # RTOS objects
         self.sem = kernel.OSSemCreate(0, name="ctrl release")
         self.events = kernel.OSFlagCreate(0, name="supervisor events")
@@ -329,7 +355,7 @@ class App:
     # ------------------------------------------------------------------ ISR
     def _isr(self, os):
         m = self.isr_meter
-        m.call(1).branch(taken=3)
+        m.cycles(self._isr_cycles)
         pend = self.intc.pending()
         if pend >> self._irq_timer & 1:
             self.timer.ack()
@@ -359,55 +385,49 @@ class App:
         yield os.compute(m.take())
 
     # ------------------------------------------------------------------ tasks
-    def _controller_cost(self):
-        o = self.controller_ops
-        m = self.meter
-        m.fops(add=o.get("add", 0), mul=o.get("mul", 0), div=o.get("div", 0),
-               sqrt=o.get("sqrt", 0), cmp=o.get("cmp", 0), neg=o.get("neg", 0))
-        m.trig(sin=o.get("sin", 0), cos=o.get("cos", 0), atan2=o.get("atan2", 0))
-        m.call(o.get("calls", 0))
-        m.cycles(self.extra_cycles)
-
     def _control_task(self):
         os = self.os
+        now = os.platform.now
         c = self.cfg
         clk = c.clock_hz
+        origin = c.time_origin
         L = c.L
         gain = c.gain
+        m = self.meter
+        sem, tq = self.sem, self.tq
+        qep, odo, vel, dac, ctrl = self.qep, self.odo, self.vel, self.dac, self.ctrl
+        law_cycles, record_cycles = self._law_cycles, self._record_cycles
+        control_cycles = self.control_cycles
+        array = np.array
         while True:
-            yield self.sem.pend()
+            yield sem.pend()
             release = self.release_cycle
             # 1. coherent QEP snapshot (1 write + 9 reads, time passes on the bus)
-            snap_cycle = os.platform.now()
-            snap = self.qep.snapshot()
+            snap_cycle = now()
+            snap = qep.snapshot()
             # 2. odometry and velocity
-            pose = self.odo.update(snap.pos)
-            delta = self.odo.last_delta
-            V = self.vel.update(delta, snap.cap_period, snap.cap_timer)
+            pose = odo.update(snap.pos)
+            V = vel.update(odo.last_delta, snap.cap_period, snap.cap_timer)
             rate = pose_rate_from_wheels(pose[2], V, L)
-            self.meter.fops(mul=9, add=6)
             # 3. control law, charged from its op count before the DAC write
-            t = (snap_cycle - c.time_origin) / clk
-            out = self.ctrl.update(Measurement(np.array(pose), np.array(rate), np.array(V)), t)
-            self._controller_cost()
-            U = [float(u) for u in out.U]
-            self.meter.fops(mul=3)                   # motor volts -> DAC volts
-            yield os.compute(self.meter.take())
+            t = (snap_cycle - origin) / clk
+            out = ctrl.update(Measurement(array(pose), array(rate), array(V)), t)
+            U = _floats(out.U)
+            yield os.compute(m.cycles(law_cycles).take())
             # 4. DAC: three staged writes + one simultaneous update
-            vals = self.dac.write_volts([u / gain for u in U])
-            dac_cycle = os.platform.now()
+            vals = dac.write_volts([u / gain for u in U])
+            dac_cycle = now()
             self.jobs += 1
-            self.control_cycles.append(dac_cycle - release)
+            control_cycles.append(dac_cycle - release)
             d = out.diag
             rec = (self.jobs, release, snap_cycle, dac_cycle, t, snap.pos, pose, rate, V,
-                   tuple(float(v) for v in d.ref_pose), tuple(float(v) for v in d.Ze), U,
-                   tuple(float(v) for v in out.U_demand), tuple(vals),
+                   tuple(_floats(d.ref_pose)), tuple(_floats(d.Ze)), U,
+                   tuple(_floats(out.U_demand)), tuple(vals),
                    (d.m_hat, d.J_hat, d.c_hat), self.overruns)
             self.last_record = rec
-            if self.tq.post(rec) != 0:
+            if tq.post(rec) != 0:
                 self.telemetry_dropped += 1
-            self.meter.call(1).mem(store=8)
-            yield os.compute(self.meter.take())
+            yield os.compute(m.cycles(record_cycles).take())
             self.busy = False
 
     def _supervisor_task(self):
@@ -419,7 +439,7 @@ class App:
             flags, err = yield self.events.pend(EV_QEP | EV_WATCHDOG | EV_OVERRUN,
                                                 OS_FLAG_WAIT_SET_ANY, consume=True,
                                                 timeout=kick)
-            m.call(1).branch(taken=4)
+            m.cycles(self._sup_cycles)
             # kick only if the control task made progress since the last kick
             if self.watchdog_fault is None and self.jobs > self._kicked_at_job:
                 self.wd.kick()
@@ -444,23 +464,27 @@ class App:
         os = self.os
         n = sum(w for _, w in TELEMETRY_FIELDS)
         cost = self.os.cost.call + n * (self.os.cost.load + self.os.cost.store)
+        tq, ring = self.tq, self.ring
         while True:
-            rec, err = yield self.tq.pend()
-            self.ring.append(rec)
+            rec, err = yield tq.pend()
+            ring.append(rec)
             yield os.compute(cost)
 
     # ------------------------------------------------------------------ results
     def telemetry(self) -> dict:
         """The ring buffer as numpy arrays (``TELEMETRY_FIELDS``; 3-wide ones (n, 3))."""
         rows = list(self.ring)
+        n = len(rows)
+        cols = list(zip(*rows)) if rows else [()] * len(TELEMETRY_FIELDS)
         out = {}
-        for i, (name, w) in enumerate(TELEMETRY_FIELDS):
-            dt = np.int64 if name in ("job", "release_cycle", "snap_cycle", "dac_cycle",
-                                      "counts", "dac_value", "overruns") else float
+        for (name, w), col in zip(TELEMETRY_FIELDS, cols):
+            dt = np.int64 if name in _INT_FIELDS else float
+            # fromiter converts element by element as np.array(..., dtype) does
             if w == 1:
-                out[name] = np.array([r[i] for r in rows], dtype=dt)
+                out[name] = np.fromiter(col, dtype=dt, count=n)
             else:
-                out[name] = np.array([r[i] for r in rows], dtype=dt).reshape(len(rows), w)
+                out[name] = np.fromiter(chain.from_iterable(col), dtype=dt,
+                                        count=n * w).reshape(n, w)
         return out
 
     def report(self) -> dict:

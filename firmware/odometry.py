@@ -64,6 +64,7 @@ VELOCITY_METHODS = ("delta", "capture", "mt")
 
 _S3 = math.sqrt(3.0) / 2.0
 _K = 2.0 / 3.0
+_HALF, _WORD = 1 << 31, (1 << 32) - 1
 
 
 def _pos(name, v):
@@ -128,14 +129,10 @@ def _pinv_xy(theta, s1, s2, s3):
 
 def pose_rate_from_wheels(theta: float, V, L: float) -> tuple:
     """``q' = P^-1(theta) V`` (eq. 1)."""
-    v1, v2, v3 = (float(v) for v in V)
+    v1, v2, v3 = V
+    v1, v2, v3 = float(v1), float(v2), float(v3)
     xd, yd = _pinv_xy(theta, v1, v2, v3)
     return (xd, yd, (v1 + v2 + v3) / (3.0 * L))
-
-
-def _wrap_delta(new, old):
-    d = (int(new) - int(old)) & 0xFFFF_FFFF
-    return d - (1 << 32) if d & (1 << 31) else d
 
 
 class Odometry:
@@ -170,8 +167,20 @@ class Odometry:
                              f"{list(INTEGRATIONS)}")
         self.params = params
         self.integration = integration
-        self.meter = meter
+        self._meter = meter
+        # the same floats as the properties give, computed once
+        self._k = params.m_per_count
+        self._3L = 3.0 * params.L
+        o = self.UPDATE_OPS
+        self._update_cycles = 0 if meter is None else CostMeter(meter.model).call(1).iops(
+            alu=o["alu"]).fops(i2f=o["i2f"], mul=o["mul"], add=o["add"]).trig(
+            sin=o["sin"], cos=o["cos"]).take()
         self.reset(pose0, counts0)
+
+    @property
+    def meter(self) -> CostMeter | None:
+        """Charged per update (fixed for the object's life: the charge is priced once)."""
+        return self._meter
 
     def reset(self, pose=(0.0, 0.0, 0.0), counts=None) -> None:
         p = tuple(float(v) for v in pose)
@@ -188,38 +197,41 @@ class Odometry:
 
     def update(self, counts) -> tuple:
         """Advance by the wheel motion since the last counts; returns the pose."""
-        counts = tuple(int(c) for c in counts)
-        if len(counts) != 3:
-            raise ValueError(f"counts {counts!r}, expected 3 counter values")
-        if self.meter is not None:
-            o = self.UPDATE_OPS
-            self.meter.call(1).iops(alu=o["alu"]).fops(i2f=o["i2f"], mul=o["mul"],
-                                                       add=o["add"])
-            self.meter.trig(sin=o["sin"], cos=o["cos"])
-        if self.counts is None:
-            self.counts = counts
-            return self.pose
-        d = tuple(_wrap_delta(n, o) for n, o in zip(counts, self.counts))
+        if counts.__class__ is not tuple or len(counts) != 3 or \
+                not counts[0].__class__ is counts[1].__class__ is counts[2].__class__ is int:
+            counts = tuple(int(c) for c in counts)
+            if len(counts) != 3:
+                raise ValueError(f"counts {counts!r}, expected 3 counter values")
+        if self._meter is not None:
+            self._meter.cycles(self._update_cycles)
+        old = self.counts
         self.counts = counts
-        self.last_delta = d
+        if old is None:
+            return (self.x, self.y, self.theta)
+        n1, n2, n3 = counts
+        o1, o2, o3 = old
+        # count deltas modulo 2**32 as signed 32-bit values (the counters wrap)
+        d1 = ((n1 - o1 + _HALF) & _WORD) - _HALF
+        d2 = ((n2 - o2 + _HALF) & _WORD) - _HALF
+        d3 = ((n3 - o3 + _HALF) & _WORD) - _HALF
+        self.last_delta = (d1, d2, d3)
         self.updates += 1
-        k = self.params.m_per_count
-        s1, s2, s3 = k * d[0], k * d[1], k * d[2]
-        dth = (s1 + s2 + s3) / (3.0 * self.params.L)
+        k = self._k
+        s1, s2, s3 = k * d1, k * d2, k * d3
+        dth = (s1 + s2 + s3) / self._3L
         if self.integration == "euler":
-            th = self.theta
-            scale = 1.0
+            dx, dy = _pinv_xy(self.theta, s1, s2, s3)
         else:
-            th = self.theta + 0.5 * dth
-            scale = 1.0
+            dx, dy = _pinv_xy(self.theta + 0.5 * dth, s1, s2, s3)
             if self.integration == "arc" and dth != 0.0:
                 h = 0.5 * dth
                 scale = math.sin(h) / h
-        dx, dy = _pinv_xy(th, s1, s2, s3)
-        self.x += scale * dx
-        self.y += scale * dy
+                dx, dy = scale * dx, scale * dy
+        # (scale 1.0 otherwise: x * 1.0 == x exactly, so the product is skipped)
+        self.x += dx
+        self.y += dy
         self.theta += dth
-        return self.pose
+        return (self.x, self.y, self.theta)
 
 
 class VelocityEstimator:
@@ -259,9 +271,24 @@ class VelocityEstimator:
         self.clock_hz = clock_hz
         self.upps, self.ccps = upps, ccps
         self.mt_switch = mt_switch
-        self.meter = meter
+        self._meter = meter
         self.V = [0.0, 0.0, 0.0]
         self._sign = [1.0, 1.0, 1.0]
+        self._k = params.m_per_count / self.dt      # the same float as update() used
+        if meter is None:
+            self._update_cycles = 0
+        else:
+            m = CostMeter(meter.model).call(1).fops(i2f=3, mul=3).iops(alu=6)
+            if method != "delta":
+                m.fops(div=3, mul=3, cmp=3).branch(taken=3)
+            if self.tau:
+                m.fops(add=6, mul=3)
+            self._update_cycles = m.take()
+
+    @property
+    def meter(self) -> CostMeter | None:
+        """Charged per update (fixed for the object's life: the charge is priced once)."""
+        return self._meter
 
     def reset(self) -> None:
         self.V = [0.0, 0.0, 0.0]
@@ -280,24 +307,24 @@ class VelocityEstimator:
     def update(self, delta, cap_period=None, cap_timer=None) -> tuple:
         """New estimate from the count deltas of the period (and the capture
         snapshot for ``"capture"``/``"mt"``); returns ``(V1, V2, V3)``."""
-        k = self.params.m_per_count / self.dt
-        out = []
-        for i in range(3):
-            dn = int(delta[i])
-            if self.method == "delta" or (self.method == "mt" and abs(dn) >= self.mt_switch):
-                v = k * dn
-            else:
-                if cap_period is None or cap_timer is None:
-                    raise ValueError(f"velocity method {self.method!r} needs cap_period and "
-                                     f"cap_timer")
-                v = self._capture(i, dn, int(cap_period[i]), int(cap_timer[i]))
-            out.append(v)
-        if self.meter is not None:
-            self.meter.call(1).fops(i2f=3, mul=3).iops(alu=6)
-            if self.method != "delta":
-                self.meter.fops(div=3, mul=3, cmp=3).branch(taken=3)
-            if self.tau:
-                self.meter.fops(add=6, mul=3)
+        k = self._k
+        if self.method == "delta":
+            d1, d2, d3 = delta
+            out = [k * int(d1), k * int(d2), k * int(d3)]
+        else:
+            out = []
+            for i in range(3):
+                dn = int(delta[i])
+                if self.method == "mt" and abs(dn) >= self.mt_switch:
+                    v = k * dn
+                else:
+                    if cap_period is None or cap_timer is None:
+                        raise ValueError(f"velocity method {self.method!r} needs cap_period "
+                                         f"and cap_timer")
+                    v = self._capture(i, dn, int(cap_period[i]), int(cap_timer[i]))
+                out.append(v)
+        if self._meter is not None:
+            self._meter.cycles(self._update_cycles)
         if self.tau:
             self.V = [y + self.a * (x - y) for x, y in zip(out, self.V)]
         else:

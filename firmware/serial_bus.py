@@ -6,7 +6,7 @@ format, CRC and status codes from the pure protocol module
 
     from firmware.serial_bus import SerialBus
     bus = SerialBus.open("/dev/ttyUSB1", baudrate=1_000_000)
-    hal = HAL(bus, memory_map())          # the firmware runs unchanged
+    hal = HAL(bus, hdl.spec.soc.memory_map(config))   # the firmware runs unchanged
 
 ``read32``/``write32`` return the Avalon ``response`` (OKAY, SLVERR,
 DECODEERROR) as every Bus backend does; the HAL turns a non-OKAY response

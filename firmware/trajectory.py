@@ -17,6 +17,14 @@ the Cartesian pose ``(x_d, y_d, theta_d)`` and pose rate of the reference, for
 Cartesian controllers, metrics and plots.  ``t`` may be a scalar or a 1-D
 array (then every field gets a trailing time axis).
 
+The firmware evaluates the reference once per control period, at a scalar
+``t``: the shipped curves and time laws also have ``r3(phi)`` / ``f3(t)``,
+the value and both derivatives as Python floats with ``math`` instead of
+numpy. They compute the same expressions in the same order, so the result
+is the same to the bit (elementwise numpy float64 arithmetic is IEEE
+arithmetic; ``np.sin``/``np.cos`` of a scalar were checked equal to
+``math.sin``/``math.cos`` on 1.6 million inputs here).
+
 This module is plain numeric code (DESIGN.md decision 9): it imports neither
 ``hdl`` nor ``cosim``.
 """
@@ -64,6 +72,11 @@ class Limacon:
     def ddr(self, phi):
         return -self.b * np.cos(phi)
 
+    def r3(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
+        c = math.cos(phi)
+        return self.a + self.b * c, -self.b * math.sin(phi), -self.b * c
+
 
 @dataclass(frozen=True)
 class Rose:
@@ -95,6 +108,13 @@ class Rose:
     def ddr(self, phi):
         return -self.b * self.k ** 2 * np.cos(self.k * phi)
 
+    def r3(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
+        kp = self.k * phi
+        c = math.cos(kp)
+        return (self.a + self.b * c, -self.b * self.k * math.sin(kp),
+                -self.b * self.k ** 2 * c)
+
 
 @dataclass(frozen=True)
 class Archimedes:
@@ -119,6 +139,10 @@ class Archimedes:
     def ddr(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
 
+    def r3(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
+        return float(self.a) * phi + float(self.b), float(self.a), 0.0
+
 
 @dataclass(frozen=True)
 class ConstantRadius:
@@ -133,6 +157,10 @@ class ConstantRadius:
 
     def ddr(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
+
+    def r3(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
+        return float(self.r0), 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -162,6 +190,10 @@ class Linear:
     def ddf(self, t):
         return np.zeros_like(np.asarray(t, dtype=float))
 
+    def f3(self, t: float) -> tuple:
+        """``(q, q', q'')`` at a scalar ``t`` (floats)."""
+        return float(self.q0) + float(self.rate) * t, float(self.rate), 0.0
+
 
 @dataclass(frozen=True)
 class Constant:
@@ -176,6 +208,10 @@ class Constant:
 
     def ddf(self, t):
         return np.zeros_like(np.asarray(t, dtype=float))
+
+    def f3(self, t: float) -> tuple:
+        """``(q, q', q'')`` at a scalar ``t`` (floats)."""
+        return float(self.q0), 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -231,9 +267,15 @@ class PolarTrajectory:
     theta: object
     name: str = "trajectory"
 
+    def __post_init__(self):
+        # the scalar evaluators of the pieces that have one (see the module docstring)
+        for key, obj, meth in (("_r3", self.curve, "r3"), ("_phi3", self.phi, "f3"),
+                               ("_theta3", self.theta, "f3")):
+            object.__setattr__(self, key, getattr(obj, meth, None))
+
     def at(self, t) -> RefSample:
         """Evaluate the reference at time ``t`` (s), scalar or 1-D array."""
-        if np.ndim(t) == 0:
+        if t.__class__ is float or np.ndim(t) == 0:
             return self._at_scalar(float(t))
         t = np.asarray(t, dtype=float)
         ph, dph, ddph = self.phi.f(t), self.phi.df(t), self.phi.ddf(t)
@@ -252,11 +294,21 @@ class PolarTrajectory:
         return RefSample(Zd, dZd, ddZd, pose, pose_rate)
 
     def _at_scalar(self, t: float) -> RefSample:
-        ph, dph, ddph = (float(v) for v in (self.phi.f(t), self.phi.df(t), self.phi.ddf(t)))
-        th, dth, ddth = (float(v) for v in (self.theta.f(t), self.theta.df(t),
-                                             self.theta.ddf(t)))
-        rr, dr_, ddr_ = (float(v) for v in (self.curve.r(ph), self.curve.dr(ph),
-                                             self.curve.ddr(ph)))
+        if self._phi3 is not None:
+            ph, dph, ddph = self._phi3(t)
+        else:
+            ph, dph, ddph = (float(v) for v in (self.phi.f(t), self.phi.df(t),
+                                                 self.phi.ddf(t)))
+        if self._theta3 is not None:
+            th, dth, ddth = self._theta3(t)
+        else:
+            th, dth, ddth = (float(v) for v in (self.theta.f(t), self.theta.df(t),
+                                                 self.theta.ddf(t)))
+        if self._r3 is not None:
+            rr, dr_, ddr_ = self._r3(ph)
+        else:
+            rr, dr_, ddr_ = (float(v) for v in (self.curve.r(ph), self.curve.dr(ph),
+                                                 self.curve.ddr(ph)))
         dr_t = dr_ * dph
         ddr_t = ddr_ * dph * dph + dr_ * ddph
         c, s = math.cos(ph), math.sin(ph)

@@ -152,6 +152,12 @@ def test_register_objects_carry_the_memory_map():
         qep["ch9_pos"]
     with pytest.raises(TypeError, match=r"expected a hdl\.spec\.memmap\.MemoryMap"):
         HAL(bus, {"qep": 0})
+    # a map loaded from the JSON export (a board) gives the same register objects
+    from hdl.spec.memmap import MemoryMap
+    hal2 = HAL(bus, MemoryMap.from_json(mm.to_json()))
+    for p in mm.peripherals:
+        assert [(r.path, r.address) for r in hal2.regs(p.name)] == \
+            [(r.path, r.address) for r in hal.regs(p.name)]
 
 
 def test_driver_hot_paths_make_the_same_transfers():

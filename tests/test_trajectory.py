@@ -80,3 +80,22 @@ def test_fixed_point_rejects_origin():
 def test_general_rejects_non_callables():
     with pytest.raises(ValueError, match=r"phi = .*expected a tuple of 3 callables"):
         tr.general(r=(abs, abs, abs), phi=(1, 2, 3), theta=(abs, abs, abs))
+
+
+@pytest.mark.parametrize("name", sorted(TRAJECTORIES))
+def test_scalar_fast_path_is_bit_identical_to_the_numpy_path(name):
+    """``r3``/``f3`` (math, Python floats) give the very bits of ``r``/``dr``/``ddr``
+    and ``f``/``df``/``ddf`` (numpy) at scalar arguments, so the reference the
+    firmware evaluates every period did not move by an ulp."""
+    ref = TRAJECTORIES[name]
+    generic = tr.PolarTrajectory(
+        tr.CurveFunctions(ref.curve.r, ref.curve.dr, ref.curve.ddr),
+        tr.TimeFunctions(ref.phi.f, ref.phi.df, ref.phi.ddf),
+        tr.TimeFunctions(ref.theta.f, ref.theta.df, ref.theta.ddf), name)
+    rng = np.random.default_rng(7)
+    ts = np.concatenate([rng.uniform(0.0, 60.0, 3000), np.arange(0, 3000) * 1e-3])
+    for t in ts.tolist():
+        a, b = ref.at(t), generic.at(t)
+        for f in ("Zd", "dZd", "ddZd", "pose", "pose_rate"):
+            x, y = getattr(a, f), getattr(b, f)
+            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (name, t, f, x, y)

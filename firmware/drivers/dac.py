@@ -97,6 +97,9 @@ class DAC(Driver):
         # write_values(): the request field, the channel addresses, the update words
         value = r.ch[0].field("value")
         self._req_lo, self._req_hi = -(1 << (value.width - 1)), (1 << (value.width - 1)) - 1
+        if not self._req_lo <= self.lo < self.hi <= self._req_hi:
+            raise ValueError(f"DAC {name!r}: the request field ({value.width} bits) cannot "
+                             f"hold the converter range {self.lo}..{self.hi}")
         self._req_mask, self._req_shift = (1 << value.width) - 1, value.shift
         self._ch_addrs = tuple(c.address for c in r.ch)
         self._ctrl_addr = r.ctrl.address
@@ -186,7 +189,11 @@ class DAC(Driver):
         values = list(values)
         if len(values) != self.channels:
             raise ValueError(f"DAC values {values!r}, expected {self.channels} values")
-        req = [self._request(v) for v in values]
+        self._send([self._request(v) for v in values])
+        return values
+
+    def _send(self, req) -> None:
+        """Write the checked requests ``req`` (one per channel), then the update."""
         m = self._meter
         if m is not None:
             m.cycles(self._values_cycles[self._sim])
@@ -195,7 +202,6 @@ class DAC(Driver):
             wr(a, (v & mask) << shift)
         if self._sim:
             wr(self._ctrl_addr, self._update_word[True])
-        return values
 
     def write_volts(self, volts) -> list:
         """Convert and write one voltage per channel (simultaneous update if
@@ -214,7 +220,9 @@ class DAC(Driver):
                 raise ValueError(f"DAC voltage {x!r}, expected a finite number")
             q = floor(x / lsb + 0.5)          # as volts_to_value
             out.append(lo if q < lo else hi if q > hi else q)
-        return self.write_values(out)
+        # converter codes always fit the request field (its width >= bits, checked above)
+        self._send(out)
+        return out
 
     def status(self) -> DACStatus:
         self._charge()

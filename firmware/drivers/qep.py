@@ -282,15 +282,16 @@ class QEP(Driver):
         self._wr(self._latch_addr, self._latch_word)
         rd = self._rd
         words = [rd(a) for a in self._snap_addrs]
+        # (list comprehensions: cheaper than generators for a few items)
         s, k, g = self._x_pos
-        pos = tuple(((w >> s) & k ^ g) - g for w in words[0::3])
+        pos = tuple([((w >> s) & k ^ g) - g for w in words[0::3]])
         s, k, g = self._x_delta
-        delta = tuple(((w >> s) & k ^ g) - g for w in words[1::3])
+        delta = tuple([((w >> s) & k ^ g) - g for w in words[1::3]])
         cap = words[2::3]
         s, k, _ = self._x_period
-        per = tuple((w >> s) & k for w in cap)
+        per = tuple([(w >> s) & k for w in cap])
         s, k, _ = self._x_timer
-        tim = tuple((w >> s) & k for w in cap)
+        tim = tuple([(w >> s) & k for w in cap])
         return QEPSnapshot(pos, delta, per, tim)
 
     # -- status, flags, errors ----------------------------------------------------------
