@@ -37,7 +37,8 @@ State layout (``N_STATES = 12``)::
 ``psi_i`` is the angle of wheel ``i`` (what its encoder sees, divided by the
 gear ratio), ``w_i`` its rim speed ``R psi_i'``.
 
-This module imports neither ``hdl`` nor ``firmware``.
+This module imports neither ``hdl`` nor ``firmware``, except the pure-math leaf
+:mod:`firmware.kinematics` (eq. 1 in the plant's own formulation, DESIGN.md).
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from firmware import kinematics as kin
 
 __all__ = [
     "N_STATES", "STATE_LABELS", "PayloadEvent", "PlantParams",
@@ -56,7 +59,6 @@ __all__ = [
 N_STATES = 12
 STATE_LABELS = ("x", "y", "theta", "vx", "vy", "omega",
                 "psi1", "psi2", "psi3", "w1", "w2", "w3")
-_S3 = math.sqrt(3.0) / 2.0
 
 
 @dataclass(frozen=True)
@@ -235,11 +237,12 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: PlantParams) -> np.ndarray
     u1, u2, u3 = float(u[0]), float(u[1]), float(u[2])
     m, J = inertia_at(t, params)
     L = params.L
-    s0, c0 = math.sin(th), math.cos(th)
-    # wheel i at angle th + 2 pi (i-1)/3: n_i = (cos, sin), d_i = (-sin, cos)
-    c1, s1 = -0.5 * c0 - _S3 * s0, -0.5 * s0 + _S3 * c0
-    c2, s2 = -0.5 * c0 + _S3 * s0, -0.5 * s0 - _S3 * c0
-    V1 = -s0 * vx + c0 * vy + L * om
+    # wheel i at angle th + 2 pi (i-1)/3: n_i = (c_i, s_i), rolling direction (-s_i, c_i).
+    # The products below are those of kinematics.rim_speeds_n, normal_speeds,
+    # normals_combine and PT_apply, written out: a call costs ~0.6 us here and
+    # f runs four times per RK4 step (tests/test_kinematics.py ties them bit for bit).
+    c0, s0, c1, s1, c2, s2 = kin.wheel_normals(th)
+    V1 = -s0 * vx + c0 * vy + L * om                         # V = P q'
     V2 = -s1 * vx + c1 * vy + L * om
     V3 = -s2 * vx + c2 * vy + L * om
     coul = params.friction_model == "coulomb"
@@ -251,10 +254,10 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: PlantParams) -> np.ndarray
         return math.tanh(v / veps)
 
     ft = params.friction_t
-    T1 = ft * sg(c0 * vx + s0 * vy)
+    T1 = ft * sg(c0 * vx + s0 * vy)                          # transverse: n_i . v
     T2 = ft * sg(c1 * vx + s1 * vy)
     T3 = ft * sg(c2 * vx + s2 * vy)
-    tx = T1 * c0 + T2 * c1 + T3 * c2
+    tx = T1 * c0 + T2 * c1 + T3 * c2                         # sum_i F_Ti n_i
     ty = T1 * s0 + T2 * s1 + T3 * s2
     dx = np.empty(N_STATES)
     dx[0], dx[1], dx[2] = vx, vy, om

@@ -14,7 +14,8 @@ With ``dS_i = ds * dn_i`` the rim travel of the period:
 
 * heading: ``dtheta = (dS_1 + dS_2 + dS_3) / (3 L)`` — the third row of
   ``P^-1`` does not depend on theta, so this is exact;
-* position: ``[dx, dy] = P^-1(theta_mid)[0:2] . dS`` with the **midpoint
+* position: ``[dx, dy] = P^-1(theta_mid)[0:2] . dS``
+  (:func:`firmware.kinematics.pose_rate_from_wheels_n`) with the **midpoint
   heading** ``theta_mid = theta + dtheta/2`` (``integration="midpoint"``,
   the default). The first two rows of ``P^-1(theta)`` are a rotation by theta
   of a constant matrix, so if the body-frame velocity is constant over the
@@ -54,16 +55,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware import kinematics as kin
 from firmware.cost import CostMeter
+from firmware.kinematics import pose_rate_from_wheels
 
 __all__ = ["OdometryParams", "Odometry", "VelocityEstimator", "INTEGRATIONS",
            "VELOCITY_METHODS", "pose_rate_from_wheels"]
 
 INTEGRATIONS = ("midpoint", "arc", "euler")
 VELOCITY_METHODS = ("delta", "capture", "mt")
-
-_S3 = math.sqrt(3.0) / 2.0
-_K = 2.0 / 3.0
 
 
 def _pos(name, v):
@@ -115,22 +115,6 @@ class OdometryParams:
     def m_per_count(self) -> float:
         """Rim travel of one count, m."""
         return self.R * self.rad_per_count
-
-
-def _pinv_xy(theta, s1, s2, s3):
-    """First two rows of ``P^-1(theta)`` applied to ``(s1, s2, s3)``, with only
-    ``sin(theta)`` and ``cos(theta)`` (sin(pi/3 -+ theta) by the sum formulas)."""
-    s, c = math.sin(theta), math.cos(theta)
-    sa, ca = _S3 * c - 0.5 * s, 0.5 * c + _S3 * s          # pi/3 - theta
-    sb, cb = _S3 * c + 0.5 * s, 0.5 * c - _S3 * s          # pi/3 + theta
-    return (_K * (-s * s1 - sa * s2 + sb * s3), _K * (c * s1 - ca * s2 - cb * s3))
-
-
-def pose_rate_from_wheels(theta: float, V, L: float) -> tuple:
-    """``q' = P^-1(theta) V`` (eq. 1)."""
-    v1, v2, v3 = (float(v) for v in V)
-    xd, yd = _pinv_xy(theta, v1, v2, v3)
-    return (xd, yd, (v1 + v2 + v3) / (3.0 * L))
 
 
 def _wrap_delta(new, old):
@@ -215,7 +199,8 @@ class Odometry:
             if self.integration == "arc" and dth != 0.0:
                 h = 0.5 * dth
                 scale = math.sin(h) / h
-        dx, dy = _pinv_xy(th, s1, s2, s3)
+        dx, dy, _ = kin.pose_rate_from_wheels_n(kin.wheel_normals(th), self.params.L,
+                                                s1, s2, s3)
         self.x += scale * dx
         self.y += scale * dy
         self.theta += dth
