@@ -64,6 +64,11 @@ class Limacon:
     def ddr(self, phi):
         return -self.b * np.cos(phi)
 
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar (``math``; the per-sample path)."""
+        c = math.cos(phi)
+        return (self.a + self.b * c, -self.b * math.sin(phi), -self.b * c)
+
 
 @dataclass(frozen=True)
 class Rose:
@@ -95,6 +100,14 @@ class Rose:
     def ddr(self, phi):
         return -self.b * self.k ** 2 * np.cos(self.k * phi)
 
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar (``math``; the per-sample path).
+        ``k ** 2`` is libm ``pow(k, 2)`` (as in :meth:`ddr`), a constant of the curve."""
+        a, b, k = self.a, self.b, self.k
+        kp = k * phi
+        c = math.cos(kp)
+        return (a + b * c, -b * k * math.sin(kp), -b * k ** 2 * c)
+
 
 @dataclass(frozen=True)
 class Archimedes:
@@ -119,6 +132,10 @@ class Archimedes:
     def ddr(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
 
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar."""
+        return (self.a * phi + self.b, float(self.a), 0.0)
+
 
 @dataclass(frozen=True)
 class ConstantRadius:
@@ -133,6 +150,10 @@ class ConstantRadius:
 
     def ddr(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
+
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar."""
+        return (float(self.r0), 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -162,6 +183,10 @@ class Linear:
     def ddf(self, t):
         return np.zeros_like(np.asarray(t, dtype=float))
 
+    def eval_scalar(self, t: float) -> tuple:
+        """``(q, q', q'')`` at one time, scalar."""
+        return (self.q0 + self.rate * t, float(self.rate), 0.0)
+
 
 @dataclass(frozen=True)
 class Constant:
@@ -176,6 +201,10 @@ class Constant:
 
     def ddf(self, t):
         return np.zeros_like(np.asarray(t, dtype=float))
+
+    def eval_scalar(self, t: float) -> tuple:
+        """``(q, q', q'')`` at one time, scalar."""
+        return (float(self.q0), 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -251,18 +280,34 @@ class PolarTrajectory:
             dr_t * c - r_t * dph * s, dr_t * s + r_t * dph * c, dth)).astype(float)
         return RefSample(Zd, dZd, ddZd, pose, pose_rate)
 
-    def _at_scalar(self, t: float) -> RefSample:
-        ph, dph, ddph = (float(v) for v in (self.phi.f(t), self.phi.df(t), self.phi.ddf(t)))
-        th, dth, ddth = (float(v) for v in (self.theta.f(t), self.theta.df(t),
-                                             self.theta.ddf(t)))
-        rr, dr_, ddr_ = (float(v) for v in (self.curve.r(ph), self.curve.dr(ph),
-                                             self.curve.ddr(ph)))
+    def at_scalar(self, t: float) -> tuple:
+        """The reference at one time as tuples of Python floats: ``(Zd, dZd,
+        ddZd, pose, pose_rate)``, each ``(., ., .)`` as in :class:`RefSample`.
+
+        The controllers' per-sample path (no numpy): pieces with an
+        ``eval_scalar`` method are evaluated with ``math``, others through
+        their (numpy) methods. ``x_d' = r_d' cos phi_d - (r_d phi_d') sin phi_d``,
+        ``y_d' = r_d' sin phi_d + (r_d phi_d') cos phi_d``.
+        """
+        ph, dph, ddph = _scalar3(self.phi, "f", "df", "ddf", t)
+        th, dth, ddth = _scalar3(self.theta, "f", "df", "ddf", t)
+        rr, dr_, ddr_ = _scalar3(self.curve, "r", "dr", "ddr", ph)
         dr_t = dr_ * dph
         ddr_t = ddr_ * dph * dph + dr_ * ddph
         c, s = math.cos(ph), math.sin(ph)
-        return RefSample(np.array([rr, ph, th]), np.array([dr_t, dph, dth]),
-                         np.array([ddr_t, ddph, ddth]), np.array([rr * c, rr * s, th]),
-                         np.array([dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth]))
+        return ((rr, ph, th), (dr_t, dph, dth), (ddr_t, ddph, ddth), (rr * c, rr * s, th),
+                (dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth))
+
+    def _at_scalar(self, t: float) -> RefSample:
+        return RefSample(*(np.array(v) for v in self.at_scalar(t)))
+
+
+def _scalar3(obj, f, df, ddf, x: float) -> tuple:
+    """``(value, first, second derivative)`` of a curve or time law at ``x``."""
+    ev = getattr(obj, "eval_scalar", None)
+    if ev is not None:
+        return ev(x)
+    return (float(getattr(obj, f)(x)), float(getattr(obj, df)(x)), float(getattr(obj, ddf)(x)))
 
 
 def limacon(a: float = 2.0, b: float = 1.5, *, phi_rate: float = 0.2,
