@@ -139,7 +139,8 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
                 out, sd = ctrl.law(_meas(xx), t, cs.astype(ctrl.dtype))
                 if progress:
                     progress(t, duration)
-                return np.concatenate([pl.f(_a, xx, out.U, sc.plant), sd.astype(float)])
+                return np.concatenate([pl.f(_a, xx, out.U, sc.plant),
+                                       np.asarray(sd, dtype=float)])
 
             from scipy.integrate import solve_ivp
             sol = solve_ivp(rhs, (a, b), y, method="RK45", rtol=1e-7, atol=1e-9,

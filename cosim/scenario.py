@@ -21,12 +21,11 @@ Layout (all SI units; defaults are the paper's values)::
     [initial]        r (m), phi (rad, or "goal"), theta (rad)
     [reference]      kind = limacon | rose | archimedes | point, and its
                      parameters a, b, k, phi0, phi_rate, theta, r, phi
-    [controller.model]     alpha, beta, L the controllers assume
-    [controller.adaptive]  AdaptiveGains fields + float32
-    [controller.polar]     PolarKinematicGains fields + float32
-    [controller.cartesian] CartesianPIGains fields + float32
-    [controller.improved]  ImprovedGains fields + float32 (the redesigned law)
+    [controller.model]     alpha, beta, L the controllers assume (ModelParams)
     [controller.wheel_pi]  WheelPIGains fields (both baselines)
+    [controller.<name>]    for every registered controller (firmware.control.REGISTRY:
+                           adaptive, polar, cartesian, improved): the fields of its
+                           gains dataclass + float32
     [hardware]       clock_hz (FPGA clock), control_hz (controller rate)
     [hardware.encoder] counts_per_rev (quadrature counts per motor rev),
                      gear_ratio (motor revs per wheel rev)
@@ -34,6 +33,10 @@ Layout (all SI units; defaults are the paper's values)::
     [hardware.drive] u_max (V): the amplifier rail = the voltage limit of
                      every controller
     [metrics]        steady_from (s): start of the "steady" metrics window
+
+The ``[controller.*]`` tables are derived from the gains dataclasses (their
+fields' metadata, :mod:`firmware.control.params`): the same checks, defaults
+and "expected" texts as in Python, with TOML's types (a vector is a list).
 
 For ``kind = "point"``, ``reference.phi`` may be a list of goal angles
 (point stabilisation to several goals, paper 5.2.2); the scenario then has one
@@ -51,16 +54,16 @@ from pathlib import Path
 from typing import Any, Callable
 
 from firmware import trajectory as tr
-from firmware.control.improved import ABLATIONS
-from firmware.control import (AdaptiveGains, CartesianPIGains, ImprovedGains, ModelParams,
-                              PolarKinematicGains, WheelPIGains)
+from firmware.control import REGISTRY, SHARED_SECTIONS, ModelParams, controller_spec
+from firmware.control.params import toml_checks
 
 from .plant import PayloadEvent, PlantParams
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
            "scenario_names", "parse_scenario", "CONTROLLER_NAMES"]
 
-CONTROLLER_NAMES = ("adaptive", "polar", "cartesian", "improved")
+#: the registered controllers, in registry order (firmware.control.REGISTRY)
+CONTROLLER_NAMES = tuple(REGISTRY)
 
 
 class ScenarioError(ValueError):
@@ -96,15 +99,6 @@ def _int(pred=lambda v: True, what="an integer"):
     return check
 
 
-def _vec3(pred=lambda v: True, what="3 numbers"):
-    def check(v):
-        if not isinstance(v, list) or len(v) != 3 or any(
-                isinstance(a, bool) or not isinstance(a, (int, float)) or not pred(a) for a in v):
-            raise ValueError(what)
-        return tuple(float(a) for a in v)
-    return check
-
-
 def _choice(*options):
     def check(v):
         if v not in options:
@@ -125,35 +119,27 @@ def _str(v):
     return v
 
 
-def _num_or_vec3(pred, what):
-    n, v3 = _num(pred, what), _vec3(pred, what)
-    return lambda v: v3(v) if isinstance(v, list) else n(v)
-
-
 POS = _num(lambda v: v > 0, "a number > 0")
 NONNEG = _num(lambda v: v >= 0, "a number >= 0")
 ANY = _num()
-POS3 = _vec3(lambda v: v > 0, "3 numbers > 0")
-NONNEG3 = _vec3(lambda v: v >= 0, "3 numbers >= 0")
 
 _P = PlantParams()
-_A = AdaptiveGains()
-_K = PolarKinematicGains()
-_C = CartesianPIGains()
-_W = WheelPIGains()
-_M = ModelParams()
-_I = ImprovedGains()
 
 
-def _bounds2(v):
-    if not isinstance(v, list) or len(v) != 2 or any(
-            isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a)
-            for a in v) or not 0 <= v[0] < v[1]:
-        raise ValueError("[low, high] with 0 <= low < high")
-    return (float(v[0]), float(v[1]))
+def _gains_table(cls, *extra) -> dict:
+    """The schema of a ``[controller.*]`` table from a gains dataclass."""
+    out = {k: _F(check, default) for k, (check, default) in toml_checks(cls).items()}
+    for k in extra:
+        out[k] = _F(_bool, False)
+    return out
 
 
-FRACTION = _num(lambda v: 0 < v <= 1, "a number in (0, 1]")
+def _controller_schema() -> dict:
+    out = {name: _gains_table(cls) for name, cls in SHARED_SECTIONS.items()}
+    for name, spec in REGISTRY.items():
+        out[name] = _gains_table(spec.gains, "float32")
+    return out
+
 
 _PAYLOAD = {"t": _F(NONNEG, required=True), "m": _F(POS, required=True), "J": _F(POS)}
 
@@ -187,43 +173,7 @@ _SCHEMA: dict = {
         "r": _F(POS),
         "phi": _F(lambda v: _vec_any(v) if isinstance(v, list) else ANY(v)),
     },
-    "controller": {
-        "model": {"alpha": _F(POS, _M.alpha), "beta": _F(NONNEG, _M.beta), "L": _F(POS, _M.L)},
-        "adaptive": {
-            "k1": _F(POS3, list(_A.k1)), "k2": _F(POS3, list(_A.k2)),
-            "lambda_m": _F(NONNEG, _A.lambda_m), "lambda_J": _F(NONNEG, _A.lambda_J),
-            "lambda_c": _F(NONNEG, _A.lambda_c), "m0": _F(POS, _A.m0), "J0": _F(POS, _A.J0),
-            "c0": _F(NONNEG, _A.c0), "emod_tau": _F(NONNEG, _A.emod_tau),
-            "boundary_layer": _F(_num_or_vec3(lambda v: v >= 0, "a number >= 0 or 3 of them"),
-                                 _A.boundary_layer[0]),
-            "r_eps": _F(POS, _A.r_eps), "variant": _F(_str, _A.variant),
-            "float32": _F(_bool, False),
-        },
-        "improved": {
-            "k1": _F(POS3, list(_I.k1)), "k2": _F(POS3, list(_I.k2)),
-            "m0": _F(POS, _I.m0), "J0": _F(POS, _I.J0), "c0": _F(NONNEG, _I.c0),
-            "fw0": _F(NONNEG, _I.fw0), "ft0": _F(NONNEG, _I.ft0),
-            "lambda_m": _F(NONNEG, _I.lambda_m), "lambda_J": _F(NONNEG, _I.lambda_J),
-            "lambda_c": _F(NONNEG, _I.lambda_c), "lambda_f": _F(NONNEG, _I.lambda_f),
-            "m_bounds": _F(_bounds2, list(_I.m_bounds)), "J_bounds": _F(_bounds2, list(_I.J_bounds)),
-            "c_bounds": _F(_bounds2, list(_I.c_bounds)), "f_bounds": _F(_bounds2, list(_I.f_bounds)),
-            "eps": _F(NONNEG, _I.eps), "bound_margin": _F(FRACTION, _I.bound_margin),
-            "bound_latency": _F(NONNEG, _I.bound_latency), "bound_tau": _F(NONNEG, _I.bound_tau),
-            "v_resolution": _F(POS, _I.v_resolution), "v_sigma": _F(POS, _I.v_sigma),
-            "v_pull": _F(POS, _I.v_pull), "headroom": _F(FRACTION, _I.headroom),
-            "adapt_radius": _F(POS, _I.adapt_radius),
-            "r_eps": _F(POS, _I.r_eps),
-            **{n: _F(_bool, True) for n in ABLATIONS},
-            "float32": _F(_bool, False),
-        },
-        "polar": {"k": _F(POS3, list(_K.k)), "r_eps": _F(POS, _K.r_eps),
-                  "float32": _F(_bool, False)},
-        "cartesian": {"kp": _F(POS3, list(_C.kp)), "ki": _F(NONNEG3, list(_C.ki)),
-                      "float32": _F(_bool, False)},
-        "wheel_pi": {"kp": _F(NONNEG, _W.kp), "ki": _F(NONNEG, _W.ki),
-                     "kff": _F(NONNEG, _W.kff),
-                     "anti_windup": _F(_choice("conditional", "none"), _W.anti_windup)},
-    },
+    "controller": _controller_schema(),
     "hardware": {
         "clock_hz": _F(_int(lambda v: v > 0, "an integer > 0"), 50_000_000),
         "control_hz": _F(_int(lambda v: 0 < v <= 100_000, "an integer in 1..100000"), 1000),
@@ -349,14 +299,15 @@ class Scenario:
     raw: dict = field(default_factory=dict, repr=False)
 
     def controller_params(self, name: str) -> dict:
-        """Keyword parameters for ``make_controller(name, ...)``."""
+        """Keyword parameters for ``make_controller(name, ...)``: the table's
+        gains and ``float32``, and the controller's shared sections as objects
+        (``model``: :attr:`model`)."""
         if name not in CONTROLLER_NAMES:
             raise ScenarioError(f"controller {name!r}, expected one of {list(CONTROLLER_NAMES)}")
         g = self.gains
         kw = dict(g[name])
-        kw["model"] = self.model
-        if name in ("polar", "cartesian"):
-            kw["wheel_pi"] = WheelPIGains(**g["wheel_pi"])
+        for sec in controller_spec(name).shared:
+            kw[sec] = self.model if sec == "model" else SHARED_SECTIONS[sec](**g[sec])
         return kw
 
 
@@ -412,17 +363,17 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
         r0 = ini["r"]
         cases.append(Case(label, ref, (r0 * math.cos(phi0), r0 * math.sin(phi0), ini["theta"])))
     ctl = v["controller"]
-    try:
-        model = ModelParams(**ctl["model"])
-        gains = {n: dict(ctl[n]) for n in ("adaptive", "polar", "cartesian", "wheel_pi",
-                                           "improved")}
-        AdaptiveGains(**{k: x for k, x in gains["adaptive"].items() if k != "float32"})
-    except ValueError as e:
-        raise ScenarioError(f"controller.adaptive: {e}") from None
-    try:
-        ImprovedGains(**{k: x for k, x in gains["improved"].items() if k != "float32"})
-    except ValueError as e:
-        raise ScenarioError(f"controller.improved: {e}") from None
+    # each table builds its dataclass once now, for the checks across fields
+    tables = [(n, c) for n, c in SHARED_SECTIONS.items()] + \
+        [(n, s.gains) for n, s in REGISTRY.items()]
+    for name, cls in tables:
+        try:
+            obj = cls(**{k: x for k, x in ctl[name].items() if k != "float32"})
+        except ValueError as e:
+            raise ScenarioError(f"controller.{name}: {e}") from None
+        if name == "model":
+            model = obj
+    gains = {n: dict(ctl[n]) for n in ctl if n != "model"}
     if sc["duration"] <= 0:
         raise ScenarioError(f"scenario.duration: expected > 0, got {sc['duration']!r}")
     return Scenario(name=sc["name"], description=sc["description"], duration=sc["duration"],

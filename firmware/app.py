@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firmware.control import Measurement
+from firmware.control import REGISTRY, Measurement
 from firmware.cost import CostMeter
 from firmware.drivers import DAC, QEP, InterruptController, IntervalTimer, SysID, Watchdog
 from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_rate_from_wheels
@@ -60,42 +60,10 @@ PRIO_CONTROL, PRIO_SUPERVISOR, PRIO_TELEMETRY = 2, 5, 8
 #: supervisor event-flag bits
 EV_QEP, EV_WATCHDOG, EV_OVERRUN = 0x1, 0x2, 0x4
 
-# ---------------------------------------------------------------------------
-# CPU cost of one evaluation of each control law, single precision on FPH2.
-#
-# Counted from the code of firmware/control (one C statement per numpy
-# expression, 3-vectors unrolled, zeros of sparse matrices skipped), for what
-# the law *needs* (diagnostics-only work is not counted). Every law includes
-# the reference evaluation (a polar curve: 2 sinf/cosf pairs for k*phi and
-# phi, ~30 FP ops) and the forward-Euler state update. ``calls`` are the
-# C functions involved (reference, polar measure, law, matrix helpers).
-_REF = dict(add=12, mul=20, sin=2, cos=2)
-_POLAR = dict(add=6, mul=7, div=2, sqrt=1, cmp=3, atan2=1)
-
-
-def _ops(*parts, **extra):
-    out = {}
-    for p in parts + (extra,):
-        for k, v in p.items():
-            out[k] = out.get(k, 0) + v
-    return out
-
-
-CONTROLLER_OPS = {
-    # eq. 13 + laws 17-19: eta, Gamma, B q', sat(eta/w), inner, Phi@inner,
-    # P^-T F / alpha, W, m/J/c updates, clip, Euler update (3 states)
-    "adaptive": _ops(_REF, _POLAR, dict(add=57, mul=89, div=8, cmp=12, neg=3, sin=2,
-                                        cos=2, calls=10)),
-    # polar kinematic [14] + wheel PI: Ze, zc, Phi@zc, P@(...), PI, clip, anti-windup
-    "polar": _ops(_REF, _POLAR, dict(add=24, mul=32, cmp=12, sin=2, cos=2, calls=8)),
-    # redesigned adaptive law (firmware/control/improved.py): eta, governor, a_d, friction
-    # regressors (P^T tanh, 3 normals), Gamma, a_state, P^-T F / alpha, clip, 5 updates,
-    # projection (5 clamps)
-    "improved": _ops(_REF, _POLAR, dict(add=110, mul=150, div=12, sqrt=1, cmp=30, neg=6,
-                                        sin=4, cos=4, calls=12)),
-    # Cartesian PI [7] + wheel PI: e, qc, P@qc, PI, clip, integrators (6 states)
-    "cartesian": _ops(_REF, dict(add=31, mul=39, cmp=12, sin=1, cos=1, calls=6)),
-}
+#: CPU cost of one evaluation of each control law, single precision on FPH2:
+#: controller name -> op counts, from the registry (each law's module declares
+#: them next to its code, firmware.control.registry.ControllerSpec.ops)
+CONTROLLER_OPS = {name: spec.ops for name, spec in REGISTRY.items()}
 
 #: one row per control period, in this order
 TELEMETRY_FIELDS = (
@@ -222,10 +190,10 @@ class App:
                              f"config.clock_hz {config.clock_hz}")
         name = controller_name or getattr(controller, "name", None)
         if controller_ops is None:
-            if name not in CONTROLLER_OPS:
+            if name not in REGISTRY:
                 raise ValueError(f"controller {name!r} has no op count, expected one of "
-                                 f"{sorted(CONTROLLER_OPS)} or controller_ops=")
-            controller_ops = CONTROLLER_OPS[name]
+                                 f"{sorted(REGISTRY)} or controller_ops=")
+            controller_ops = REGISTRY[name].ops
         if isinstance(extra_cycles, bool) or not isinstance(extra_cycles, int) or extra_cycles < 0:
             raise ValueError(f"extra_cycles {extra_cycles!r}, expected an integer >= 0")
         self.os = kernel

@@ -62,7 +62,7 @@ def _closed_loop_rhs(x, est, t, ref, gains, model, p, law=literal_law):
     Z, Zdot = _polar(x)
     s = ref.at(t)
     U, est_dot, _, _ = law(Z, Zdot, x[0:3], x[3:6], s.Zd, s.dZd, s.ddZd, est, gains, model)
-    return plant.f(t, x, U, p), est_dot
+    return plant.f(t, x, U, p), np.asarray(est_dot)
 
 
 def _printed_W_law(Z, Zdot, pose, rate, Zd, dZd, ddZd, est, gains, model, dtype=np.float64):
@@ -75,7 +75,7 @@ def _printed_W_law(Z, Zdot, pose, rate, Zd, dZd, ddZd, est, gains, model, dtype=
     G2 = 2 * rd * phid * c - r * phid ** 2 * s
     W_ok = eta[0] * (c * G1 + s * G2) + eta[1] * (-s * G1 + c * G2) / r
     W_pr = G1 * (eta[0] * c + eta[1] * s) + G2 * (eta[0] * s + eta[1] * r * c)
-    est_dot = est_dot.copy()
+    est_dot = list(est_dot)
     est_dot[0] += gains.lambda_m * (W_ok - W_pr)
     return U, est_dot, Ze, eta
 
@@ -199,8 +199,9 @@ def test_float32_agrees_with_float64(name):
     c64 = make_controller(name, ref, 2e-3, 48.0)
     c32 = make_controller(name, ref, 2e-3, 48.0, float32=True)
     o64, o32 = c64.update(meas_of(x0), 0.3), c32.update(meas_of(x0), 0.3)
-    assert o32.U.dtype == np.float32 and o32.U_demand.dtype == np.float32
-    assert c32.state.dtype == np.float32
+    # every output and state value is single precision (tuples of numpy.float32)
+    assert all(type(v) is np.float32 for v in o32.U + o32.U_demand + c32.state)
+    assert all(type(v) is float for v in o64.U + o64.U_demand + c64.state)
     scale = np.max(np.abs(o64.U_demand))
     assert_allclose(o32.U_demand, o64.U_demand, atol=1e-4 * scale)
     c64.reset(), c32.reset()

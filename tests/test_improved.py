@@ -92,7 +92,7 @@ def test_bound_holds_in_simulation():
 def test_gains_validation_and_scenario_keys():
     with pytest.raises(ValueError, match=r"ImprovedGains.m0 = 90.0, expected within its bounds"):
         ImprovedGains(m0=90.0)
-    with pytest.raises(ValueError, match=r"ImprovedGains.m_bounds = \(5, 1\), expected 0 <= low < high"):
+    with pytest.raises(ValueError, match=r"ImprovedGains.m_bounds = \(5, 1\), expected \[low, high\] with 0 <= low < high"):
         ImprovedGains(m_bounds=(5, 1))
     data = tomllib.loads(load_scenario("rose4").raw["_text"])
     data["controller"]["improved"]["headroom"] = 2.0

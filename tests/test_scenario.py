@@ -83,7 +83,10 @@ def _mutated(path, value=None, delete=False):
     ("scenario.controller", "pid", r"^scenario\.controller: expected one of \['adaptive', 'polar', 'cartesian', 'improved'\], got 'pid'$"),
     ("reference.kind", "spiral", r"^reference\.kind: expected one of \['limacon', 'rose', 'archimedes', 'point'\]"),
     ("initial.phi", "goal", r'^initial\.phi: expected a number \("goal" only with reference\.kind = "point"\)'),
-    ("controller.adaptive.variant", "new", r"^controller\.adaptive: AdaptiveGains\.variant = 'new', expected one of \['literal', 'paper'\]$"),
+    ("controller.adaptive.variant", "new", r"^controller\.adaptive\.variant: expected one of \['literal', 'paper'\], got 'new'$"),
+    ("controller.improved.m_bounds", [5, 1], r"^controller\.improved\.m_bounds: expected \[low, high\] with 0 <= low < high, got \[5, 1\]$"),
+    ("controller.wheel_pi.anti_windup", "hard", r"^controller\.wheel_pi\.anti_windup: expected one of \['conditional', 'none'\], got 'hard'$"),
+    ("controller.polar.float32", 1, r"^controller\.polar\.float32: expected true or false, got 1$"),
 ])
 def test_bad_values_name_the_key(path, value, message):
     with pytest.raises(ScenarioError, match=message):

@@ -6,15 +6,18 @@ Use :func:`make_controller`::
                            k2=(30, 30, 30), lambda_m=2.0)
     out = ctrl.update(Measurement(pose, pose_rate, wheel_speed), t)
 
-Names: ``"adaptive"`` (paper eq. 13), ``"polar"`` (non-adaptive polar
-kinematic controller of ref. [14]), ``"cartesian"`` (Cartesian PI of ref. [7]),
+The controllers come from the registry (:mod:`firmware.control.registry`):
+every module of this package that declares ``CONTROLLER_SPECS``. Shipped:
+``"adaptive"`` (paper eq. 13), ``"cartesian"`` (Cartesian PI of ref. [7]),
+``"polar"`` (non-adaptive polar kinematic controller of ref. [14]),
 ``"improved"`` (the redesigned adaptive law for the sampled loop,
-:mod:`firmware.control.improved`).
-Keyword parameters are the fields of the controller's gains dataclass
-(:class:`AdaptiveGains`, :class:`PolarKinematicGains`,
-:class:`CartesianPIGains`) plus ``model`` (:class:`ModelParams`),
-``wheel_pi`` (:class:`WheelPIGains`, baselines) and ``float32`` (bool).
-A gains dataclass may also be passed whole as ``gains=``.
+:mod:`firmware.control.improved`). Keyword parameters are the fields of the
+controller's gains dataclass (:class:`AdaptiveGains`,
+:class:`PolarKinematicGains`, :class:`CartesianPIGains`,
+:class:`ImprovedGains`), its shared sections (``model``:
+:class:`ModelParams`; ``wheel_pi``: :class:`WheelPIGains`, the baselines),
+its options and ``float32`` (bool). A gains dataclass may also be passed
+whole as ``gains=``.
 
 This package imports neither ``hdl`` nor ``cosim``.
 """
@@ -26,25 +29,39 @@ import dataclasses
 from .adaptive import VARIANTS, AdaptiveGains, AdaptivePolarController
 from .baselines import (CartesianPIController, CartesianPIGains, PolarKinematicController,
                         PolarKinematicGains)
+from .common import (SHARED_SECTIONS, ControlOutput, Controller, Diagnostics, Measurement,
+                     ModelParams, WheelPIGains)
 from .improved import ImprovedAdaptiveController, ImprovedGains, sampled_gain_bound
-from .common import (ControlOutput, Controller, Diagnostics, Measurement, ModelParams,
-                     WheelPIGains)
+from .registry import ControllerSpec, discover
 
 __all__ = [
-    "make_controller", "CONTROLLERS", "Measurement", "ControlOutput", "Diagnostics",
-    "ModelParams", "WheelPIGains", "AdaptiveGains", "PolarKinematicGains",
+    "make_controller", "CONTROLLERS", "REGISTRY", "controller_spec", "ControllerSpec",
+    "Measurement", "ControlOutput", "Diagnostics",
+    "ModelParams", "WheelPIGains", "SHARED_SECTIONS", "AdaptiveGains", "PolarKinematicGains",
     "CartesianPIGains", "AdaptivePolarController", "PolarKinematicController",
     "CartesianPIController", "Controller", "VARIANTS", "ImprovedGains",
     "ImprovedAdaptiveController", "sampled_gain_bound",
 ]
 
+#: controller name -> ControllerSpec, in registry order (module name, then declaration)
+REGISTRY: dict[str, ControllerSpec] = discover(__name__)
+
 #: controller name -> (class, gains dataclass)
-CONTROLLERS = {
-    "adaptive": (AdaptivePolarController, AdaptiveGains),
-    "polar": (PolarKinematicController, PolarKinematicGains),
-    "cartesian": (CartesianPIController, CartesianPIGains),
-    "improved": (ImprovedAdaptiveController, ImprovedGains),
-}
+CONTROLLERS = {name: (s.cls, s.gains) for name, s in REGISTRY.items()}
+
+
+def controller_spec(name: str) -> ControllerSpec:
+    """The registry entry of controller ``name``.
+
+    Raises
+    ------
+    ValueError
+        Unknown name (the message lists the known ones).
+    """
+    try:
+        return REGISTRY[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"controller {name!r}, expected one of {sorted(REGISTRY)}") from None
 
 
 def make_controller(name: str, reference, dt: float, u_max: float, **params) -> Controller:
@@ -52,7 +69,8 @@ def make_controller(name: str, reference, dt: float, u_max: float, **params) -> 
 
     Parameters
     ----------
-    name : {"adaptive", "polar", "cartesian", "improved"}
+    name : str
+        A registry name (:data:`REGISTRY`).
     reference : PolarTrajectory
         The reference (anything with ``at(t)``).
     dt : float
@@ -60,20 +78,17 @@ def make_controller(name: str, reference, dt: float, u_max: float, **params) -> 
     u_max : float
         Voltage limit, V.
     **params
-        Gains fields, or ``gains=``, ``model=``, ``wheel_pi=``, ``float32=``.
+        Gains fields, or ``gains=``; the controller's shared sections
+        (``model=``, ``wheel_pi=``), options and ``float32=``.
 
     Raises
     ------
     ValueError
         Unknown name or parameter, or an invalid value.
     """
-    if name not in CONTROLLERS:
-        raise ValueError(f"controller {name!r}, expected one of {sorted(CONTROLLERS)}")
-    cls, gcls = CONTROLLERS[name]
-    extra = {"model", "float32"} | ({"wheel_pi"} if name in ("polar", "cartesian") else set())
-    if name == "cartesian":
-        extra.add("r_eps")
-    gfields = {f.name for f in dataclasses.fields(gcls)}
+    spec = controller_spec(name)
+    extra = set(spec.keywords) - {"gains"}
+    gfields = {f.name for f in dataclasses.fields(spec.gains)}
     kw = {k: params.pop(k) for k in list(params) if k in extra}
     gains = params.pop("gains", None)
     unknown = sorted(set(params) - gfields)
@@ -81,7 +96,7 @@ def make_controller(name: str, reference, dt: float, u_max: float, **params) -> 
         raise ValueError(f"unknown parameter(s) {unknown!r} for controller {name!r}, "
                          f"expected some of {sorted(gfields | extra | {'gains'})}")
     if gains is None:
-        gains = gcls(**params)
+        gains = spec.gains(**params)
     elif params:
         gains = dataclasses.replace(gains, **params)
-    return cls(reference, dt, u_max, gains=gains, **kw)
+    return spec.cls(reference, dt, u_max, gains=gains, **kw)

@@ -24,99 +24,64 @@ the laws by forward Euler at the controller's ``dt``.
 The law is selected by ``AdaptiveGains.variant`` from :data:`VARIANTS`;
 ``"literal"`` is the paper's law exactly as above.  A redesigned law is added
 by registering another function with the signature of :func:`literal_law`.
+
+Scalar code (``firmware/control/common.py``, "Arithmetic"): ``Phi`` and
+``(P^T)^-1`` are applied through :mod:`firmware.kinematics`; squares are
+products (``eta1 * eta1``).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from .common import (Controller, ControlOutput, Diagnostics, Measurement, ModelParams,
-                     P_inv, Phi_matrix, PolarMeasure, vec3)
+from firmware import kinematics as kin
+
+from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagnostics,
+                     Measurement, ModelParams, PolarMeasure, arith, ops_sum)
+from .params import CHOICE, NUMBER, NUMBER_OR_VEC3, VEC3, gains_dataclass, param
+from .registry import ControllerSpec
 
 __all__ = ["AdaptiveGains", "AdaptivePolarController", "literal_law", "VARIANTS",
-           "lyapunov_V2", "lyapunov_V2_dot"]
+           "lyapunov_V2", "lyapunov_V2_dot", "CONTROLLER_SPECS"]
 
 
-@dataclass(frozen=True)
+@gains_dataclass
 class AdaptiveGains:
-    """Gains, adaptation rates and open choices of the adaptive controller.
-
-    Attributes
-    ----------
-    k1 : 3 floats
-        ``K1 = diag(k11, k12, k13)``, 1/s (paper: 1, 1, 1).
-    k2 : 3 floats
-        ``K2 = diag(...)`` (paper: 30, 30, 30; N s/m for r, N m s/rad for
-        phi and theta in the paper's loose units).  Only diagonal ``K2``.
-    lambda_m : float
-        Mass adaptation rate (open choice), kg per (m²/s³).
-    lambda_J : float
-        Inertia adaptation rate (open choice).
-    lambda_c : float
-        Robust-gain adaptation rate (open choice).
-    m0, J0, c0 : float
-        Initial estimates m_hat(0) kg, J_hat(0) kg m², c_hat(0) (paper: c = 1).
-    emod_tau : float
-        e-modification time constant ``tau`` of eqs. 21-23; 0 disables it
-        (laws 17-19).
-    boundary_layer : float or 3 floats
-        Width of ``sat(eta/width)`` replacing ``sgn(eta)``; 0 is the pure sign.
-        Units of eta (m/s, rad/s, rad/s).
-    r_eps : float
-        Smallest radius the polar model is evaluated at, m (see
-        :class:`~firmware.control.common.PolarMeasure`).
-    variant : str
-        Key into :data:`VARIANTS` (``"literal"``: the paper's law).
-    """
-    k1: tuple = (1.0, 1.0, 1.0)
-    k2: tuple = (30.0, 30.0, 30.0)
-    lambda_m: float = 2.0
-    lambda_J: float = 0.5
-    lambda_c: float = 0.2
-    m0: float = 35.0
-    J0: float = 0.93
-    c0: float = 1.0
-    emod_tau: float = 0.0
-    boundary_layer: object = 0.05
-    r_eps: float = 1e-3
-    variant: str = "literal"
-
-    def __post_init__(self):
-        k1 = vec3(self.k1, "AdaptiveGains.k1")
-        k2 = vec3(self.k2, "AdaptiveGains.k2")
-        if min(k1) <= 0 or min(k2) <= 0:
-            raise ValueError(f"AdaptiveGains k1 = {self.k1!r}, k2 = {self.k2!r}, "
-                             "expected positive diagonal entries")
-        object.__setattr__(self, "k1", k1)
-        object.__setattr__(self, "k2", k2)
-        for name in ("lambda_m", "lambda_J", "lambda_c", "emod_tau", "c0"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v >= 0 and math.isfinite(v)):
-                raise ValueError(f"AdaptiveGains.{name} = {v!r}, expected a number >= 0")
-        for name in ("m0", "J0", "r_eps"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v > 0):
-                raise ValueError(f"AdaptiveGains.{name} = {v!r}, expected a number > 0")
-        bl = self.boundary_layer
-        bl = (float(bl),) * 3 if isinstance(bl, (int, float)) else vec3(bl, "AdaptiveGains.boundary_layer")
-        if min(bl) < 0:
-            raise ValueError(f"AdaptiveGains.boundary_layer = {self.boundary_layer!r}, expected >= 0")
-        object.__setattr__(self, "boundary_layer", bl)
-        if self.variant not in VARIANTS:
-            raise ValueError(f"AdaptiveGains.variant = {self.variant!r}, "
-                             f"expected one of {sorted(VARIANTS)}")
+    """Gains, adaptation rates and open choices of the adaptive controller
+    (paper eq. 13, laws 17-19, e-modification 21-23)."""
+    k1: tuple = param((1.0, 1.0, 1.0), VEC3, gt=0, unit="1/s",
+                      doc="K1 = diag(k11, k12, k13) (paper: 1, 1, 1).")
+    k2: tuple = param((30.0, 30.0, 30.0), VEC3, gt=0, unit="N s/m, N m s/rad",
+                      doc="K2 = diag(...) (paper: 30, 30, 30, in its loose units); "
+                          "only a diagonal K2.")
+    lambda_m: float = param(2.0, NUMBER, ge=0, unit="kg s^3/m^2",
+                            doc="Mass adaptation rate (open choice).")
+    lambda_J: float = param(0.5, NUMBER, ge=0, doc="Inertia adaptation rate (open choice).")
+    lambda_c: float = param(0.2, NUMBER, ge=0, doc="Robust-gain adaptation rate (open choice).")
+    m0: float = param(35.0, NUMBER, gt=0, unit="kg", doc="Initial estimate m_hat(0).")
+    J0: float = param(0.93, NUMBER, gt=0, unit="kg m^2", doc="Initial estimate J_hat(0).")
+    c0: float = param(1.0, NUMBER, ge=0, doc="Initial robust gain c_hat(0) (paper: c = 1).")
+    emod_tau: float = param(0.0, NUMBER, ge=0,
+                            doc="e-modification constant tau of eqs. 21-23; 0: laws 17-19.")
+    boundary_layer: tuple = param(0.05, NUMBER_OR_VEC3, ge=0, unit="m/s, rad/s, rad/s",
+                                  doc="Width of sat(eta/width) replacing sgn(eta), per "
+                                      "component; 0 is the pure sign.")
+    r_eps: float = param(1e-3, NUMBER, gt=0, unit="m",
+                         doc="Smallest radius the polar model is evaluated at "
+                             "(common.PolarMeasure).")
+    variant: str = param("literal", CHOICE, choices=lambda: sorted(VARIANTS),
+                         doc="Key into VARIANTS (literal: the paper's law).")
 
 
-def _sgn(eta, width, dtype):
-    w = np.asarray(width, dtype=dtype)
-    out = np.sign(eta)
-    bl = w > 0
-    out[bl] = np.clip(eta[bl] / w[bl], dtype(-1), dtype(1))
-    return out.astype(dtype)
+def _sgn(e, w, one, zero):
+    """``sgn(e)`` through the boundary layer ``w``: ``clip(e / w, -1, 1)``, or
+    the sign for ``w = 0``."""
+    if w > zero:
+        q = e / w
+        return one if q > one else (-one if q < -one else q)
+    return one if e > zero else (-one if e < zero else zero)
 
 
 def literal_law(Z, Zdot, pose, pose_rate, Zd, dZd, ddZd, est, gains: AdaptiveGains,
@@ -125,57 +90,69 @@ def literal_law(Z, Zdot, pose, pose_rate, Zd, dZd, ddZd, est, gains: AdaptiveGai
 
     Parameters
     ----------
-    Z, Zdot : ndarray (3,)
+    Z, Zdot : 3 floats
         Polar state and rate ``(r, phi, theta)``.
-    pose, pose_rate : ndarray (3,)
+    pose, pose_rate : 3 floats
         Cartesian pose and rate (``theta`` for ``P``, ``q'`` for ``B q'``).
-    Zd, dZd, ddZd : ndarray (3,)
+    Zd, dZd, ddZd : 3 floats
         Reference and derivatives.
-    est : ndarray (3,)
+    est : 3 floats
         ``(m_hat, J_hat, c_hat)``.
     gains, model
     dtype : numpy float type
+        ``numpy.float32``: the inputs are single precision and so is every
+        operation (``common.arith``).
 
     Returns
     -------
-    U : ndarray (3,)
+    U : 3-tuple
         Unsaturated voltage demand, V.
-    est_dot : ndarray (3,)
-    Ze, eta : ndarray (3,)
+    est_dot, Ze, eta : 3-tuples
     """
-    d = dtype
-    k1 = np.asarray(gains.k1, dtype=d)
-    k2 = np.asarray(gains.k2, dtype=d)
-    mh, Jh, ch = est[0], est[1], est[2]
-    r, phi = Z[0], Z[1]
-    rd_, phid_ = Zdot[0], Zdot[1]
-    Ze = Z - Zd
-    eta = Zdot + k1 * Ze - dZd
-    c, s = np.cos(phi), np.sin(phi)
-    G1 = d(-2) * rd_ * phid_ * s - r * phid_ * phid_ * c
-    G2 = d(2) * rd_ * phid_ * c - r * phid_ * phid_ * s
-    Gamma = np.array([G1, G2, 0], dtype=d)
-    Mh = np.array([mh, mh, Jh], dtype=d)
-    beta, L = d(model.beta), d(model.L)
-    Bq = beta * np.array([d(1.5) * pose_rate[0], d(1.5) * pose_rate[1],
-                          d(3) * L * L * pose_rate[2]], dtype=d)
-    sg = _sgn(eta, gains.boundary_layer, d)
-    inner = Mh * ddZd - (k2 + Mh * k1) * eta - ch * sg
-    F = Mh * Gamma + Bq + Phi_matrix(r, phi, d) @ inner
-    U = (P_inv(pose[2], model.L, d).T @ F) / d(model.alpha)
-    W = eta[0] * (c * G1 + s * G2) + eta[1] * (-s * G1 + c * G2) / r
-    lm, lJ, lc = d(gains.lambda_m), d(gains.lambda_J), d(gains.lambda_c)
-    dm = lm * (-(eta[0] * ddZd[0] + eta[1] * ddZd[1])
-               + k1[0] * eta[0] ** 2 + k1[1] * eta[1] ** 2 - W)
-    dJ = lJ * (-eta[2] * ddZd[2] + k1[2] * eta[2] ** 2)
-    dc = lc * np.sum(np.abs(eta))
+    num = arith(dtype)
+    F, one, zero = num.F, num.one, num.zero
+    k11, k12, k13 = (F(v) for v in gains.k1)
+    k21, k22, k23 = (F(v) for v in gains.k2)
+    w1, w2, w3 = (F(v) for v in gains.boundary_layer)
+    alpha, beta, L = F(model.alpha), F(model.beta), F(model.L)
+    mh, Jh, ch = est
+    r, phi, th_z = Z
+    rdot, phidot, thdot = Zdot
+    ze1, ze2, ze3 = r - Zd[0], phi - Zd[1], th_z - Zd[2]
+    e1 = rdot + k11 * ze1 - dZd[0]                     # eta = Z' + K1 Ze - Zd' (eq. 10)
+    e2 = phidot + k12 * ze2 - dZd[1]
+    e3 = thdot + k13 * ze3 - dZd[2]
+    a1, a2, a3 = ddZd
+    c, s = num.cos(phi), num.sin(phi)
+    G1, G2 = kin.Gamma(c, s, r, rdot, phidot)
+    # B q' = beta P^T P q' = beta (1.5 x', 1.5 y', 3 L^2 theta')
+    Bq1 = beta * (1.5 * pose_rate[0])
+    Bq2 = beta * (1.5 * pose_rate[1])
+    Bq3 = beta * (3.0 * L * L * pose_rate[2])
+    # inner = Mh Zd'' - (K2 + Mh K1) eta - c_hat sgn(eta), Mh = diag(m_hat, m_hat, J_hat)
+    i1 = mh * a1 - (k21 + mh * k11) * e1 - ch * _sgn(e1, w1, one, zero)
+    i2 = mh * a2 - (k22 + mh * k12) * e2 - ch * _sgn(e2, w2, one, zero)
+    i3 = Jh * a3 - (k23 + Jh * k13) * e3 - ch * _sgn(e3, w3, one, zero)
+    # F = Mh Gamma + B q' + Phi inner  (Gamma_3 = 0, Phi's third row passes i3)
+    p1, p2 = kin.Phi_apply(c, s, r, i1, i2)
+    F1 = mh * G1 + Bq1 + p1
+    F2 = mh * G2 + Bq2 + p2
+    F3 = Bq3 + i3
+    th = pose[2]
+    n = kin.wheel_normals_sc(num.sin(th), num.cos(th))
+    u1, u2, u3 = kin.P_inv_T_apply(n, L, F1, F2, F3)    # U = (P^T)^-1 F / alpha
+    U = (u1 / alpha, u2 / alpha, u3 / alpha)
+    W = e1 * (c * G1 + s * G2) + e2 * (-s * G1 + c * G2) / r   # ERRATA
+    lm, lJ, lc = F(gains.lambda_m), F(gains.lambda_J), F(gains.lambda_c)
+    dm = lm * (-(e1 * a1 + e2 * a2) + k11 * (e1 * e1) + k12 * (e2 * e2) - W)
+    dJ = lJ * (-e3 * a3 + k13 * (e3 * e3))
+    dc = lc * (abs(e1) + abs(e2) + abs(e3))
     if gains.emod_tau > 0:
-        tn = d(gains.emod_tau) * np.sqrt(np.sum(eta * eta))
+        tn = F(gains.emod_tau) * num.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
         dm = dm - lm * tn * mh
         dJ = dJ - lJ * tn * Jh
         dc = dc - lc * tn * ch
-    est_dot = np.array([dm, dJ, dc], dtype=d)
-    return U.astype(d), est_dot, Ze, eta
+    return U, (dm, dJ, dc), (ze1, ze2, ze3), (e1, e2, e3)
 
 
 #: adaptive law variants: name -> function with the signature of literal_law
@@ -185,8 +162,17 @@ def literal_law(Z, Zdot, pose, pose_rate, Zd, dZd, ddZd, est, gains: AdaptiveGai
 VARIANTS: dict[str, Callable] = {"literal": literal_law, "paper": literal_law}
 
 
+def _sgn_array(eta, width):
+    w = np.asarray(width, dtype=float)
+    out = np.sign(eta)
+    bl = w > 0
+    out[bl] = np.clip(eta[bl] / w[bl], -1.0, 1.0)
+    return out
+
+
 def lyapunov_V2(Ze, eta, est, m, J, c, gains: AdaptiveGains) -> float:
-    """``V2`` of eq. 15 for true parameters ``m, J, c``."""
+    """``V2`` of eq. 15 for true parameters ``m, J, c`` (analysis, numpy)."""
+    Ze, eta = np.asarray(Ze, float), np.asarray(eta, float)
     k1 = np.asarray(gains.k1)
     M = np.array([m, m, J])
     mt, Jt, ct = m - est[0], J - est[1], c - est[2]
@@ -207,10 +193,11 @@ def lyapunov_V2_dot(Ze, eta, est, m, J, c, g, gains: AdaptiveGains) -> float:
     sign.  With the exact sign and ``tau = 0`` the last two terms with ``c_hat``
     combine to ``-c |eta|_1``.
     """
+    Ze, eta = np.asarray(Ze, float), np.asarray(eta, float)
     k1 = np.asarray(gains.k1)
     k2 = np.asarray(gains.k2)
     M = np.array([m, m, J])
-    sg = _sgn(np.asarray(eta, float), gains.boundary_layer, np.float64)
+    sg = _sgn_array(eta, gains.boundary_layer)
     mt, Jt, ct = m - est[0], J - est[1], c - est[2]
     v = -Ze @ (M * k1 ** 3 * Ze) - eta @ (k2 * eta) - est[2] * (eta @ sg) - eta @ g
     v -= ct * np.sum(np.abs(eta))
@@ -249,25 +236,32 @@ class AdaptivePolarController(Controller):
         self.polar = PolarMeasure(gains.r_eps, self.dtype)
 
     def _initial_state(self):
-        g = self.gains
-        return np.array([g.m0, g.J0, g.c0], dtype=self.dtype)
+        g, F = self.gains, self.num.F
+        return (F(g.m0), F(g.J0), F(g.c0))
 
     def reset(self):
         super().reset()
         self.polar.reset()
 
-    def law(self, meas: Measurement, t: float, state: np.ndarray):
-        d = self.dtype
+    def law(self, meas: Measurement, t: float, state):
+        F = self.num.F
         Zd, dZd, ddZd, rpose, _ = self._ref(t)
-        pose = np.asarray(meas.pose, dtype=d)
-        rate = np.asarray(meas.pose_rate, dtype=d)
-        Z, Zdot, clamped = self.polar(pose, rate, Zd[1])
-        est = np.asarray(state, dtype=d)
+        pose, rate = self._meas(meas)
+        Z, Zdot, clamped = self.polar.measure(*pose, *rate, Zd[1])
+        est = (F(state[0]), F(state[1]), F(state[2]))
         Ud, est_dot, Ze, eta = self._law(Z, Zdot, pose, rate, Zd, dZd, ddZd, est,
-                                         self.gains, self.model, d)
-        um = d(self.u_max)
-        U = np.clip(Ud, -um, um)
-        nan3 = np.full(3, np.nan)
+                                         self.gains, self.model, self.dtype)
+        um = self._um
+        U = tuple(um if u > um else (-um if u < -um else u) for u in Ud)
         diag = Diagnostics(float(est[0]), float(est[1]), float(est[2]), Z, Zd, Ze, eta,
-                           rpose, nan3, clamped)
+                           rpose, NAN3, clamped)
         return ControlOutput(U, Ud, diag), est_dot
+
+
+CONTROLLER_SPECS = (ControllerSpec(
+    name="adaptive", cls=AdaptivePolarController, gains=AdaptiveGains, shared=("model",),
+    # eq. 13 + laws 17-19: eta, Gamma, B q', sat(eta/w), inner, Phi@inner,
+    # P^-T F / alpha, W, m/J/c updates, clip, Euler update (3 states)
+    ops=ops_sum(REF_OPS, POLAR_OPS, dict(add=57, mul=89, div=8, cmp=12, neg=3, sin=2, cos=2,
+                                         calls=10)),
+    summary="the paper's adaptive polar backstepping law (eq. 13, laws 17-19)"),)

@@ -12,68 +12,40 @@ loop (:func:`~firmware.control.common.wheel_pi_law`).
 
 Neither knows ``m``, ``J``, ``alpha`` or ``beta``; the PI loop closes on the
 measured wheel rim speeds.  Integrators use forward Euler at ``dt``.
+Scalar code (``firmware/control/common.py``, "Arithmetic"); ``P`` and ``Phi``
+are applied through :mod:`firmware.kinematics`.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from firmware import kinematics as kin
 
-import numpy as np
-
-from .common import (Controller, ControlOutput, Diagnostics, Measurement, ModelParams,
-                     P_matrix, Phi_matrix, PolarMeasure, WheelPIGains, vec3, wheel_pi_law)
+from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagnostics,
+                     Measurement, ModelParams, PolarMeasure, WheelPIGains, ops_sum,
+                     wheel_pi_law)
+from .params import NUMBER, VEC3, gains_dataclass, param
+from .registry import ControllerSpec
 
 __all__ = ["PolarKinematicGains", "PolarKinematicController",
-           "CartesianPIGains", "CartesianPIController"]
+           "CartesianPIGains", "CartesianPIController", "CONTROLLER_SPECS"]
 
 
-@dataclass(frozen=True)
+@gains_dataclass
 class PolarKinematicGains:
-    """Gains of the non-adaptive polar kinematic controller [14].
-
-    Attributes
-    ----------
-    k : 3 floats
-        ``K = diag(k_r, k_phi, k_theta)``, 1/s (default 1, the same outer
-        bandwidth as the adaptive controller's ``K1``).
-    r_eps : float
-        Smallest radius used, m (same convention as the adaptive controller).
-    """
-    k: tuple = (1.0, 1.0, 1.0)
-    r_eps: float = 1e-3
-
-    def __post_init__(self):
-        k = vec3(self.k, "PolarKinematicGains.k")
-        if min(k) <= 0:
-            raise ValueError(f"PolarKinematicGains.k = {self.k!r}, expected positive entries")
-        object.__setattr__(self, "k", k)
-        if not (isinstance(self.r_eps, (int, float)) and self.r_eps > 0):
-            raise ValueError(f"PolarKinematicGains.r_eps = {self.r_eps!r}, expected > 0 m")
+    """Gains of the non-adaptive polar kinematic controller [14]."""
+    k: tuple = param((1.0, 1.0, 1.0), VEC3, gt=0, unit="1/s",
+                     doc="K = diag(k_r, k_phi, k_theta) (default 1, the same outer "
+                         "bandwidth as the adaptive controller's K1).")
+    r_eps: float = param(1e-3, NUMBER, gt=0, unit="m",
+                         doc="Smallest radius used (as the adaptive controller).")
 
 
-@dataclass(frozen=True)
+@gains_dataclass
 class CartesianPIGains:
-    """Gains of the Cartesian PI controller [7].
-
-    Attributes
-    ----------
-    kp : 3 floats
-        Proportional gains on ``(x, y, theta)`` error, 1/s.
-    ki : 3 floats
-        Integral gains, 1/s².
-    """
-    kp: tuple = (1.0, 1.0, 1.0)
-    ki: tuple = (0.2, 0.2, 0.2)
-
-    def __post_init__(self):
-        kp = vec3(self.kp, "CartesianPIGains.kp")
-        ki = vec3(self.ki, "CartesianPIGains.ki")
-        if min(kp) <= 0 or min(ki) < 0:
-            raise ValueError(f"CartesianPIGains kp = {self.kp!r}, ki = {self.ki!r}, "
-                             "expected kp > 0, ki >= 0")
-        object.__setattr__(self, "kp", kp)
-        object.__setattr__(self, "ki", ki)
+    """Gains of the Cartesian PI controller [7]."""
+    kp: tuple = param((1.0, 1.0, 1.0), VEC3, gt=0, unit="1/s",
+                      doc="Proportional gains on the (x, y, theta) error.")
+    ki: tuple = param((0.2, 0.2, 0.2), VEC3, ge=0, unit="1/s^2", doc="Integral gains.")
 
 
 class PolarKinematicController(Controller):
@@ -92,27 +64,38 @@ class PolarKinematicController(Controller):
         self.model = model
         super().__init__(reference, dt, u_max, float32=float32)
         self.polar = PolarMeasure(gains.r_eps, self.dtype)
+        F = self.num.F
+        self._k = tuple(F(v) for v in gains.k)
+        self._L = F(model.L)
 
     def _initial_state(self):
-        return np.zeros(3, dtype=self.dtype)
+        z = self.num.zero
+        return (z, z, z)
 
     def reset(self):
         super().reset()
         self.polar.reset()
 
-    def law(self, meas: Measurement, t: float, state: np.ndarray):
-        d = self.dtype
+    def law(self, meas: Measurement, t: float, state):
+        num = self.num
+        F = num.F
         Zd, dZd, _, rpose, _ = self._ref(t)
-        pose = np.asarray(meas.pose, dtype=d)
-        rate = np.asarray(meas.pose_rate, dtype=d)
-        Z, _, clamped = self.polar(pose, rate, Zd[1])
-        Ze = Z - Zd
-        zc = dZd - np.asarray(self.gains.k, dtype=d) * Ze
-        v_cmd = P_matrix(pose[2], self.model.L, d) @ (Phi_matrix(Z[0], Z[1], d) @ zc)
-        U, Ud, idot = wheel_pi_law(v_cmd, np.asarray(meas.wheel_speed, dtype=d),
-                                   np.asarray(state, dtype=d), self.wheel_pi, self.u_max, d)
-        nan, nan3 = float("nan"), np.full(3, np.nan)
-        diag = Diagnostics(nan, nan, nan, Z, Zd, Ze, nan3, rpose, v_cmd, clamped)
+        pose, rate = self._meas(meas)
+        Z, _, clamped = self.polar.measure(*pose, *rate, Zd[1])
+        k1, k2, k3 = self._k
+        r, phi, th = Z
+        Ze = (r - Zd[0], phi - Zd[1], th - Zd[2])
+        # Z'_cmd = Zd' - K Ze;  V_cmd = T(r, theta - phi) Z'_cmd = P(theta) Phi(r, phi) Z'_cmd
+        z1, z2, z3 = dZd[0] - k1 * Ze[0], dZd[1] - k2 * Ze[1], dZd[2] - k3 * Ze[2]
+        qx, qy = kin.Phi_apply(num.cos(phi), num.sin(phi), r, z1, z2)
+        n = kin.wheel_normals_sc(num.sin(th), num.cos(th))
+        v_cmd = kin.rim_speeds_n(n, self._L, qx, qy, z3)
+        ws = meas.wheel_speed
+        U, Ud, idot = wheel_pi_law(v_cmd, (F(ws[0]), F(ws[1]), F(ws[2])),
+                                   (F(state[0]), F(state[1]), F(state[2])), self.wheel_pi,
+                                   self.u_max, self.dtype)
+        nan = float("nan")
+        diag = Diagnostics(nan, nan, nan, Z, Zd, Ze, NAN3, rpose, v_cmd, clamped)
         return ControlOutput(U, Ud, diag), idot
 
 
@@ -133,29 +116,57 @@ class CartesianPIController(Controller):
         self.model = model
         super().__init__(reference, dt, u_max, float32=float32)
         self.polar = PolarMeasure(r_eps, self.dtype)   # for diagnostics only
+        F = self.num.F
+        self._kp = tuple(F(v) for v in gains.kp)
+        self._ki = tuple(F(v) for v in gains.ki)
+        self._L = F(model.L)
 
     def _initial_state(self):
-        return np.zeros(6, dtype=self.dtype)
+        z = self.num.zero
+        return (z,) * 6
 
     def reset(self):
         super().reset()
         self.polar.reset()
 
-    def law(self, meas: Measurement, t: float, state: np.ndarray):
-        d = self.dtype
+    def law(self, meas: Measurement, t: float, state):
+        num = self.num
+        F = num.F
         Zd, _, _, rpose, rrate = self._ref(t)
-        pose = np.asarray(meas.pose, dtype=d)
-        rate = np.asarray(meas.pose_rate, dtype=d)
-        st = np.asarray(state, dtype=d)
-        e = rpose - pose
-        qc = rrate + np.asarray(self.gains.kp, dtype=d) * e + np.asarray(self.gains.ki, dtype=d) * st[:3]
-        v_cmd = P_matrix(pose[2], self.model.L, d) @ qc
-        U, Ud, idot = wheel_pi_law(v_cmd, np.asarray(meas.wheel_speed, dtype=d),
-                                   st[3:], self.wheel_pi, self.u_max, d)
-        eint = e.copy()
-        if np.any(np.abs(Ud) > d(self.u_max)):
-            eint[:] = 0
-        Z, _, clamped = self.polar(pose, rate, Zd[1])
-        nan, nan3 = float("nan"), np.full(3, np.nan)
-        diag = Diagnostics(nan, nan, nan, Z, Zd, Z - Zd, nan3, rpose, v_cmd, clamped)
-        return ControlOutput(U, Ud, diag), np.concatenate([eint, idot]).astype(d)
+        pose, rate = self._meas(meas)
+        st = tuple(F(v) for v in state)
+        kp, ki = self._kp, self._ki
+        e = (rpose[0] - pose[0], rpose[1] - pose[1], rpose[2] - pose[2])
+        # q'_cmd = qd' + Kp e + Ki int e;  V_cmd = P(theta) q'_cmd
+        qc = tuple(rrate[i] + kp[i] * e[i] + ki[i] * st[i] for i in range(3))
+        th = pose[2]
+        n = kin.wheel_normals_sc(num.sin(th), num.cos(th))
+        v_cmd = kin.rim_speeds_n(n, self._L, *qc)
+        ws = meas.wheel_speed
+        U, Ud, idot = wheel_pi_law(v_cmd, (F(ws[0]), F(ws[1]), F(ws[2])), st[3:],
+                                   self.wheel_pi, self.u_max, self.dtype)
+        um = self._um
+        eint = e
+        if abs(Ud[0]) > um or abs(Ud[1]) > um or abs(Ud[2]) > um:
+            eint = (num.zero,) * 3                     # outer anti-windup: any wheel on the rail
+        Z, _, clamped = self.polar.measure(*pose, *rate, Zd[1])
+        nan = float("nan")
+        Ze = (Z[0] - Zd[0], Z[1] - Zd[1], Z[2] - Zd[2])
+        diag = Diagnostics(nan, nan, nan, Z, Zd, Ze, NAN3, rpose, v_cmd, clamped)
+        return ControlOutput(U, Ud, diag), eint + idot
+
+
+CONTROLLER_SPECS = (
+    ControllerSpec(
+        name="polar", cls=PolarKinematicController, gains=PolarKinematicGains,
+        shared=("model", "wheel_pi"),
+        # polar kinematic [14] + wheel PI: Ze, zc, Phi@zc, P@(...), PI, clip, anti-windup
+        ops=ops_sum(REF_OPS, POLAR_OPS, dict(add=24, mul=32, cmp=12, sin=2, cos=2, calls=8)),
+        summary="non-adaptive polar kinematic controller [14] + wheel PI"),
+    ControllerSpec(
+        name="cartesian", cls=CartesianPIController, gains=CartesianPIGains,
+        shared=("model", "wheel_pi"), options=("r_eps",),
+        # Cartesian PI [7] + wheel PI: e, qc, P@qc, PI, clip, integrators (6 states)
+        ops=ops_sum(REF_OPS, dict(add=31, mul=39, cmp=12, sin=1, cos=1, calls=6)),
+        summary="Cartesian PI controller [7] + wheel PI"),
+)

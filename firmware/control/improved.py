@@ -48,20 +48,26 @@ reasons and the measured effect):
 
 Internal state: ``(m_hat, J_hat, c_hat, fw_hat, ft_hat)``; diagnostics report
 the first three.
+
+Scalar code (``firmware/control/common.py``, "Arithmetic"): the wheel
+geometry, ``P``, ``P^T``, ``(P^T)^-1``, ``Phi`` and ``Gamma`` come from
+:mod:`firmware.kinematics`; every other expression keeps the order of
+operations of the numpy law it replaces.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
 
-from .common import (Controller, ControlOutput, Diagnostics, Measurement, ModelParams,
-                     P_inv, P_matrix, PolarMeasure, vec3)
+from firmware import kinematics as kin
+
+from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagnostics,
+                     Measurement, ModelParams, PolarMeasure, ops_sum)
+from .params import BOOL, BOUNDS, NUMBER, VEC3, gains_dataclass, param
+from .registry import ControllerSpec
 
 __all__ = ["ImprovedGains", "ImprovedAdaptiveController", "sampled_gain_bound",
-           "loop_matrix", "ABLATIONS"]
+           "loop_matrix", "ABLATIONS", "CONTROLLER_SPECS"]
 
 #: the switchable changes (ImprovedGains boolean fields)
 ABLATIONS = ("dcal", "keep_damping", "friction", "physical_robust", "projection",
@@ -115,133 +121,91 @@ def sampled_gain_bound(mass: float, T: float, latency: float = 0.0, tau: float =
     return lo
 
 
-def _bounds2(v, name):
-    try:
-        lo, hi = (float(a) for a in v)
-    except (TypeError, ValueError):
-        raise ValueError(f"ImprovedGains.{name} = {v!r}, expected (low, high)") from None
-    if not (0 <= lo < hi and math.isfinite(hi)):
-        raise ValueError(f"ImprovedGains.{name} = {v!r}, expected 0 <= low < high")
-    return (lo, hi)
+def _switch(doc):
+    return param(True, BOOL, doc=doc)
 
 
-@dataclass(frozen=True)
+@gains_dataclass
 class ImprovedGains:
-    """Gains and options of :class:`ImprovedAdaptiveController`.
+    """Gains and options of :class:`ImprovedAdaptiveController`; the boolean
+    fields are the changes of the module docs (all True: the redesign)."""
+    k1: tuple = param((3.0, 3.0, 3.0), VEC3, gt=0, unit="1/s",
+                      doc="Outer-loop gains K1 on (r, phi, theta).")
+    k2: tuple = param((300.0, 300.0, 20.0), VEC3, gt=0, unit="N s/m, N s/m, N m s/rad",
+                      doc="Velocity-error gains (the tangential force is k2[1] r eta_phi, "
+                          "as in eq. 13).")
+    m0: float = param(35.0, NUMBER, gt=0, unit="kg",
+                      doc="Initial m_hat, also the nominal mass of the feedback terms.")
+    J0: float = param(0.93, NUMBER, gt=0, unit="kg m^2",
+                      doc="Initial J_hat, also the nominal inertia of the feedback terms.")
+    c0: float = param(1.0, NUMBER, ge=0, unit="N", doc="Initial robust gain.")
+    fw0: float = param(0.0, NUMBER, ge=0, unit="N",
+                       doc="Initial rolling-friction estimate per wheel.")
+    ft0: float = param(0.0, NUMBER, ge=0, unit="N",
+                       doc="Initial transverse-friction estimate per wheel.")
+    lambda_m: float = param(30000.0, NUMBER, ge=0, unit="kg s/m^2",
+                            doc="Mass adaptation rate (on the reference acceleration).")
+    lambda_J: float = param(50.0, NUMBER, ge=0, unit="kg m^2 s/rad^2",
+                            doc="Inertia adaptation rate.")
+    lambda_c: float = param(50.0, NUMBER, ge=0, unit="N s/m^2",
+                            doc="Robust-gain rate, per m/s outside the boundary layer.")
+    lambda_f: float = param(300.0, NUMBER, ge=0, unit="N s/m",
+                            doc="Friction-magnitude adaptation rate.")
+    m_bounds: tuple = param((20.0, 80.0), BOUNDS, unit="kg", doc="Projection bounds of m_hat.")
+    J_bounds: tuple = param((0.3, 3.0), BOUNDS, unit="kg m^2",
+                            doc="Projection bounds of J_hat.")
+    c_bounds: tuple = param((0.0, 10.0), BOUNDS, unit="N", doc="Projection bounds of c_hat.")
+    f_bounds: tuple = param((0.0, 20.0), BOUNDS, unit="N",
+                            doc="Projection bounds of the friction estimates.")
+    eps: float = param(0.0, NUMBER, ge=0, unit="m/s",
+                       doc="Boundary layer of the robust term; 0: chosen from the bound "
+                           "(ImprovedAdaptiveController.boundary_layer).")
+    bound_margin: float = param(0.5, NUMBER, gt=0, le=1,
+                                doc="Fraction of the sampled-loop bound the total velocity "
+                                    "gain may use.")
+    bound_latency: float = param(122e-6, NUMBER, ge=0, unit="s",
+                                 doc="Output latency the bound is derived for.")
+    bound_tau: float = param(0.0, NUMBER, ge=0, unit="s",
+                             doc="Velocity low-pass the bound is derived for.")
+    v_resolution: float = param(0.008, NUMBER, gt=0, unit="m/s",
+                                doc="Velocity resolution of the estimator (one count per "
+                                    "period: 8 mm/s with the shipped encoder at 1 kHz); "
+                                    "eps >= 2 v_resolution.")
+    v_sigma: float = param(0.01, NUMBER, gt=0, unit="m/s",
+                           doc="Velocity scale of the smooth friction direction "
+                               "tanh(v / v_sigma).")
+    adapt_radius: float = param(0.01, NUMBER, gt=0, unit="m",
+                                doc="Position error above which transient_freeze stops the "
+                                    "inertia adaptation.")
+    v_pull: float = param(0.5, NUMBER, gt=0, unit="m/s",
+                          doc="Largest pull-in velocity of the governor.")
+    headroom: float = param(0.5, NUMBER, gt=0, le=1,
+                            doc="Fraction of the voltage left after the feed-forward that the "
+                                "governor may spend on pull-in.")
+    r_eps: float = param(1e-3, NUMBER, gt=0, unit="m", doc="Smallest radius used.")
+    dcal: bool = _switch("m_hat on the reference acceleration (desired-compensation "
+                         "regressor).")
+    keep_damping: bool = _switch("B Phi Z'_r instead of B q' (keep the motors' damping).")
+    friction: bool = _switch("Adapted Coulomb friction compensation along the desired "
+                             "wheel velocities.")
+    physical_robust: bool = _switch("Robust term and dead zone on the physical velocity "
+                                    "errors (m/s).")
+    projection: bool = _switch("Estimates kept within their bounds.")
+    anti_windup: bool = _switch("No adaptation while a wheel's demand is beyond the rail.")
+    governor: bool = _switch("Pull-in speed limited to the voltage left after the "
+                             "feed-forward.")
+    transient_freeze: bool = _switch("No m_hat, J_hat adaptation in the pull-in transient.")
 
-    Attributes
-    ----------
-    k1 : 3 floats
-        Outer-loop gains ``K1`` (1/s) on ``(r, phi, theta)``.
-    k2 : 3 floats
-        Velocity-error gains: N s/m for the radial and tangential channels
-        (the tangential force is ``k2[1] * r * eta_phi``, as in eq. 13), N m s/rad
-        for theta.
-    m0, J0 : float
-        Initial estimates, also the nominal values of the feedback terms.
-    c0 : float
-        Initial robust gain, N.
-    fw0, ft0 : float
-        Initial rolling / transverse friction estimates, N per wheel.
-    lambda_m, lambda_J, lambda_c, lambda_f : float
-        Adaptation rates (kg s/m², kg m² s/rad², N s/m² (per m/s outside the layer),
-        N s/m).
-    m_bounds, J_bounds, c_bounds, f_bounds : (low, high)
-        Projection bounds: kg, kg m², N, N.
-    eps : float
-        Boundary layer of the robust term, m/s; 0: chosen from the bound
-        (see :meth:`ImprovedAdaptiveController.boundary_layer`).
-    bound_margin : float
-        Fraction of the sampled-loop bound the total velocity gain may use.
-    bound_latency, bound_tau : float
-        Output latency and velocity low-pass (s) the bound is derived for.
-    v_resolution : float
-        Velocity resolution of the estimator, m/s (one count per period:
-        8 mm/s with the shipped encoder at 1 kHz); ``eps >= 2 v_resolution``.
-    v_sigma : float
-        Velocity scale of the smooth friction direction ``tanh(v / v_sigma)``, m/s.
-    v_pull : float
-        Largest pull-in velocity of the governor, m/s.
-    headroom : float
-        Fraction of the voltage left after the feed-forward that the governor
-        may spend on pull-in.
-    r_eps : float
-        Smallest radius used, m.
-    adapt_radius : float
-        Position error (m) above which ``transient_freeze`` stops the inertia
-        adaptation.
-    dcal, keep_damping, friction, physical_robust, projection, anti_windup, governor, \
-transient_freeze : bool
-        The changes (module docs); all True by default.
-    """
-    k1: tuple = (3.0, 3.0, 3.0)
-    k2: tuple = (300.0, 300.0, 20.0)
-    m0: float = 35.0
-    J0: float = 0.93
-    c0: float = 1.0
-    fw0: float = 0.0
-    ft0: float = 0.0
-    lambda_m: float = 30000.0
-    lambda_J: float = 50.0
-    lambda_c: float = 50.0
-    lambda_f: float = 300.0
-    m_bounds: tuple = (20.0, 80.0)
-    J_bounds: tuple = (0.3, 3.0)
-    c_bounds: tuple = (0.0, 10.0)
-    f_bounds: tuple = (0.0, 20.0)
-    eps: float = 0.0
-    bound_margin: float = 0.5
-    bound_latency: float = 122e-6
-    bound_tau: float = 0.0
-    v_resolution: float = 0.008
-    v_sigma: float = 0.01
-    adapt_radius: float = 0.01
-    v_pull: float = 0.5
-    headroom: float = 0.5
-    r_eps: float = 1e-3
-    dcal: bool = True
-    keep_damping: bool = True
-    friction: bool = True
-    physical_robust: bool = True
-    projection: bool = True
-    anti_windup: bool = True
-    governor: bool = True
-    transient_freeze: bool = True
-
-    def __post_init__(self):
-        k1 = vec3(self.k1, "ImprovedGains.k1")
-        k2 = vec3(self.k2, "ImprovedGains.k2")
-        if min(k1) <= 0 or min(k2) <= 0:
-            raise ValueError(f"ImprovedGains k1 = {self.k1!r}, k2 = {self.k2!r}, "
-                             "expected positive entries")
-        object.__setattr__(self, "k1", k1)
-        object.__setattr__(self, "k2", k2)
-        for name in ("m0", "J0", "v_resolution", "v_sigma", "v_pull", "r_eps", "adapt_radius"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 \
-                    or not math.isfinite(v):
-                raise ValueError(f"ImprovedGains.{name} = {v!r}, expected a number > 0")
-        for name in ("c0", "fw0", "ft0", "lambda_m", "lambda_J", "lambda_c", "lambda_f",
-                     "eps", "bound_latency", "bound_tau"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0 \
-                    or not math.isfinite(v):
-                raise ValueError(f"ImprovedGains.{name} = {v!r}, expected a number >= 0")
-        for name in ("bound_margin", "headroom"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= 1:
-                raise ValueError(f"ImprovedGains.{name} = {v!r}, expected a number in (0, 1]")
-        for name in ("m_bounds", "J_bounds", "c_bounds", "f_bounds"):
-            object.__setattr__(self, name, _bounds2(getattr(self, name), name))
-        for name in ABLATIONS:
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"ImprovedGains.{name} = {getattr(self, name)!r}, "
-                                 "expected true or false")
+    def _validate(self):
         for name, b, x in (("m0", self.m_bounds, self.m0), ("J0", self.J_bounds, self.J0),
                            ("c0", self.c_bounds, self.c0), ("fw0", self.f_bounds, self.fw0),
                            ("ft0", self.f_bounds, self.ft0)):
             if not b[0] <= x <= b[1]:
                 raise ValueError(f"ImprovedGains.{name} = {x!r}, expected within its bounds {b!r}")
+
+
+def _clip(x, lo, hi):
+    return hi if x > hi else (lo if x < lo else x)
 
 
 class ImprovedAdaptiveController(Controller):
@@ -267,6 +231,19 @@ class ImprovedAdaptiveController(Controller):
         used_r = g.k2[2] + g.J_bounds[1] * g.k1[2] + g.c_bounds[1] * L * L / self.eps
         #: fraction of the sampled bound used at the largest estimates
         self.bound_use = (used_t / self.G_trans, used_r / self.G_rot)
+        # the law's constants, in its number type (a C port's `static const`)
+        F = self.num.F
+        Lf, beta = F(L), F(model.beta)
+        self._k = tuple(F(v) for v in g.k1 + g.k2)
+        self._geo = (Lf, F(model.alpha), beta,
+                     beta * F(1.5), beta * (3 * Lf * Lf))      # B = beta diag(1.5, 1.5, 3 L^2)
+        self._rates = (F(g.lambda_m), F(g.lambda_J), F(g.lambda_c), F(g.lambda_f))
+        self._nominal = (F(g.m0), F(g.J0))
+        self._lim = (F(g.v_sigma), F(g.v_pull), F(g.headroom), F(self.eps), F(g.adapt_radius),
+                     F(0.05) * self._um, F(1.5) * beta, F(0.05))
+        b = (g.m_bounds, g.J_bounds, g.c_bounds, g.f_bounds, g.f_bounds)
+        self._lo = tuple(F(x[0]) for x in b)
+        self._hi = tuple(F(x[1]) for x in b)
 
     def boundary_layer(self) -> float:
         """``eps`` (m/s): the smallest layer for which the total velocity gain at
@@ -285,133 +262,152 @@ class ImprovedAdaptiveController(Controller):
         return max(c / room_t, c * L * L / room_r, 2 * g.v_resolution)
 
     def _initial_state(self):
-        g = self.gains
-        return np.array([g.m0, g.J0, g.c0, g.fw0, g.ft0], dtype=self.dtype)
+        g, F = self.gains, self.num.F
+        return (F(g.m0), F(g.J0), F(g.c0), F(g.fw0), F(g.ft0))
 
     def reset(self):
         super().reset()
         self.polar.reset()
 
-    def law(self, meas: Measurement, t: float, state: np.ndarray):
-        d = self.dtype
-        g, mdl = self.gains, self.model
+    def law(self, meas: Measurement, t: float, state):
+        num = self.num
+        F, cos, sin, tanh = num.F, num.cos, num.sin, num.tanh
+        one, zero = num.one, num.zero
+        g = self.gains
+        k11, k12, k13, k21, k22, k23 = self._k
+        L, alpha, beta, B1, B3 = self._geo
+        vs, v_pull, headroom, eps, adapt_radius, u_floor, beta15, bl_rad = self._lim
+        um = self._um
         Zd, dZd, ddZd, rpose, rrate = self._ref(t)
-        pose = np.asarray(meas.pose, dtype=d)
-        rate = np.asarray(meas.pose_rate, dtype=d)
-        Z, Zdot, clamped = self.polar(pose, rate, Zd[1])
-        est = np.asarray(state, dtype=d)
-        mh, Jh, ch, fwh, fth = (est[i] for i in range(5))
-        k1 = np.asarray(g.k1, dtype=d)
-        k2 = np.asarray(g.k2, dtype=d)
-        L, alpha, beta = d(mdl.L), d(mdl.alpha), d(mdl.beta)
-        r, phi, th = Z[0], Z[1], pose[2]
-        rdot, phidot = Zdot[0], Zdot[1]
-        cp, sp = np.cos(phi), np.sin(phi)
-        Ze = Z - Zd
-        h = np.array([1, r, L], dtype=d)              # polar -> physical (m/s) scale
-        w = k1 * Ze                                    # pull-in, polar units
-        Pt_inv = P_inv(th, mdl.L, d).T                 # (P^T)^-1
+        pose, rate = self._meas(meas)
+        Z, Zdot, clamped = self.polar.measure(*pose, *rate, Zd[1])
+        mh, Jh, ch, fwh, fth = (F(v) for v in state)
+        r, phi, th = Z
+        rdot, phidot, thdot = Zdot
+        cp, sp = cos(phi), sin(phi)
+        Ze = (r - Zd[0], phi - Zd[1], th - Zd[2])
+        # h = (1, r, L): polar -> physical (m/s) scale;  w = K1 Ze: pull-in, polar units
+        w1, w2, w3 = k11 * Ze[0], k12 * Ze[1], k13 * Ze[2]
+        n = kin.wheel_normals_sc(sin(th), cos(th))
         # --- feed-forward along the reference (noise-free) -------------------
         rd, phid = Zd[0], Zd[1]
         rdd1, phid1 = dZd[0], dZd[1]
-        cd, sd = np.cos(phid), np.sin(phid)
+        cd, sd = cos(phid), sin(phid)
+        # a_d = Phi(Zd) Zd'' + Gamma(Zd, Zd'): radial and tangential parts rotated by phi_d
         a_rad = ddZd[0] - rd * phid1 * phid1
         a_tan = rd * ddZd[1] + 2 * rdd1 * phid1
-        a_d = np.array([a_rad * cd - a_tan * sd, a_rad * sd + a_tan * cd, ddZd[2]], dtype=d)
-        qd_dot = np.asarray(rrate, dtype=d)
-        Pm = P_matrix(th, mdl.L, d)
-        Vd = Pm @ qd_dot
-        ang = th + np.array([0, 2 * np.pi / 3, 4 * np.pi / 3], dtype=d)
-        nrm = np.stack([np.cos(ang), np.sin(ang)], axis=1).astype(d)
-        Yw = Pm.T @ np.tanh(Vd / d(g.v_sigma))
-        st = np.tanh((nrm @ qd_dot[:2]) / d(g.v_sigma))
-        Yt = np.array([st @ nrm[:, 0], st @ nrm[:, 1], 0], dtype=d)
-        Bdiag = beta * np.array([1.5, 1.5, 3 * L * L], dtype=d)
-        F_ff = mh * np.array([a_d[0], a_d[1], 0], dtype=d) + np.array([0, 0, Jh * a_d[2]], dtype=d) \
-            + Bdiag * qd_dot
+        ad1, ad2, ad3 = a_rad * cd - a_tan * sd, a_rad * sd + a_tan * cd, ddZd[2]
+        qx, qy, qt = rrate                                 # q_d'
+        V1, V2, V3 = kin.rim_speeds_n(n, L, qx, qy, qt)    # V_d = P q_d'
+        Yw1, Yw2, Yw3 = kin.PT_apply(n, L, tanh(V1 / vs), tanh(V2 / vs), tanh(V3 / vs))
+        t1, t2, t3 = kin.normal_speeds(n, qx, qy)          # n_i . v_d
+        Yt1, Yt2 = kin.normals_combine(n, tanh(t1 / vs), tanh(t2 / vs), tanh(t3 / vs))
+        Ff1 = mh * ad1 + B1 * qx
+        Ff2 = mh * ad2 + B1 * qy
+        Ff3 = Jh * ad3 + B3 * qt
         if g.friction:
-            F_ff = F_ff + fwh * Yw + fth * Yt
+            Ff1 = Ff1 + fwh * Yw1 + fth * Yt1
+            Ff2 = Ff2 + fwh * Yw2 + fth * Yt2
+            Ff3 = Ff3 + fwh * Yw3                          # Yt_3 = 0
         # --- governor: limit the pull-in speed to the voltage budget ----------
-        kappa = np.ones(3, dtype=d)
+        kap1 = kap2 = kap3 = one
         if g.governor:
-            u_ff = np.max(np.abs(Pt_inv @ F_ff)) / alpha
-            room = max(d(self.u_max) - u_ff, d(0.05) * d(self.u_max))
-            vlim = min(d(g.v_pull), d(g.headroom) * room * alpha / (d(1.5) * beta))
-            wp = h * w
-            nxy = np.hypot(wp[0], wp[1])
+            p1, p2, p3 = kin.P_inv_T_apply(n, L, Ff1, Ff2, Ff3)
+            u_ff = max(abs(p1), abs(p2), abs(p3)) / alpha
+            room = max(um - u_ff, u_floor)
+            vlim = min(v_pull, headroom * room * alpha / beta15)
+            wp2, wp3 = r * w2, L * w3                      # h w (h_1 = 1)
+            nxy = num.sqrt(w1 * w1 + wp2 * wp2)
             if nxy > vlim:
-                kappa[0:2] = vlim / nxy
-            if abs(wp[2]) > vlim:
-                kappa[2] = vlim / abs(wp[2])
-        Zr_dot = dZd - kappa * w
-        eta = Zdot - Zr_dot
-        s_p = h * eta                                  # radial, tangential, rim (m/s)
+                kap1 = kap2 = vlim / nxy
+            if abs(wp3) > vlim:
+                kap3 = vlim / abs(wp3)
+        Zr1, Zr2, Zr3 = dZd[0] - kap1 * w1, dZd[1] - kap2 * w2, dZd[2] - kap3 * w3
+        e1, e2, e3 = rdot - Zr1, phidot - Zr2, thdot - Zr3     # eta = Z' - Z'_r
+        s1, s2, s3 = e1, r * e2, L * e3                    # radial, tangential, rim (m/s)
         # --- mass terms: adapted on a_d, nominal on the error-dependent rest ---
-        G1 = d(-2) * rdot * phidot * sp - r * phidot * phidot * cp
-        G2 = d(2) * rdot * phidot * cp - r * phidot * phidot * sp
-        inner_a = ddZd - kappa * k1 * eta              # polar accel. (paper: Zd'' - K1 eta)
-        a_state = np.array([cp * inner_a[0] - r * sp * inner_a[1] + G1,
-                            sp * inner_a[0] + r * cp * inner_a[1] + G2, inner_a[2]], dtype=d)
+        G1, G2 = kin.Gamma(cp, sp, r, rdot, phidot)
+        i1 = ddZd[0] - kap1 * k11 * e1                     # polar accel. (paper: Zd'' - K1 eta)
+        i2 = ddZd[1] - kap2 * k12 * e2
+        i3 = ddZd[2] - kap3 * k13 * e3
+        as1, as2 = kin.Phi_apply(cp, sp, r, i1, i2)
+        as1, as2, as3 = as1 + G1, as2 + G2, i3
         if g.dcal:
-            m_n, J_n = d(g.m0), d(g.J0)
-            F_m = np.array([mh * a_d[0] + m_n * (a_state[0] - a_d[0]),
-                            mh * a_d[1] + m_n * (a_state[1] - a_d[1]),
-                            Jh * a_d[2] + J_n * (a_state[2] - a_d[2])], dtype=d)
-            reg = a_d
+            m_n, J_n = self._nominal
+            Fm1 = mh * ad1 + m_n * (as1 - ad1)
+            Fm2 = mh * ad2 + m_n * (as2 - ad2)
+            Fm3 = Jh * ad3 + J_n * (as3 - ad3)
+            reg1, reg2, reg3 = ad1, ad2, ad3
         else:
-            F_m = np.array([mh * a_state[0], mh * a_state[1], Jh * a_state[2]], dtype=d)
-            reg = a_state
+            Fm1, Fm2, Fm3 = mh * as1, mh * as2, Jh * as3
+            reg1, reg2, reg3 = as1, as2, as3
         # --- damping ---------------------------------------------------------
         if g.keep_damping:
-            qr = np.array([cp * Zr_dot[0] - r * sp * Zr_dot[1],
-                           sp * Zr_dot[0] + r * cp * Zr_dot[1], Zr_dot[2]], dtype=d)
-            F_b = Bdiag * qr
+            qr1, qr2 = kin.Phi_apply(cp, sp, r, Zr1, Zr2)
+            Fb1, Fb2, Fb3 = B1 * qr1, B1 * qr2, B3 * Zr3
         else:
-            F_b = Bdiag * rate
+            Fb1, Fb2, Fb3 = B1 * rate[0], B1 * rate[1], B3 * rate[2]
         # --- feedback and robust term in the polar frame (radial, tangential, torque)
         if g.physical_robust:
-            e = d(self.eps)
-            sat = np.clip(s_p / e, -1, 1)
-            rob = ch * np.array([sat[0], sat[1], L * sat[2]], dtype=d)
+            rb1 = ch * _clip(s1 / eps, -one, one)
+            rb2 = ch * _clip(s2 / eps, -one, one)
+            rb3 = ch * (L * _clip(s3 / eps, -one, one))
         else:
-            sat = np.clip(eta / d(0.05), -1, 1)
-            rob = ch * np.array([sat[0], r * sat[1], sat[2]], dtype=d)
-        fb = np.array([k2[0] * eta[0], k2[1] * r * eta[1], k2[2] * eta[2]], dtype=d) + rob
-        F_fb = np.array([-(cp * fb[0] - sp * fb[1]), -(sp * fb[0] + cp * fb[1]), -fb[2]], dtype=d)
-        F = F_m + F_b + F_fb
+            rb1 = ch * _clip(e1 / bl_rad, -one, one)
+            rb2 = ch * (r * _clip(e2 / bl_rad, -one, one))
+            rb3 = ch * _clip(e3 / bl_rad, -one, one)
+        fb1 = k21 * e1 + rb1
+        fb2 = k22 * r * e2 + rb2
+        fb3 = k23 * e3 + rb3
+        Fx = Fm1 + Fb1 + -(cp * fb1 - sp * fb2)
+        Fy = Fm2 + Fb2 + -(sp * fb1 + cp * fb2)
+        Ft = Fm3 + Fb3 + -fb3
         if g.friction:
-            F = F + fwh * Yw + fth * Yt
-        Ud = (Pt_inv @ F) / alpha
-        um = d(self.u_max)
-        U = np.clip(Ud, -um, um)
+            Fx = Fx + fwh * Yw1 + fth * Yt1
+            Fy = Fy + fwh * Yw2 + fth * Yt2
+            Ft = Ft + fwh * Yw3
+        u1, u2, u3 = kin.P_inv_T_apply(n, L, Fx, Fy, Ft)  # U = (P^T)^-1 F / alpha
+        Ud = (u1 / alpha, u2 / alpha, u3 / alpha)
+        U = (_clip(Ud[0], -um, um), _clip(Ud[1], -um, um), _clip(Ud[2], -um, um))
         # --- adaptation --------------------------------------------------------
-        s_c = np.array([cp * s_p[0] - sp * s_p[1], sp * s_p[0] + cp * s_p[1], eta[2]], dtype=d)
-        dm = -d(g.lambda_m) * (s_c[0] * reg[0] + s_c[1] * reg[1])
-        dJ = -d(g.lambda_J) * s_c[2] * reg[2]
-        if g.physical_robust:
-            dz = np.maximum(np.abs(s_p) - d(self.eps), 0)
+        lm, lJ, lc, lf = self._rates
+        sc1, sc2, sc3 = cp * s1 - sp * s2, sp * s1 + cp * s2, e3   # s = Phi eta (physical)
+        dm = -lm * (sc1 * reg1 + sc2 * reg2)
+        dJ = -lJ * sc3 * reg3
+        if g.physical_robust:                              # dead zone: nothing inside the layer
+            d1, d2, d3 = abs(s1) - eps, abs(s2) - eps, abs(s3) - eps
+            dc = lc * ((d1 if d1 > zero else zero) + (d2 if d2 > zero else zero)
+                       + (d3 if d3 > zero else zero))
         else:
-            dz = np.abs(eta)
-        dc = d(g.lambda_c) * np.sum(dz)
+            dc = lc * (abs(e1) + abs(e2) + abs(e3))
         if g.friction:
-            dfw = -d(g.lambda_f) * (s_c @ Yw)
-            dft = -d(g.lambda_f) * (s_c @ Yt)
+            dfw = -lf * (sc1 * Yw1 + sc2 * Yw2 + sc3 * Yw3)
+            dft = -lf * (sc1 * Yt1 + sc2 * Yt2)            # Yt_3 = 0
         else:
-            dfw = dft = d(0)
-        est_dot = np.array([dm, dJ, dc, dfw, dft], dtype=d)
-        if g.anti_windup and np.any(np.abs(Ud) > um):
-            est_dot[:] = 0
-        if g.transient_freeze and ((g.governor and kappa.min() < 1)
-                                   or math.hypot(Ze[0], r * Ze[1]) > g.adapt_radius
-                                   or abs(L * Ze[2]) > g.adapt_radius):
-            est_dot[:2] = 0
+            dfw = dft = zero
+        if g.anti_windup and (abs(Ud[0]) > um or abs(Ud[1]) > um or abs(Ud[2]) > um):
+            dm = dJ = dc = dfw = dft = zero
+        if g.transient_freeze:
+            rz = r * Ze[1]
+            if ((g.governor and (kap1 < one or kap3 < one))
+                    or num.sqrt(Ze[0] * Ze[0] + rz * rz) > adapt_radius
+                    or abs(L * Ze[2]) > adapt_radius):
+                dm = dJ = zero
+        est_dot = (dm, dJ, dc, dfw, dft)
         if g.projection:
-            lo = np.array([g.m_bounds[0], g.J_bounds[0], g.c_bounds[0], g.f_bounds[0],
-                           g.f_bounds[0]], dtype=d)
-            hi = np.array([g.m_bounds[1], g.J_bounds[1], g.c_bounds[1], g.f_bounds[1],
-                           g.f_bounds[1]], dtype=d)
-            nxt = np.clip(est + d(self.dt) * est_dot, lo, hi)
-            est_dot = ((nxt - est) / d(self.dt)).astype(d)
-        diag = Diagnostics(float(mh), float(Jh), float(ch), Z, Zd, Ze, eta, rpose,
-                           np.full(3, np.nan), clamped)
-        return ControlOutput(U.astype(d), Ud.astype(d), diag), est_dot
+            dt, lo, hi = self._dt, self._lo, self._hi
+            est = (mh, Jh, ch, fwh, fth)
+            est_dot = tuple([(_clip(x + dt * dx, a, b) - x) / dt
+                             for x, dx, a, b in zip(est, est_dot, lo, hi)])
+        diag = Diagnostics(float(mh), float(Jh), float(ch), Z, Zd, Ze, (e1, e2, e3), rpose,
+                           NAN3, clamped)
+        return ControlOutput(U, Ud, diag), est_dot
+
+
+CONTROLLER_SPECS = (ControllerSpec(
+    name="improved", cls=ImprovedAdaptiveController, gains=ImprovedGains, shared=("model",),
+    # eta, governor, a_d, friction regressors (P^T tanh, 3 normals), Gamma, a_state,
+    # P^-T F / alpha, clip, 5 updates, projection (5 clamps)
+    ops=ops_sum(REF_OPS, POLAR_OPS, dict(add=110, mul=150, div=12, sqrt=1, cmp=30, neg=6,
+                                         sin=4, cos=4, calls=12)),
+    summary="the redesigned adaptive law for the sampled loop (docs/controller.md)"),)
