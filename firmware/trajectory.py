@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -289,14 +290,24 @@ class PolarTrajectory:
         their (numpy) methods. ``x_d' = r_d' cos phi_d - (r_d phi_d') sin phi_d``,
         ``y_d' = r_d' sin phi_d + (r_d phi_d') cos phi_d``.
         """
-        ph, dph, ddph = _scalar3(self.phi, "f", "df", "ddf", t)
-        th, dth, ddth = _scalar3(self.theta, "f", "df", "ddf", t)
-        rr, dr_, ddr_ = _scalar3(self.curve, "r", "dr", "ddr", ph)
+        if self._scalar_pieces:
+            ph, dph, ddph = self.phi.eval_scalar(t)
+            th, dth, ddth = self.theta.eval_scalar(t)
+            rr, dr_, ddr_ = self.curve.eval_scalar(ph)
+        else:
+            ph, dph, ddph = _scalar3(self.phi, "f", "df", "ddf", t)
+            th, dth, ddth = _scalar3(self.theta, "f", "df", "ddf", t)
+            rr, dr_, ddr_ = _scalar3(self.curve, "r", "dr", "ddr", ph)
         dr_t = dr_ * dph
         ddr_t = ddr_ * dph * dph + dr_ * ddph
         c, s = math.cos(ph), math.sin(ph)
         return ((rr, ph, th), (dr_t, dph, dth), (ddr_t, ddph, ddth), (rr * c, rr * s, th),
                 (dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth))
+
+    @cached_property
+    def _scalar_pieces(self) -> bool:
+        """Whether the curve and both time laws have ``eval_scalar``."""
+        return all(hasattr(p, "eval_scalar") for p in (self.curve, self.phi, self.theta))
 
     def _at_scalar(self, t: float) -> RefSample:
         return RefSample(*(np.array(v) for v in self.at_scalar(t)))

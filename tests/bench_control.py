@@ -7,8 +7,10 @@
 Each run builds the controller afresh and calls ``update`` on ``calls``
 measurements near the scenario's reference (1 mm / 1 mrad / 5 mm/s noise,
 drawn once), as the firmware does: ``Measurement`` of numpy arrays at
-``t = k T``. The figure is the wall time of the run divided by ``calls``
-(µs); min / median / max over ``runs``. The reference evaluation
+``t = k T``. The figure is the CPU time of the process over the run
+(``time.process_time``: on a shared machine wall time counts the other
+jobs) divided by ``calls`` (µs); min / median / max over ``runs``; the
+numpy and scalar runs of a law alternate. The reference evaluation
 (``reference.at(t)``) is part of ``update`` and so of the figure.
 """
 
@@ -55,10 +57,10 @@ def bench(make, name, sc, meas, runs):
         ctrl = make(name, sc.cases[0].reference, sc.hardware.dt, sc.hardware.u_max,
                     **sc.controller_params(name))
         upd = ctrl.update
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for t, m in meas:
             upd(m, t)
-        per.append((time.perf_counter() - t0) / len(meas) * 1e6)
+        per.append((time.process_time() - t0) / len(meas) * 1e6)
     return min(per), statistics.median(per), max(per)
 
 
@@ -75,9 +77,13 @@ def main(argv=None):
     print("| law | numpy (before) | scalar (after) | speed-up (median) |")
     print("|---|---|---|---|")
     for name in a.laws:
-        old = bench(legacy_control.make_controller, name, sc, meas, a.runs) \
-            if name in legacy_control.CONTROLLERS else (math.nan,) * 3
-        new = bench(control.make_controller, name, sc, meas, a.runs)
+        old, new = [], []
+        for _ in range(a.runs):
+            if name in legacy_control.CONTROLLERS:
+                old += bench(legacy_control.make_controller, name, sc, meas, 1)[:1]
+            new += bench(control.make_controller, name, sc, meas, 1)[:1]
+        old = (min(old), statistics.median(old), max(old)) if old else (math.nan,) * 3
+        new = (min(new), statistics.median(new), max(new))
         f = lambda v: " / ".join(f"{x:.1f}" for x in v)  # noqa: E731
         print(f"| {name} | {f(old)} | {f(new)} | {old[1] / new[1]:.1f}x |")
 

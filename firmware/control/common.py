@@ -294,7 +294,8 @@ class PolarMeasure:
         if prev is None:
             prev = num.F(phi_ref)
         if not clamped:
-            phi = prev + wrap_angle(num.atan2(y, x) - prev)
+            pi = num.pi                                   # wrap_angle, written out
+            phi = prev + ((num.atan2(y, x) - prev + pi) % num.two_pi - pi)
         else:
             phi = prev
         self.phi_prev = phi
@@ -450,5 +451,4 @@ class Controller:
     def _meas(self, meas: Measurement):
         """``(x, y, theta), (x', y', theta')`` of the controller's type."""
         F = self.num.F
-        p, q = meas.pose, meas.pose_rate
-        return (F(p[0]), F(p[1]), F(p[2])), (F(q[0]), F(q[1]), F(q[2]))
+        return tuple(map(F, meas.pose)), tuple(map(F, meas.pose_rate))

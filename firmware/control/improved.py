@@ -205,6 +205,7 @@ class ImprovedGains:
 
 
 def _clip(x, lo, hi):
+    """``clip(x, lo, hi)`` for ``lo <= hi`` (NaN passes through, as ``numpy.clip``)."""
     return hi if x > hi else (lo if x < lo else x)
 
 
@@ -241,9 +242,8 @@ class ImprovedAdaptiveController(Controller):
         self._nominal = (F(g.m0), F(g.J0))
         self._lim = (F(g.v_sigma), F(g.v_pull), F(g.headroom), F(self.eps), F(g.adapt_radius),
                      F(0.05) * self._um, F(1.5) * beta, F(0.05))
-        b = (g.m_bounds, g.J_bounds, g.c_bounds, g.f_bounds, g.f_bounds)
-        self._lo = tuple(F(x[0]) for x in b)
-        self._hi = tuple(F(x[1]) for x in b)
+        self._mb, self._Jb, self._cb, self._fb = (
+            (F(b[0]), F(b[1])) for b in (g.m_bounds, g.J_bounds, g.c_bounds, g.f_bounds))
 
     def boundary_layer(self) -> float:
         """``eps`` (m/s): the smallest layer for which the total velocity gain at
@@ -281,7 +281,7 @@ class ImprovedAdaptiveController(Controller):
         Zd, dZd, ddZd, rpose, rrate = self._ref(t)
         pose, rate = self._meas(meas)
         Z, Zdot, clamped = self.polar.measure(*pose, *rate, Zd[1])
-        mh, Jh, ch, fwh, fth = (F(v) for v in state)
+        mh, Jh, ch, fwh, fth = tuple(map(F, state)) if self.float32 else state
         r, phi, th = Z
         rdot, phidot, thdot = Zdot
         cp, sp = cos(phi), sin(phi)
@@ -348,14 +348,18 @@ class ImprovedAdaptiveController(Controller):
         else:
             Fb1, Fb2, Fb3 = B1 * rate[0], B1 * rate[1], B3 * rate[2]
         # --- feedback and robust term in the polar frame (radial, tangential, torque)
+        # sat(x) = clip(x, -1, 1), written out (a call costs more than the test)
         if g.physical_robust:
-            rb1 = ch * _clip(s1 / eps, -one, one)
-            rb2 = ch * _clip(s2 / eps, -one, one)
-            rb3 = ch * (L * _clip(s3 / eps, -one, one))
+            q1, q2, q3 = s1 / eps, s2 / eps, s3 / eps
         else:
-            rb1 = ch * _clip(e1 / bl_rad, -one, one)
-            rb2 = ch * (r * _clip(e2 / bl_rad, -one, one))
-            rb3 = ch * _clip(e3 / bl_rad, -one, one)
+            q1, q2, q3 = e1 / bl_rad, e2 / bl_rad, e3 / bl_rad
+        q1 = one if q1 > one else (-one if q1 < -one else q1)
+        q2 = one if q2 > one else (-one if q2 < -one else q2)
+        q3 = one if q3 > one else (-one if q3 < -one else q3)
+        if g.physical_robust:
+            rb1, rb2, rb3 = ch * q1, ch * q2, ch * (L * q3)
+        else:
+            rb1, rb2, rb3 = ch * q1, ch * (r * q2), ch * q3
         fb1 = k21 * e1 + rb1
         fb2 = k22 * r * e2 + rb2
         fb3 = k23 * e3 + rb3
@@ -367,8 +371,11 @@ class ImprovedAdaptiveController(Controller):
             Fy = Fy + fwh * Yw2 + fth * Yt2
             Ft = Ft + fwh * Yw3
         u1, u2, u3 = kin.P_inv_T_apply(n, L, Fx, Fy, Ft)  # U = (P^T)^-1 F / alpha
-        Ud = (u1 / alpha, u2 / alpha, u3 / alpha)
-        U = (_clip(Ud[0], -um, um), _clip(Ud[1], -um, um), _clip(Ud[2], -um, um))
+        u1, u2, u3 = u1 / alpha, u2 / alpha, u3 / alpha
+        Ud = (u1, u2, u3)
+        U = (um if u1 > um else (-um if u1 < -um else u1),
+             um if u2 > um else (-um if u2 < -um else u2),
+             um if u3 > um else (-um if u3 < -um else u3))
         # --- adaptation --------------------------------------------------------
         lm, lJ, lc, lf = self._rates
         sc1, sc2, sc3 = cp * s1 - sp * s2, sp * s1 + cp * s2, e3   # s = Phi eta (physical)
@@ -385,7 +392,7 @@ class ImprovedAdaptiveController(Controller):
             dft = -lf * (sc1 * Yt1 + sc2 * Yt2)            # Yt_3 = 0
         else:
             dfw = dft = zero
-        if g.anti_windup and (abs(Ud[0]) > um or abs(Ud[1]) > um or abs(Ud[2]) > um):
+        if g.anti_windup and (abs(u1) > um or abs(u2) > um or abs(u3) > um):
             dm = dJ = dc = dfw = dft = zero
         if g.transient_freeze:
             rz = r * Ze[1]
@@ -393,12 +400,14 @@ class ImprovedAdaptiveController(Controller):
                     or num.sqrt(Ze[0] * Ze[0] + rz * rz) > adapt_radius
                     or abs(L * Ze[2]) > adapt_radius):
                 dm = dJ = zero
+        if g.projection:                                   # est + dt est' kept in [lo, hi]
+            dt = self._dt
+            dm = (_clip(mh + dt * dm, *self._mb) - mh) / dt
+            dJ = (_clip(Jh + dt * dJ, *self._Jb) - Jh) / dt
+            dc = (_clip(ch + dt * dc, *self._cb) - ch) / dt
+            dfw = (_clip(fwh + dt * dfw, *self._fb) - fwh) / dt
+            dft = (_clip(fth + dt * dft, *self._fb) - fth) / dt
         est_dot = (dm, dJ, dc, dfw, dft)
-        if g.projection:
-            dt, lo, hi = self._dt, self._lo, self._hi
-            est = (mh, Jh, ch, fwh, fth)
-            est_dot = tuple([(_clip(x + dt * dx, a, b) - x) / dt
-                             for x, dx, a, b in zip(est, est_dot, lo, hi)])
         diag = Diagnostics(float(mh), float(Jh), float(ch), Z, Zd, Ze, (e1, e2, e3), rpose,
                            NAN3, clamped)
         return ControlOutput(U, Ud, diag), est_dot
