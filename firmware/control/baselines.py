@@ -21,7 +21,7 @@ from __future__ import annotations
 from firmware import kinematics as kin
 
 from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagnostics,
-                     Measurement, ModelParams, PolarMeasure, WheelPIGains, ops_sum,
+                     Measurement, ModelParams, PolarMeasure, WheelPIGains, _floats3, ops_sum,
                      wheel_pi_law)
 from .params import NUMBER, VEC3, gains_dataclass, param
 from .registry import ControllerSpec
@@ -90,10 +90,8 @@ class PolarKinematicController(Controller):
         qx, qy = kin.Phi_apply(num.cos(phi), num.sin(phi), r, z1, z2)
         n = kin.wheel_normals_sc(num.sin(th), num.cos(th))
         v_cmd = kin.rim_speeds_n(n, self._L, qx, qy, z3)
-        ws = meas.wheel_speed
-        U, Ud, idot = wheel_pi_law(v_cmd, (F(ws[0]), F(ws[1]), F(ws[2])),
-                                   (F(state[0]), F(state[1]), F(state[2])), self.wheel_pi,
-                                   self.u_max, self.dtype)
+        U, Ud, idot = wheel_pi_law(v_cmd, _floats3(meas.wheel_speed, F), _floats3(state, F),
+                                   self.wheel_pi, self.u_max, self.dtype)
         nan = float("nan")
         diag = Diagnostics(nan, nan, nan, Z, Zd, Ze, NAN3, rpose, v_cmd, clamped)
         return ControlOutput(U, Ud, diag), idot
@@ -142,8 +140,7 @@ class CartesianPIController(Controller):
         th = pose[2]
         n = kin.wheel_normals_sc(num.sin(th), num.cos(th))
         v_cmd = kin.rim_speeds_n(n, self._L, *qc)
-        ws = meas.wheel_speed
-        U, Ud, idot = wheel_pi_law(v_cmd, (F(ws[0]), F(ws[1]), F(ws[2])), st[3:],
+        U, Ud, idot = wheel_pi_law(v_cmd, _floats3(meas.wheel_speed, F), st[3:],
                                    self.wheel_pi, self.u_max, self.dtype)
         um = self._um
         eint = e
