@@ -1,8 +1,10 @@
-"""``omnisopc compare SCENARIO``: all four controllers on one scenario.
+"""``omnisopc compare SCENARIO``: every registered controller on one scenario.
 
-Runs ``adaptive`` (the paper's law, variant ``paper``/``literal``),
-``improved`` (the redesign, :mod:`firmware.control.improved`), ``polar``
-([14]) and ``cartesian`` ([7]) in ideal mode (``--sampled``: the
+Runs every controller of the registry (``firmware.control.REGISTRY``, via
+``cosim.scenario.CONTROLLER_NAMES``) -- shipped: ``adaptive`` (the paper's
+law, variant ``paper``/``literal``), ``improved`` (the redesign,
+:mod:`firmware.control.improved`), ``polar`` ([14]) and ``cartesian`` ([7])
+-- in ideal mode (``--sampled``: the
 implementation-faithful mode of :mod:`cosim.sampled`) with the same voltage
 limit (``hardware.drive.u_max``); ``--matched`` first sets every controller's
 feedback to the improved law's linearised bandwidth (:func:`matched_gains`).
@@ -145,7 +147,7 @@ def _verdict(rows: dict) -> str:
 
 def run_compare(scenario: Scenario | str, *, duration=None, out=None, continuous=False,
                 progress=True, sampled=False, matched=False) -> dict:
-    """Run the four controllers and write the comparison; return the rows."""
+    """Run every registered controller and write the comparison; return the rows."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if matched:
         sc = matched_gains(sc)
@@ -213,7 +215,7 @@ def _cmd(args) -> int:
 
 def add_parser(subparsers):
     """Register ``omnisopc compare``."""
-    p = subparsers.add_parser("compare", help="run all four controllers on a scenario")
+    p = subparsers.add_parser("compare", help="run every controller on a scenario")
     p.add_argument("scenario", help="scenario path or shipped name")
     p.add_argument("--duration", type=float, default=None, help="run length, s")
     p.add_argument("--out", type=Path, default=None, help="parent folder of the run folders")
