@@ -119,13 +119,17 @@ class Check:
             raise ValueError(self.expected)
         return float(v)
 
-    def _vec3(self, v, toml):
+    def _seq(self, v, toml) -> tuple:
+        """``v`` as a tuple (TOML: only from a list), or ``ValueError(expected)``."""
         if toml and not isinstance(v, list):
             raise ValueError(self.expected)
         try:
-            t = tuple(v)
+            return tuple(v)
         except TypeError:
             raise ValueError(self.expected) from None
+
+    def _vec3(self, v, toml):
+        t = self._seq(v, toml)
         if len(t) != 3 or not all(_real(a, toml) and self._ok(float(a)) for a in t):
             raise ValueError(self.expected)
         return tuple(float(a) for a in t)
@@ -149,12 +153,7 @@ class Check:
                 return x if toml else (x, x, x)
             return self._vec3(v, toml)
         if k == BOUNDS:
-            if toml and not isinstance(v, list):
-                raise ValueError(self.expected)
-            try:
-                t = tuple(v)
-            except TypeError:
-                raise ValueError(self.expected) from None
+            t = self._seq(v, toml)
             if len(t) != 2 or not all(_real(a, toml) and math.isfinite(float(a)) for a in t) \
                     or not 0 <= float(t[0]) < float(t[1]):
                 raise ValueError(self.expected)
