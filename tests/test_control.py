@@ -189,7 +189,7 @@ def test_baseline_tracks_reference(name):
     assert np.max(np.abs(xs[t > 6, 2] - math.pi / 2)) < 0.05
 
 
-@pytest.mark.parametrize("name", ["adaptive", "polar", "cartesian"])
+@pytest.mark.parametrize("name", ["adaptive", "polar", "cartesian", "improved"])
 def test_float32_agrees_with_float64(name):
     """Stated tolerance: one evaluation agrees to 1e-4 V relative to the
     voltage scale; a 3 s closed loop to 1 mm in position."""
