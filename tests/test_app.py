@@ -145,7 +145,7 @@ def test_configuration_errors():
                   config=AppConfig(control_hz=500))
     with pytest.raises(ValueError, match=r"AppConfig.control_hz 7, expected a divisor"):
         AppConfig(control_hz=7)
-    assert set(CONTROLLER_OPS) == {"adaptive", "polar", "cartesian", "improved"}
+    assert {"adaptive", "polar", "cartesian", "improved"} <= set(CONTROLLER_OPS)   # + any registered
     for ops in CONTROLLER_OPS.values():
         m = CostMeter()
         m.fops(add=ops["add"], mul=ops["mul"]).trig(sin=ops["sin"], cos=ops["cos"])

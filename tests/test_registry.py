@@ -14,7 +14,8 @@ from firmware.control.registry import ControllerSpec, discover
 
 
 def test_registry_holds_the_shipped_controllers_in_order():
-    assert list(C.REGISTRY) == ["adaptive", "polar", "cartesian", "improved"]
+    # the shipped ones first (registry order: module name, then declaration); more may follow
+    assert list(C.REGISTRY)[:4] == ["adaptive", "polar", "cartesian", "improved"]
     assert C.CONTROLLERS["improved"] == (C.ImprovedAdaptiveController, C.ImprovedGains)
     assert scenario.CONTROLLER_NAMES == tuple(C.REGISTRY)
     assert app.CONTROLLER_OPS == {n: s.ops for n, s in C.REGISTRY.items()}
