@@ -3,6 +3,7 @@ estimates under the e-modification, baselines, float32, interface."""
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -10,7 +11,8 @@ from numpy.testing import assert_allclose
 
 from cosim import plant
 from firmware import trajectory as tr
-from firmware.control import (AdaptiveGains, Measurement, ModelParams, make_controller)
+from firmware.control import (REGISTRY, AdaptiveGains, Measurement, ModelParams,
+                              make_controller)
 from firmware.control.adaptive import literal_law, lyapunov_V2, lyapunov_V2_dot
 from firmware.control.common import P_matrix
 
@@ -270,7 +272,9 @@ def test_phi_is_unwrapped_continuously():
 
 def test_factory_errors():
     ref = tr.limacon()
-    with pytest.raises(ValueError, match=r"controller 'pid', expected one of \['adaptive', 'cartesian', 'improved', 'polar'\]"):
+    assert {"adaptive", "cartesian", "improved", "polar"} <= set(REGISTRY)
+    with pytest.raises(ValueError, match=r"controller 'pid', expected one of "
+                                         + re.escape(str(sorted(REGISTRY)))):
         make_controller("pid", ref, 1e-3, 24.0)
     with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['k3'\] for controller 'adaptive'"):
         make_controller("adaptive", ref, 1e-3, 24.0, k3=(1, 1, 1))

@@ -2,12 +2,14 @@
 
 import copy
 import math
+import re
 import tomllib
 from importlib import resources
 
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario, parse_scenario, scenario_names
+from cosim.scenario import (CONTROLLER_NAMES, ScenarioError, load_scenario, parse_scenario,
+                            scenario_names)
 
 
 def shipped(name):
@@ -80,7 +82,8 @@ def _mutated(path, value=None, delete=False):
     ("hardware.control_hz", 1024, r"^hardware\.control_hz: expected a divisor of hardware\.clock_hz \(50000000\), got 1024$"),
     ("hardware.dac.bits", 40, r"^hardware\.dac\.bits: expected an integer in 1\.\.24, got 40$"),
     ("hardware.drive.u_max", 0, r"^hardware\.drive\.u_max: expected a number > 0, got 0$"),
-    ("scenario.controller", "pid", r"^scenario\.controller: expected one of \['adaptive', 'polar', 'cartesian', 'improved'\], got 'pid'$"),
+    # the list is the registry's (the shipped four first), whatever else is registered
+    ("scenario.controller", "pid", rf"^scenario\.controller: expected one of {re.escape(str(list(CONTROLLER_NAMES)))}, got 'pid'$"),
     ("reference.kind", "spiral", r"^reference\.kind: expected one of \['limacon', 'rose', 'archimedes', 'point'\]"),
     ("initial.phi", "goal", r'^initial\.phi: expected a number \("goal" only with reference\.kind = "point"\)'),
     ("controller.adaptive.variant", "new", r"^controller\.adaptive\.variant: expected one of \['literal', 'paper'\], got 'new'$"),
@@ -95,7 +98,7 @@ def test_bad_values_name_the_key(path, value, message):
 
 def test_unknown_key():
     with pytest.raises(ScenarioError, match=r"^controller\.gains: unknown key, expected one of "
-                                            r"\['adaptive', 'cartesian', 'improved', 'model', 'polar', 'wheel_pi'\]$"):
+                                            + re.escape(str(sorted(CONTROLLER_NAMES + ("model", "wheel_pi")))) + "$"):
         parse_scenario(_mutated("controller.gains", {"k1": [1, 1, 1]}))
     with pytest.raises(ScenarioError, match=r"^plant\.mass: unknown key"):
         parse_scenario(_mutated("plant.mass", 35.0))
