@@ -187,7 +187,7 @@ class Arith:
     ``zero``, ``one`` and ``pi``, ``two_pi`` are typed constants.
     """
     __slots__ = ("F", "dtype", "sin", "cos", "atan2", "tanh", "sqrt", "zero", "one", "pi",
-                 "two_pi", "nan")
+                 "two_pi")
 
     def __init__(self, F, dtype):
         self.F, self.dtype = F, dtype
@@ -203,7 +203,6 @@ class Arith:
             self.sqrt = lambda x: F(math.sqrt(x))
         self.zero, self.one = F(0.0), F(1.0)
         self.pi, self.two_pi = F(math.pi), F(2.0 * math.pi)
-        self.nan = F(math.nan)
 
 
 _F64 = Arith(float, np.float64)
@@ -212,8 +211,20 @@ _F32 = Arith(np.float32, np.float32)
 
 def arith(float32: bool | type = False) -> Arith:
     """The :class:`Arith` of double (default) or single precision (``True`` or
-    ``numpy.float32``)."""
-    return _F32 if (float32 is True or float32 is np.float32) else _F64
+    ``numpy.float32``).
+
+    Raises
+    ------
+    ValueError
+        Single precision with a numpy whose scalar promotion turns
+        ``float32 * float`` into double (numpy < 2, before NEP 50).
+    """
+    if not (float32 is True or float32 is np.float32):
+        return _F64
+    if type(np.float32(1.0) * 1.5) is not np.float32:
+        raise ValueError(f"float32=True needs numpy >= 2 (NEP 50 scalar promotion), "
+                         f"found numpy {np.__version__}")
+    return _F32
 
 
 def wrap_angle(a):
