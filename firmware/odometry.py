@@ -14,7 +14,8 @@ With ``dS_i = ds * dn_i`` the rim travel of the period:
 
 * heading: ``dtheta = (dS_1 + dS_2 + dS_3) / (3 L)`` — the third row of
   ``P^-1`` does not depend on theta, so this is exact;
-* position: ``[dx, dy] = P^-1(theta_mid)[0:2] . dS`` with the **midpoint
+* position: ``[dx, dy] = P^-1(theta_mid)[0:2] . dS``
+  (:func:`firmware.kinematics.pose_rate_from_wheels_n`) with the **midpoint
   heading** ``theta_mid = theta + dtheta/2`` (``integration="midpoint"``,
   the default). The first two rows of ``P^-1(theta)`` are a rotation by theta
   of a constant matrix, so if the body-frame velocity is constant over the
@@ -54,17 +55,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware import kinematics as kin
 from firmware.cost import CostMeter
+from firmware.kinematics import pose_rate_from_wheels
 
 __all__ = ["OdometryParams", "Odometry", "VelocityEstimator", "INTEGRATIONS",
            "VELOCITY_METHODS", "pose_rate_from_wheels"]
 
 INTEGRATIONS = ("midpoint", "arc", "euler")
 VELOCITY_METHODS = ("delta", "capture", "mt")
-
-_S3 = math.sqrt(3.0) / 2.0
-_K = 2.0 / 3.0
-_HALF, _WORD = 1 << 31, (1 << 32) - 1
 
 
 def _pos(name, v):
@@ -118,21 +117,9 @@ class OdometryParams:
         return self.R * self.rad_per_count
 
 
-def _pinv_xy(theta, s1, s2, s3):
-    """First two rows of ``P^-1(theta)`` applied to ``(s1, s2, s3)``, with only
-    ``sin(theta)`` and ``cos(theta)`` (sin(pi/3 -+ theta) by the sum formulas)."""
-    s, c = math.sin(theta), math.cos(theta)
-    sa, ca = _S3 * c - 0.5 * s, 0.5 * c + _S3 * s          # pi/3 - theta
-    sb, cb = _S3 * c + 0.5 * s, 0.5 * c - _S3 * s          # pi/3 + theta
-    return (_K * (-s * s1 - sa * s2 + sb * s3), _K * (c * s1 - ca * s2 - cb * s3))
-
-
-def pose_rate_from_wheels(theta: float, V, L: float) -> tuple:
-    """``q' = P^-1(theta) V`` (eq. 1)."""
-    v1, v2, v3 = V
-    v1, v2, v3 = float(v1), float(v2), float(v3)
-    xd, yd = _pinv_xy(theta, v1, v2, v3)
-    return (xd, yd, (v1 + v2 + v3) / (3.0 * L))
+def _wrap_delta(new, old):
+    d = (int(new) - int(old)) & 0xFFFF_FFFF
+    return d - (1 << 32) if d & (1 << 31) else d
 
 
 class Odometry:
@@ -167,20 +154,8 @@ class Odometry:
                              f"{list(INTEGRATIONS)}")
         self.params = params
         self.integration = integration
-        self._meter = meter
-        # the same floats as the properties give, computed once
-        self._k = params.m_per_count
-        self._3L = 3.0 * params.L
-        o = self.UPDATE_OPS
-        self._update_cycles = 0 if meter is None else CostMeter(meter.model).call(1).iops(
-            alu=o["alu"]).fops(i2f=o["i2f"], mul=o["mul"], add=o["add"]).trig(
-            sin=o["sin"], cos=o["cos"]).take()
+        self.meter = meter
         self.reset(pose0, counts0)
-
-    @property
-    def meter(self) -> CostMeter | None:
-        """Charged per update (fixed for the object's life: the charge is priced once)."""
-        return self._meter
 
     def reset(self, pose=(0.0, 0.0, 0.0), counts=None) -> None:
         p = tuple(float(v) for v in pose)
@@ -197,41 +172,39 @@ class Odometry:
 
     def update(self, counts) -> tuple:
         """Advance by the wheel motion since the last counts; returns the pose."""
-        if counts.__class__ is not tuple or len(counts) != 3 or \
-                not counts[0].__class__ is counts[1].__class__ is counts[2].__class__ is int:
-            counts = tuple(int(c) for c in counts)
-            if len(counts) != 3:
-                raise ValueError(f"counts {counts!r}, expected 3 counter values")
-        if self._meter is not None:
-            self._meter.cycles(self._update_cycles)
-        old = self.counts
+        counts = tuple(int(c) for c in counts)
+        if len(counts) != 3:
+            raise ValueError(f"counts {counts!r}, expected 3 counter values")
+        if self.meter is not None:
+            o = self.UPDATE_OPS
+            self.meter.call(1).iops(alu=o["alu"]).fops(i2f=o["i2f"], mul=o["mul"],
+                                                       add=o["add"])
+            self.meter.trig(sin=o["sin"], cos=o["cos"])
+        if self.counts is None:
+            self.counts = counts
+            return self.pose
+        d = tuple(_wrap_delta(n, o) for n, o in zip(counts, self.counts))
         self.counts = counts
-        if old is None:
-            return (self.x, self.y, self.theta)
-        n1, n2, n3 = counts
-        o1, o2, o3 = old
-        # count deltas modulo 2**32 as signed 32-bit values (the counters wrap)
-        d1 = ((n1 - o1 + _HALF) & _WORD) - _HALF
-        d2 = ((n2 - o2 + _HALF) & _WORD) - _HALF
-        d3 = ((n3 - o3 + _HALF) & _WORD) - _HALF
-        self.last_delta = (d1, d2, d3)
+        self.last_delta = d
         self.updates += 1
-        k = self._k
-        s1, s2, s3 = k * d1, k * d2, k * d3
-        dth = (s1 + s2 + s3) / self._3L
+        k = self.params.m_per_count
+        s1, s2, s3 = k * d[0], k * d[1], k * d[2]
+        dth = (s1 + s2 + s3) / (3.0 * self.params.L)
         if self.integration == "euler":
-            dx, dy = _pinv_xy(self.theta, s1, s2, s3)
+            th = self.theta
+            scale = 1.0
         else:
-            dx, dy = _pinv_xy(self.theta + 0.5 * dth, s1, s2, s3)
+            th = self.theta + 0.5 * dth
+            scale = 1.0
             if self.integration == "arc" and dth != 0.0:
                 h = 0.5 * dth
                 scale = math.sin(h) / h
-                dx, dy = scale * dx, scale * dy
-        # (scale 1.0 otherwise: x * 1.0 == x exactly, so the product is skipped)
-        self.x += dx
-        self.y += dy
+        dx, dy, _ = kin.pose_rate_from_wheels_n(kin.wheel_normals(th), self.params.L,
+                                                s1, s2, s3)
+        self.x += scale * dx
+        self.y += scale * dy
         self.theta += dth
-        return (self.x, self.y, self.theta)
+        return self.pose
 
 
 class VelocityEstimator:
@@ -271,24 +244,9 @@ class VelocityEstimator:
         self.clock_hz = clock_hz
         self.upps, self.ccps = upps, ccps
         self.mt_switch = mt_switch
-        self._meter = meter
+        self.meter = meter
         self.V = [0.0, 0.0, 0.0]
         self._sign = [1.0, 1.0, 1.0]
-        self._k = params.m_per_count / self.dt      # the same float as update() used
-        if meter is None:
-            self._update_cycles = 0
-        else:
-            m = CostMeter(meter.model).call(1).fops(i2f=3, mul=3).iops(alu=6)
-            if method != "delta":
-                m.fops(div=3, mul=3, cmp=3).branch(taken=3)
-            if self.tau:
-                m.fops(add=6, mul=3)
-            self._update_cycles = m.take()
-
-    @property
-    def meter(self) -> CostMeter | None:
-        """Charged per update (fixed for the object's life: the charge is priced once)."""
-        return self._meter
 
     def reset(self) -> None:
         self.V = [0.0, 0.0, 0.0]
@@ -307,24 +265,24 @@ class VelocityEstimator:
     def update(self, delta, cap_period=None, cap_timer=None) -> tuple:
         """New estimate from the count deltas of the period (and the capture
         snapshot for ``"capture"``/``"mt"``); returns ``(V1, V2, V3)``."""
-        k = self._k
-        if self.method == "delta":
-            d1, d2, d3 = delta
-            out = [k * int(d1), k * int(d2), k * int(d3)]
-        else:
-            out = []
-            for i in range(3):
-                dn = int(delta[i])
-                if self.method == "mt" and abs(dn) >= self.mt_switch:
-                    v = k * dn
-                else:
-                    if cap_period is None or cap_timer is None:
-                        raise ValueError(f"velocity method {self.method!r} needs cap_period "
-                                         f"and cap_timer")
-                    v = self._capture(i, dn, int(cap_period[i]), int(cap_timer[i]))
-                out.append(v)
-        if self._meter is not None:
-            self._meter.cycles(self._update_cycles)
+        k = self.params.m_per_count / self.dt
+        out = []
+        for i in range(3):
+            dn = int(delta[i])
+            if self.method == "delta" or (self.method == "mt" and abs(dn) >= self.mt_switch):
+                v = k * dn
+            else:
+                if cap_period is None or cap_timer is None:
+                    raise ValueError(f"velocity method {self.method!r} needs cap_period and "
+                                     f"cap_timer")
+                v = self._capture(i, dn, int(cap_period[i]), int(cap_timer[i]))
+            out.append(v)
+        if self.meter is not None:
+            self.meter.call(1).fops(i2f=3, mul=3).iops(alu=6)
+            if self.method != "delta":
+                self.meter.fops(div=3, mul=3, cmp=3).branch(taken=3)
+            if self.tau:
+                self.meter.fops(add=6, mul=3)
         if self.tau:
             self.V = [y + self.a * (x - y) for x, y in zip(out, self.V)]
         else:

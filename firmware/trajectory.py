@@ -17,14 +17,6 @@ the Cartesian pose ``(x_d, y_d, theta_d)`` and pose rate of the reference, for
 Cartesian controllers, metrics and plots.  ``t`` may be a scalar or a 1-D
 array (then every field gets a trailing time axis).
 
-The firmware evaluates the reference once per control period, at a scalar
-``t``: the shipped curves and time laws also have ``r3(phi)`` / ``f3(t)``,
-the value and both derivatives as Python floats with ``math`` instead of
-numpy. They compute the same expressions in the same order, so the result
-is the same to the bit (elementwise numpy float64 arithmetic is IEEE
-arithmetic; ``np.sin``/``np.cos`` of a scalar were checked equal to
-``math.sin``/``math.cos`` on 1.6 million inputs here).
-
 This module is plain numeric code (DESIGN.md decision 9): it imports neither
 ``hdl`` nor ``cosim``.
 """
@@ -33,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -72,10 +65,10 @@ class Limacon:
     def ddr(self, phi):
         return -self.b * np.cos(phi)
 
-    def r3(self, phi: float) -> tuple:
-        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar (``math``; the per-sample path)."""
         c = math.cos(phi)
-        return self.a + self.b * c, -self.b * math.sin(phi), -self.b * c
+        return (self.a + self.b * c, -self.b * math.sin(phi), -self.b * c)
 
 
 @dataclass(frozen=True)
@@ -108,12 +101,13 @@ class Rose:
     def ddr(self, phi):
         return -self.b * self.k ** 2 * np.cos(self.k * phi)
 
-    def r3(self, phi: float) -> tuple:
-        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
-        kp = self.k * phi
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar (``math``; the per-sample path).
+        ``k ** 2`` is libm ``pow(k, 2)`` (as in :meth:`ddr`), a constant of the curve."""
+        a, b, k = self.a, self.b, self.k
+        kp = k * phi
         c = math.cos(kp)
-        return (self.a + self.b * c, -self.b * self.k * math.sin(kp),
-                -self.b * self.k ** 2 * c)
+        return (a + b * c, -b * k * math.sin(kp), -b * k ** 2 * c)
 
 
 @dataclass(frozen=True)
@@ -139,9 +133,9 @@ class Archimedes:
     def ddr(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
 
-    def r3(self, phi: float) -> tuple:
-        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
-        return float(self.a) * phi + float(self.b), float(self.a), 0.0
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar."""
+        return (self.a * phi + self.b, float(self.a), 0.0)
 
 
 @dataclass(frozen=True)
@@ -158,9 +152,9 @@ class ConstantRadius:
     def ddr(self, phi):
         return np.zeros_like(np.asarray(phi, dtype=float))
 
-    def r3(self, phi: float) -> tuple:
-        """``(r, r', r'')`` at a scalar ``phi`` (floats)."""
-        return float(self.r0), 0.0, 0.0
+    def eval_scalar(self, phi: float) -> tuple:
+        """``(r, r', r'')`` at one angle, scalar."""
+        return (float(self.r0), 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -190,9 +184,9 @@ class Linear:
     def ddf(self, t):
         return np.zeros_like(np.asarray(t, dtype=float))
 
-    def f3(self, t: float) -> tuple:
-        """``(q, q', q'')`` at a scalar ``t`` (floats)."""
-        return float(self.q0) + float(self.rate) * t, float(self.rate), 0.0
+    def eval_scalar(self, t: float) -> tuple:
+        """``(q, q', q'')`` at one time, scalar."""
+        return (self.q0 + self.rate * t, float(self.rate), 0.0)
 
 
 @dataclass(frozen=True)
@@ -209,9 +203,9 @@ class Constant:
     def ddf(self, t):
         return np.zeros_like(np.asarray(t, dtype=float))
 
-    def f3(self, t: float) -> tuple:
-        """``(q, q', q'')`` at a scalar ``t`` (floats)."""
-        return float(self.q0), 0.0, 0.0
+    def eval_scalar(self, t: float) -> tuple:
+        """``(q, q', q'')`` at one time, scalar."""
+        return (float(self.q0), 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -267,15 +261,9 @@ class PolarTrajectory:
     theta: object
     name: str = "trajectory"
 
-    def __post_init__(self):
-        # the scalar evaluators of the pieces that have one (see the module docstring)
-        for key, obj, meth in (("_r3", self.curve, "r3"), ("_phi3", self.phi, "f3"),
-                               ("_theta3", self.theta, "f3")):
-            object.__setattr__(self, key, getattr(obj, meth, None))
-
     def at(self, t) -> RefSample:
         """Evaluate the reference at time ``t`` (s), scalar or 1-D array."""
-        if t.__class__ is float or np.ndim(t) == 0:
+        if np.ndim(t) == 0:
             return self._at_scalar(float(t))
         t = np.asarray(t, dtype=float)
         ph, dph, ddph = self.phi.f(t), self.phi.df(t), self.phi.ddf(t)
@@ -293,28 +281,44 @@ class PolarTrajectory:
             dr_t * c - r_t * dph * s, dr_t * s + r_t * dph * c, dth)).astype(float)
         return RefSample(Zd, dZd, ddZd, pose, pose_rate)
 
-    def _at_scalar(self, t: float) -> RefSample:
-        if self._phi3 is not None:
-            ph, dph, ddph = self._phi3(t)
+    def at_scalar(self, t: float) -> tuple:
+        """The reference at one time as tuples of Python floats: ``(Zd, dZd,
+        ddZd, pose, pose_rate)``, each ``(., ., .)`` as in :class:`RefSample`.
+
+        The controllers' per-sample path (no numpy): pieces with an
+        ``eval_scalar`` method are evaluated with ``math``, others through
+        their (numpy) methods. ``x_d' = r_d' cos phi_d - (r_d phi_d') sin phi_d``,
+        ``y_d' = r_d' sin phi_d + (r_d phi_d') cos phi_d``.
+        """
+        if self._scalar_pieces:
+            ph, dph, ddph = self.phi.eval_scalar(t)
+            th, dth, ddth = self.theta.eval_scalar(t)
+            rr, dr_, ddr_ = self.curve.eval_scalar(ph)
         else:
-            ph, dph, ddph = (float(v) for v in (self.phi.f(t), self.phi.df(t),
-                                                 self.phi.ddf(t)))
-        if self._theta3 is not None:
-            th, dth, ddth = self._theta3(t)
-        else:
-            th, dth, ddth = (float(v) for v in (self.theta.f(t), self.theta.df(t),
-                                                 self.theta.ddf(t)))
-        if self._r3 is not None:
-            rr, dr_, ddr_ = self._r3(ph)
-        else:
-            rr, dr_, ddr_ = (float(v) for v in (self.curve.r(ph), self.curve.dr(ph),
-                                                 self.curve.ddr(ph)))
+            ph, dph, ddph = _scalar3(self.phi, "f", "df", "ddf", t)
+            th, dth, ddth = _scalar3(self.theta, "f", "df", "ddf", t)
+            rr, dr_, ddr_ = _scalar3(self.curve, "r", "dr", "ddr", ph)
         dr_t = dr_ * dph
         ddr_t = ddr_ * dph * dph + dr_ * ddph
         c, s = math.cos(ph), math.sin(ph)
-        return RefSample(np.array([rr, ph, th]), np.array([dr_t, dph, dth]),
-                         np.array([ddr_t, ddph, ddth]), np.array([rr * c, rr * s, th]),
-                         np.array([dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth]))
+        return ((rr, ph, th), (dr_t, dph, dth), (ddr_t, ddph, ddth), (rr * c, rr * s, th),
+                (dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth))
+
+    @cached_property
+    def _scalar_pieces(self) -> bool:
+        """Whether the curve and both time laws have ``eval_scalar``."""
+        return all(hasattr(p, "eval_scalar") for p in (self.curve, self.phi, self.theta))
+
+    def _at_scalar(self, t: float) -> RefSample:
+        return RefSample(*(np.array(v) for v in self.at_scalar(t)))
+
+
+def _scalar3(obj, f, df, ddf, x: float) -> tuple:
+    """``(value, first, second derivative)`` of a curve or time law at ``x``."""
+    ev = getattr(obj, "eval_scalar", None)
+    if ev is not None:
+        return ev(x)
+    return (float(getattr(obj, f)(x)), float(getattr(obj, df)(x)), float(getattr(obj, ddf)(x)))
 
 
 def limacon(a: float = 2.0, b: float = 1.5, *, phi_rate: float = 0.2,

@@ -3,6 +3,7 @@ estimates under the e-modification, baselines, float32, interface."""
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -10,7 +11,8 @@ from numpy.testing import assert_allclose
 
 from cosim import plant
 from firmware import trajectory as tr
-from firmware.control import (AdaptiveGains, Measurement, ModelParams, make_controller)
+from firmware.control import (REGISTRY, AdaptiveGains, Measurement, ModelParams,
+                              make_controller)
 from firmware.control.adaptive import literal_law, lyapunov_V2, lyapunov_V2_dot
 from firmware.control.common import P_matrix
 
@@ -62,7 +64,7 @@ def _closed_loop_rhs(x, est, t, ref, gains, model, p, law=literal_law):
     Z, Zdot = _polar(x)
     s = ref.at(t)
     U, est_dot, _, _ = law(Z, Zdot, x[0:3], x[3:6], s.Zd, s.dZd, s.ddZd, est, gains, model)
-    return plant.f(t, x, U, p), est_dot
+    return plant.f(t, x, U, p), np.asarray(est_dot)
 
 
 def _printed_W_law(Z, Zdot, pose, rate, Zd, dZd, ddZd, est, gains, model, dtype=np.float64):
@@ -75,7 +77,7 @@ def _printed_W_law(Z, Zdot, pose, rate, Zd, dZd, ddZd, est, gains, model, dtype=
     G2 = 2 * rd * phid * c - r * phid ** 2 * s
     W_ok = eta[0] * (c * G1 + s * G2) + eta[1] * (-s * G1 + c * G2) / r
     W_pr = G1 * (eta[0] * c + eta[1] * s) + G2 * (eta[0] * s + eta[1] * r * c)
-    est_dot = est_dot.copy()
+    est_dot = list(est_dot)
     est_dot[0] += gains.lambda_m * (W_ok - W_pr)
     return U, est_dot, Ze, eta
 
@@ -189,7 +191,7 @@ def test_baseline_tracks_reference(name):
     assert np.max(np.abs(xs[t > 6, 2] - math.pi / 2)) < 0.05
 
 
-@pytest.mark.parametrize("name", ["adaptive", "polar", "cartesian"])
+@pytest.mark.parametrize("name", ["adaptive", "polar", "cartesian", "improved"])
 def test_float32_agrees_with_float64(name):
     """Stated tolerance: one evaluation agrees to 1e-4 V relative to the
     voltage scale; a 3 s closed loop to 1 mm in position."""
@@ -199,8 +201,9 @@ def test_float32_agrees_with_float64(name):
     c64 = make_controller(name, ref, 2e-3, 48.0)
     c32 = make_controller(name, ref, 2e-3, 48.0, float32=True)
     o64, o32 = c64.update(meas_of(x0), 0.3), c32.update(meas_of(x0), 0.3)
-    assert o32.U.dtype == np.float32 and o32.U_demand.dtype == np.float32
-    assert c32.state.dtype == np.float32
+    # every output and state value is single precision (tuples of numpy.float32)
+    assert all(type(v) is np.float32 for v in o32.U + o32.U_demand + c32.state)
+    assert all(type(v) is float for v in o64.U + o64.U_demand + c64.state)
     scale = np.max(np.abs(o64.U_demand))
     assert_allclose(o32.U_demand, o64.U_demand, atol=1e-4 * scale)
     c64.reset(), c32.reset()
@@ -269,7 +272,9 @@ def test_phi_is_unwrapped_continuously():
 
 def test_factory_errors():
     ref = tr.limacon()
-    with pytest.raises(ValueError, match=r"controller 'pid', expected one of \['adaptive', 'cartesian', 'improved', 'polar'\]"):
+    assert {"adaptive", "cartesian", "improved", "polar"} <= set(REGISTRY)
+    with pytest.raises(ValueError, match=r"controller 'pid', expected one of "
+                                         + re.escape(str(sorted(REGISTRY)))):
         make_controller("pid", ref, 1e-3, 24.0)
     with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['k3'\] for controller 'adaptive'"):
         make_controller("adaptive", ref, 1e-3, 24.0, k3=(1, 1, 1))
