@@ -9,10 +9,15 @@ SHA-256 of its canonical bytes (dtype, shape, C-order data) and the SHA-256
 of each chunk of ``CHUNK`` rows, so a mismatch names the stream and the
 first chunk that differs while the files stay a few kB.
 
-The references in ``tests/data/reference/`` were recorded from commit
-6d98316 (the last commit before the speed work) and are regenerated only
-when a change of the firmware's or the plant's arithmetic is intended (see
-``docs/performance.md``, "Exactness"). To record::
+The references in ``tests/data/reference/`` are R1: recorded with the scalar
+control laws (``firmware/control/``, issue 15). R0, recorded from commit
+6d98316 (the last commit before the speed work), held the numpy laws; R1
+has the same bus transfers, SoPC outputs and DAC latches as R0 in all 20
+cases (their hashes unchanged), and telemetry that differs in the last
+bits of U, U_demand, Ze and est (the numpy laws' vectorised sums
+rounded differently; ``tests/compare_legacy_reference.py`` shows where).
+They are regenerated only when a change of the firmware's or the plant's
+arithmetic is intended (see ``docs/performance.md``, "Exactness"). To record::
 
     python -m tests.reference record [--jobs 2] [--only rose-improved ...]
 
