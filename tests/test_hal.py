@@ -153,8 +153,9 @@ def test_register_objects_carry_the_memory_map():
     with pytest.raises(TypeError, match=r"expected a hdl\.spec\.memmap\.MemoryMap"):
         HAL(bus, {"qep": 0})
     # a map loaded from the JSON export (a board) gives the same register objects
+    from hdl.export import to_json
     from hdl.spec.memmap import MemoryMap
-    hal2 = HAL(bus, MemoryMap.from_json(mm.to_json()))
+    hal2 = HAL(bus, MemoryMap.from_json(to_json(mm)))
     for p in mm.peripherals:
         assert [(r.path, r.address) for r in hal2.regs(p.name)] == \
             [(r.path, r.address) for r in hal.regs(p.name)]
