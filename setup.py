@@ -17,10 +17,11 @@ expression is evaluated as written, one IEEE operation at a time, exactly as
 the Python reference code evaluates it.
 """
 
+import os
 import sys
 from pathlib import Path
 
-from pybind11.setup_helpers import Pybind11Extension, build_ext as _build_ext
+from pybind11.setup_helpers import ParallelCompile, Pybind11Extension, build_ext as _build_ext
 from setuptools import setup
 
 ROOT = Path(__file__).parent.resolve()
@@ -59,6 +60,10 @@ def _ext(name, folder, *extra):
                                       ("hdl/model/csrc", "cosim/csrc/engine")
                                       for p in (ROOT / d).glob("*.hpp")])
 
+
+# compile the translation units of an extension in parallel (one per core;
+# OMNISOPC_BUILD_JOBS overrides)
+ParallelCompile("OMNISOPC_BUILD_JOBS", default=os.cpu_count() or 1).install()
 
 setup(ext_modules=[_ext("hdl.model._cores", "hdl/model/csrc"),
                    # the engine holds the SoPC model directly: the core models again
