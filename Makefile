@@ -31,7 +31,14 @@ help:  ## list the targets
 	@grep -hE '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | \
 	  awk 'BEGIN {FS = ":.*## "}; {printf "  make %-10s %s\n", $$1, $$2}'
 
-setup: $(VENV)/.installed  ## make .venv and install everything the tests need
+setup: $(VENV)/.installed $(VENV)/.native  ## make .venv and install everything the tests need
+
+# The native extensions (hdl.model._cores, cosim._engine) are rebuilt in place
+# when their C++ or the core descriptions (hdl/spec, the generated layout) change.
+NATIVE_SRC := setup.py $(wildcard hdl/model/csrc/*.?pp cosim/csrc/engine/*.?pp hdl/spec/*.py)
+$(VENV)/.native: $(VENV)/.installed $(NATIVE_SRC)
+	$(PY) setup.py --quiet build_ext --inplace
+	@touch $@
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON_SYS) -m venv $(VENV)
@@ -106,5 +113,12 @@ boards: setup  ## project files of every board (no toolchain run)
 
 # --- Verilator backend and bench (issue 8) ---
 .PHONY: bench
-bench: setup  ## benchmark the hardware backends (cycles/s, real-time factor) into build/bench.json
-	$(BIN)/omnisopc bench --out $(BUILD)/bench.json
+bench: setup  ## real-time factors of every scenario in every mode, min/median/max of BENCH_REPEATS runs -> build/bench.json
+	$(BIN)/omnisopc bench --repeats $(BENCH_REPEATS) --out $(BUILD)/bench.json
+
+# whole-scenario differential runs (issue 15): first VERIFY_SECONDS of every scenario
+VERIFY_SECONDS ?= 5
+BENCH_REPEATS  ?= 3
+.PHONY: verify
+verify: setup  ## model backend vs the Verilated RTL, first VERIFY_SECONDS (5) s of every scenario, every log equal
+	$(BIN)/omnisopc verify --seconds $(VERIFY_SECONDS) --jobs $(JOBS) --out $(BUILD)/verify.json

@@ -56,7 +56,8 @@ def _ext(name, folder, *extra):
                              cxx_std=17,
                              include_dirs=[str(GEN), "hdl/model/csrc", "cosim/csrc/engine"],
                              extra_compile_args=CXXFLAGS,
-                             depends=[str(p.relative_to(ROOT)) for d in
+                             depends=[str(GEN / "layout.hpp")] +
+                                     [str(p.relative_to(ROOT)) for d in
                                       ("hdl/model/csrc", "cosim/csrc/engine")
                                       for p in (ROOT / d).glob("*.hpp")])
 

@@ -1,6 +1,33 @@
-"""Backend benchmark: ``omnisopc bench`` (``make bench``). Not a test.
+"""Benchmarks: ``omnisopc bench`` (``make bench``). Not a test.
 
-For a fixed workload at 50 MHz it measures, per backend:
+**Scenarios** (the default). For every shipped scenario (its first case) and
+each controller asked for (default: the improved law and the paper's law,
+``improved,adaptive``), the same run in every mode:
+
+``ideal``
+    the controller on the plant with exact measurements (:mod:`cosim.ideal`);
+``sampled``
+    the firmware's measurement chain and the DAC, without the RTL
+    (:mod:`cosim.sampled`);
+``model``
+    the co-simulation on the native cycle-exact models (:mod:`cosim.run`);
+``verilator``
+    the co-simulation on the generated Verilog compiled by Verilator;
+``pysim``
+    the co-simulation on Amaranth's simulator (short windows only);
+
+each run ``--repeats`` times; the figures are min/median/max of the real-time
+factor (simulated seconds per wall second), of CPU seconds, and for the
+co-simulations encoder edges and bus transfers per simulated and per wall
+second, and the co-simulation's wall time against the sampled mode's on the
+same run. ``ideal``, ``sampled`` and ``model`` run the scenario's whole
+duration (``--duration`` shortens it); ``verilator`` and ``pysim`` the first
+``--verilator-seconds`` / ``--pysim-seconds`` (their factor is over that
+stretch, the run's length scales with it). Wall time on a shared machine is
+noisy: the median is the figure to quote, min and max say how noisy.
+
+**Hardware workload** (``--workload``). For a fixed workload at 50 MHz it
+measures, per backend:
 
 ``free``
     advance in plant windows of 25 000 cycles (half a 1 ms control period,
@@ -13,11 +40,10 @@ For a fixed workload at 50 MHz it measures, per backend:
 ``call``
     the cost of one ``advance(1)`` call (Python ↔ model overhead);
 
-and, if the closed loop exists (``cosim.run``), the real-time factor of the
-Limaçon scenario on the verilator backend for a short stretch of simulated
-time, extrapolated to its 40 s. Figures are cycles per second of wall time
-(and of process CPU time: other jobs on the machine inflate wall time).
-Writes ``build/bench.json``.
+figures are cycles per second of wall time (and of process CPU time: other
+jobs on the machine inflate wall time).
+
+Both write ``build/bench.json`` (``--out``) and print a table.
 """
 
 from __future__ import annotations
@@ -25,11 +51,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import statistics
 import sys
 import time
 from pathlib import Path
 
-__all__ = ["workload_pins", "bench_backend", "run_bench", "add_parser"]
+__all__ = ["workload_pins", "bench_backend", "hardware_bench", "scenario_bench", "MODES",
+           "add_parser"]
 
 CLOCK_HZ = 50_000_000
 PERIOD = CLOCK_HZ // 1000          # 1 ms control period
@@ -136,41 +164,13 @@ def _make(name, **opts):
     return make_backend(name, SoPCConfig(clock_hz=CLOCK_HZ), **opts)
 
 
-def closed_loop(seconds, log):
-    """Real-time factor of the Limaçon on the verilator backend, or the reason
-    it cannot be measured."""
-    try:
-        from .run import run_case_cosim
-        from .scenario import load_scenario
-    except ImportError as e:
-        return {"available": False, "reason": f"no closed loop: {e}"}
-    path = Path(__file__).resolve().parent / "scenarios" / "limacon.toml"
-    sc = load_scenario(path)
-    case = sc.cases[0]
-    log(f"closed loop: {sc.name}, {seconds} s of {sc.duration} s on verilator ...")
-    wall0 = time.perf_counter()
-    try:
-        _tel, rep = run_case_cosim(sc, case, sc.controller, seconds, backend="verilator")
-    except Exception as e:                      # report, do not hide
-        return {"available": False, "reason": f"{type(e).__name__}: {e}"}
-    wall = time.perf_counter() - wall0
-    eng = rep["engine"]
-    rtf = eng["real_time_factor"]
-    return {"available": True, "scenario": sc.name, "simulated_s": seconds,
-            "scenario_duration_s": sc.duration, "clock_hz": sc.hardware.clock_hz,
-            "wall_s": round(wall, 2), "engine": {k: eng[k] for k in sorted(eng)},
-            "real_time_factor": rtf,
-            "estimated_wall_s_full_run": round(sc.duration / rtf, 1) if rtf else None}
-
-
-def run_bench(*, backends=("pysim", "model", "verilator"), cycles=None, closed_s=0.02,
-              out="build/bench.json", log=print):
+def hardware_bench(*, backends=("pysim", "model", "verilator"), cycles=None, log=print):
+    """The synthetic hardware workload on each backend (see the module docs)."""
     cycles = dict({"pysim": 100_000, "model": 2_000_000, "verilator": 4_000_000,
                    "verilator-noskip": 2_000_000}, **(cycles or {}))
     result = {"workload": {"clock_hz": CLOCK_HZ, "window_cycles": WINDOW,
                            "edges_per_s_per_channel": EDGES_PER_S, "channels": CHANNELS,
                            "transfers_per_ms": TRANSFERS_PER_PERIOD},
-              "machine": {"python": sys.version.split()[0], "platform": platform.platform()},
               "backends": {}}
     variants = []
     for name in backends:
@@ -204,42 +204,200 @@ def run_bench(*, backends=("pysim", "model", "verilator"), cycles=None, closed_s
             f"(cpu {entry['free']['cycles_per_cpu_s']:>11,})   bus "
             f"{entry['bus']['cycles_per_s']:>11,} cyc/s (cpu "
             f"{entry['bus']['cycles_per_cpu_s']:>11,})   call {entry['call_overhead_us']} us")
-    if "verilator" in backends and closed_s:
-        cl = closed_loop(closed_s, log)
-        result["closed_loop"] = cl
-        if cl.get("available"):
-            log(f"closed loop: real-time factor {cl['real_time_factor']:.2e} "
-                f"({cl['engine']['cycles_per_s']:,.0f} cyc/s); the {cl['scenario_duration_s']} s "
-                f"run would take ~{cl['estimated_wall_s_full_run']:,.0f} s")
-        else:
-            log(f"closed loop: {cl['reason']}")
-    if out:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(json.dumps(result, indent=1, default=str))
-        log(f"wrote {out}")
     return result
 
 
+# -- scenarios in every mode ------------------------------------------------------------
+MODES = ("ideal", "sampled", "model", "verilator", "pysim")
+DEFAULT_MODES = ("ideal", "sampled", "model", "verilator")
+DEFAULT_CONTROLLERS = ("improved", "adaptive")
+
+
+def _one_run(sc, controller, mode, seconds):
+    """Run the first case of ``sc`` for ``seconds`` in ``mode``; return its figures."""
+    case = sc.cases[0]
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    extra = {}
+    if mode == "ideal":
+        from .ideal import run_case
+        run_case(sc, case, controller, seconds)
+    elif mode == "sampled":
+        from .sampled import run_case_sampled
+        run_case_sampled(sc, case, controller, seconds)
+    else:
+        from .run import run_case_cosim
+        _tel, rep = run_case_cosim(sc, case, controller, seconds, backend=mode)
+        e = rep["engine"]
+        extra = {"loop_wall_s": e["wall_s"], "edges": e["encoder_events"],
+                 "transfers": e["bus_transfers"], "cycles": e["cycles"]}
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return dict(wall_s=wall, cpu_s=cpu, **extra)
+
+
+def _stats(values):
+    v = sorted(values)
+    return {"min": v[0], "median": statistics.median(v), "max": v[-1]}
+
+
+def _summary(runs, seconds):
+    out = {"simulated_s": seconds, "repeats": len(runs),
+           "real_time_factor": _stats([seconds / r["wall_s"] for r in runs]),
+           "wall_s": _stats([r["wall_s"] for r in runs]),
+           "cpu_s": _stats([r["cpu_s"] for r in runs])}
+    if "edges" in runs[0]:
+        out["edges_per_simulated_s"] = runs[0]["edges"] / seconds
+        out["transfers_per_simulated_s"] = runs[0]["transfers"] / seconds
+        out["edges_per_wall_s"] = _stats([r["edges"] / r["wall_s"] for r in runs])
+        out["transfers_per_wall_s"] = _stats([r["transfers"] / r["wall_s"] for r in runs])
+    return out
+
+
+def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEFAULT_MODES,
+                   repeats=3, duration=None, verilator_seconds=1.0, pysim_seconds=0.005,
+                   log=print):
+    """Every scenario x controller x mode, ``repeats`` times (see the module docs)."""
+    from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario, scenario_names
+    for m in modes:
+        if m not in MODES:
+            raise ScenarioError(f"mode {m!r}, expected some of {list(MODES)}")
+    for c in controllers:
+        if c not in CONTROLLER_NAMES:
+            raise ScenarioError(f"controller {c!r}, expected some of {list(CONTROLLER_NAMES)}")
+    if repeats < 1:
+        raise ScenarioError(f"repeats {repeats!r}, expected >= 1")
+    names = list(scenarios or scenario_names())
+    short = {"verilator": verilator_seconds, "pysim": pysim_seconds}
+    table = []
+    if "verilator" in modes:                    # build (or find cached) before timing
+        from .backend import BackendError
+        try:
+            _make("verilator").close()
+        except BackendError as e:
+            log(f"verilator: unavailable ({e}); left out")
+            modes = tuple(m for m in modes if m != "verilator")
+    total = len(names) * len(controllers) * len(modes) * repeats
+    done = 0
+    for name in names:
+        sc = load_scenario(name)
+        for ctl in controllers:
+            row = {"scenario": sc.name, "controller": ctl, "duration_s": sc.duration,
+                   "modes": {}}
+            for mode in modes:
+                seconds = min(short.get(mode, duration or sc.duration), sc.duration)
+                if duration:
+                    seconds = min(seconds, duration)
+                runs = []
+                for k in range(repeats):
+                    done += 1
+                    log(f"[{done}/{total}] {sc.name}/{ctl} {mode} {seconds:g} s "
+                        f"(run {k + 1} of {repeats}) ...")
+                    runs.append(_one_run(sc, ctl, mode, seconds))
+                row["modes"][mode] = _summary(runs, seconds)
+            s, m = row["modes"].get("sampled"), row["modes"].get("model")
+            if s and m and s["simulated_s"] == m["simulated_s"]:
+                row["cosim_over_sampled_wall"] = m["wall_s"]["median"] / s["wall_s"]["median"]
+            table.append(row)
+    return table
+
+
+def _fmt_rtf(entry):
+    if entry is None:
+        return "—"
+    r = entry["real_time_factor"]
+    return (f"{r['median']:.3g}× ({r['min']:.3g}–{r['max']:.3g})"
+            + ("" if entry["simulated_s"] == entry.get("_row_s") else f" [{entry['simulated_s']:g} s]"))
+
+
+def format_table(table, modes) -> str:
+    """The bench as a Markdown table: median (min–max) real-time factor per mode
+    (``[n s]``: that mode ran a shorter stretch); edges and transfers per
+    simulated second of the co-simulation; its wall time over the sampled mode's."""
+    head = ["scenario", "law", "simulated s"] + list(modes) + ["edges/s", "transfers/s", "cosim/sampled"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in table:
+        m = row["modes"].get("model") or row["modes"].get("verilator") or {}
+        s = m.get("simulated_s", row["duration_s"])
+        cells = [row["scenario"], row["controller"], f"{s:g}"]
+        cells += [_fmt_rtf(dict(row["modes"][k], _row_s=s) if k in row["modes"] else None)
+                  for k in modes]
+        cells += [f"{m['edges_per_simulated_s']:,.0f}" if "edges_per_simulated_s" in m else "—",
+                  f"{m['transfers_per_simulated_s']:,.0f}"
+                  if "transfers_per_simulated_s" in m else "—",
+                  f"{row['cosim_over_sampled_wall']:.2f}"
+                  if "cosim_over_sampled_wall" in row else "—"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _machine():
+    import os
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = None
+    return {"python": sys.version.split()[0], "platform": platform.platform(),
+            "cpus": os.cpu_count(), "load_1min_at_start": load}
+
+
 def add_parser(sub):
-    p = sub.add_parser("bench", help="benchmark the hardware backends (writes build/bench.json)",
+    p = sub.add_parser("bench", help="real-time factors of every scenario in every mode "
+                                     "(writes build/bench.json)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenarios", nargs="*", help="scenario names (default: every shipped one)")
+    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+                   help="comma-separated controllers (default: improved,adaptive)")
+    p.add_argument("--modes", default=",".join(DEFAULT_MODES),
+                   help=f"comma-separated modes, of {','.join(MODES)} "
+                        f"(default: {','.join(DEFAULT_MODES)})")
+    p.add_argument("--repeats", type=int, default=3, help="runs of each (default 3)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds of each run (default: the scenario's whole duration)")
+    p.add_argument("--verilator-seconds", type=float, default=1.0,
+                   help="simulated seconds of the verilator runs (default 1)")
+    p.add_argument("--pysim-seconds", type=float, default=0.005,
+                   help="simulated seconds of the pysim runs (default 0.005)")
+    p.add_argument("--workload", action="store_true",
+                   help="also the synthetic hardware workload on each backend")
     p.add_argument("--backends", default="pysim,model,verilator",
-                   help="comma-separated backends (default: pysim,model,verilator)")
+                   help="backends of the hardware workload (default: pysim,model,verilator)")
     p.add_argument("--cycles", type=int, default=None,
-                   help="cycles per workload for every backend except pysim")
-    p.add_argument("--closed-loop-s", type=float, default=0.02,
-                   help="simulated seconds of the Limaçon closed loop (0: skip)")
+                   help="cycles per hardware workload for every backend except pysim")
     p.add_argument("--out", default="build/bench.json")
     p.set_defaults(func=_run)
     return p
 
 
 def _run(args):
-    cycles = None
-    if args.cycles:
-        cycles = {"model": args.cycles, "verilator": args.cycles,
-                  "verilator-noskip": args.cycles}
-    run_bench(backends=tuple(b for b in args.backends.split(",") if b), cycles=cycles,
-              closed_s=args.closed_loop_s, out=args.out,
-              log=lambda s: print(s, file=sys.stderr))
+    from .scenario import ScenarioError
+    log = lambda s: print(s, file=sys.stderr, flush=True)   # noqa: E731
+    for opt in ("duration", "verilator_seconds", "pysim_seconds"):
+        v = getattr(args, opt)
+        if v is not None and not v > 0:
+            print(f"omnisopc bench: --{opt.replace('_', '-')} {v!r}, expected > 0",
+                  file=sys.stderr)
+            return 2
+    modes = tuple(m for m in args.modes.split(",") if m)
+    result = {"machine": _machine()}
+    try:
+        result["scenarios"] = scenario_bench(
+            args.scenarios, controllers=tuple(c for c in args.controllers.split(",") if c),
+            modes=modes, repeats=args.repeats, duration=args.duration,
+            verilator_seconds=args.verilator_seconds, pysim_seconds=args.pysim_seconds, log=log)
+    except ScenarioError as e:
+        print(f"omnisopc bench: {e}", file=sys.stderr)
+        return 2
+    if args.workload:
+        cycles = None
+        if args.cycles:
+            cycles = {"model": args.cycles, "verilator": args.cycles,
+                      "verilator-noskip": args.cycles}
+        result["hardware"] = hardware_bench(
+            backends=tuple(b for b in args.backends.split(",") if b), cycles=cycles, log=log)
+    print(format_table(result["scenarios"], [m for m in modes
+                                             if any(m in r["modes"] for r in result["scenarios"])]))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1, default=str) + "\n")
+        log(f"wrote {out}")
     return 0

@@ -96,19 +96,51 @@ def differential(scenario: str, controller: str | None, seconds: float, *, seed=
             "rows": {k: int(len(v)) for k, v in runs[0].items() if not k.startswith("tel.")}}
 
 
+def _one(job):
+    name, controller, seconds, seed = job
+    return differential(name, controller, seconds, seed=seed)
+
+
 def _cmd(args) -> int:
     from .scenario import scenario_names
     names = args.scenarios or scenario_names()
-    bad = 0
-    for name in names:
-        r = differential(name, args.controller, args.seconds, seed=args.seed)
-        verdict = "identical" if r["identical"] else f"DIFFERENT: {r['difference']}"
-        print(f"{r['scenario']}/{r['controller']} {args.seconds:g} s, model vs verilator "
-              f"({r['rows']['transfers']} transfers, {r['rows']['outputs']} output events, "
-              f"{r['rows']['latches']} latches; {r['wall_s'][0]:.1f} s / {r['wall_s'][1]:.1f} s "
-              f"wall): {verdict}", flush=True)
-        bad += not r["identical"]
+    if not args.seconds > 0:
+        print(f"omnisopc verify: --seconds {args.seconds!r}, expected > 0", file=sys.stderr)
+        return 2
+    if args.jobs < 1:
+        print(f"omnisopc verify: --jobs {args.jobs!r}, expected >= 1", file=sys.stderr)
+        return 2
+    jobs = [(name, args.controller, args.seconds, args.seed) for name in names]
+    print(f"{len(jobs)} differential run(s) of {args.seconds:g} s, model vs verilator, "
+          f"{args.jobs} at a time ...", file=sys.stderr, flush=True)
+    results = []
+    if args.jobs > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(min(args.jobs, len(jobs))) as pool:
+            it = pool.map(_one, jobs)
+            for r in it:
+                results.append(_say(r, args.seconds))
+    else:
+        results = [_say(_one(j), args.seconds) for j in jobs]
+    if args.out:
+        from .runner import write_json
+        from pathlib import Path
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        write_json(Path(args.out), {"seconds": args.seconds, "seed": args.seed,
+                                    "runs": results})
+        print(f"wrote {args.out}", file=sys.stderr)
+    bad = sum(not r["identical"] for r in results)
+    print(f"{len(results) - bad} of {len(results)} identical", flush=True)
     return 1 if bad else 0
+
+
+def _say(r, seconds):
+    verdict = "identical" if r["identical"] else f"DIFFERENT: {r['difference']}"
+    print(f"{r['scenario']}/{r['controller']} {seconds:g} s, model vs verilator "
+          f"({r['rows']['transfers']} transfers, {r['rows']['outputs']} output events, "
+          f"{r['rows']['latches']} latches; {r['wall_s'][0]:.1f} s / {r['wall_s'][1]:.1f} s "
+          f"wall): {verdict}", flush=True)
+    return r
 
 
 def add_parser(subparsers):
@@ -121,6 +153,8 @@ def add_parser(subparsers):
                    help="simulated seconds of each run (default 5)")
     p.add_argument("--controller", default=None, help="controller (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")
+    p.add_argument("--jobs", type=int, default=1, help="scenarios run at once (default 1)")
+    p.add_argument("--out", default=None, help="write the results as JSON here")
     p.set_defaults(func=_cmd)
     return p
 

@@ -1,0 +1,42 @@
+"""``omnisopc bench`` runs and reports (no timing is asserted: figures are for
+``make bench`` to print, not for tests to check)."""
+
+from __future__ import annotations
+
+import json
+
+from cosim.cli import main
+
+
+def test_bench_writes_every_mode_with_min_median_max(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "archimedes", "--controllers", "improved", "--modes",
+                 "ideal,sampled,model", "--repeats", "2", "--duration", "0.05",
+                 "--out", str(out)]) == 0
+    got = json.loads(out.read_text())
+    (row,) = got["scenarios"]
+    assert (row["scenario"], row["controller"]) == ("archimedes", "improved")
+    assert set(row["modes"]) == {"ideal", "sampled", "model"}
+    for entry in row["modes"].values():
+        assert entry["simulated_s"] == 0.05 and entry["repeats"] == 2
+        r = entry["real_time_factor"]
+        assert 0 < r["min"] <= r["median"] <= r["max"]
+    model = row["modes"]["model"]
+    # 1 ms control period: the snapshot and DAC transfers of 50 periods
+    assert model["transfers_per_simulated_s"] > 50 * 10 / 0.05
+    assert row["cosim_over_sampled_wall"] > 0
+    table = capsys.readouterr().out
+    assert table.startswith("| scenario | law | simulated s | ideal | sampled | model |")
+    assert "| archimedes | improved | 0.05 |" in table
+
+
+def test_bench_rejects_bad_options(capsys):
+    assert main(["bench", "--modes", "ideal,fast", "--out", ""]) == 2
+    assert "mode 'fast', expected some of ['ideal', 'sampled', 'model', 'verilator', " \
+           "'pysim']" in capsys.readouterr().err
+    assert main(["bench", "--controllers", "pid", "--out", ""]) == 2
+    assert "controller 'pid'" in capsys.readouterr().err
+    assert main(["bench", "--duration", "-1", "--out", ""]) == 2
+    assert "--duration -1.0, expected > 0" in capsys.readouterr().err
+    assert main(["bench", "--repeats", "0", "--out", ""]) == 2
+    assert "repeats 0, expected >= 1" in capsys.readouterr().err
