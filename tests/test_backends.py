@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from cosim.backend import PysimBackend, make_backend
+from cosim.backend import BackendError, PysimBackend, make_backend
 from cosim.model_backend import ModelBackend
 from hdl.sopc import SoPCConfig
 
@@ -230,8 +230,16 @@ def test_model_irq_after_timer_restart():
     to only postpone the QEP's timers, but it restarts a stopped one (expired
     watchdog, saturated capture timer), and its bound missed an index reset of
     the position just before a counting edge: the irq rose hundreds of cycles
-    late (or, on the per-cycle path, not until the next bus access)."""
-    rtl = PysimBackend(CONFIG)
+    late (or, on the per-cycle path, not until the next bus access).
+
+    The RTL here is the generated Verilog under Verilator when it is
+    installed (140 k cycles: 80 s on Amaranth's simulator, under a second
+    compiled; the two are tied by tests/test_verilator_backend.py), else
+    Amaranth's simulator."""
+    try:
+        rtl = make_backend("verilator", CONFIG)
+    except BackendError:
+        rtl = PysimBackend(CONFIG)
     try:
         want = _restart_after_stop(rtl)
     finally:
