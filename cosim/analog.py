@@ -17,9 +17,10 @@ import bisect
 import math
 from dataclasses import dataclass
 
+from hdl.spec.dac import BITS   # the converter's resolution, from the core's description
+
 __all__ = ["AnalogParams", "code_to_dac_volts", "drive_volts", "AnalogOutput"]
 
-BITS = 12
 FULL = 1 << BITS
 
 

@@ -37,6 +37,7 @@ from firmware.app import AppConfig, build_app
 from firmware.control import make_controller
 from firmware.hal import HAL
 from firmware.rtos import Kernel
+from hdl.spec.dac import BITS as DAC_BITS
 from hdl.spec.soc import SoPCConfig, memory_map
 
 from . import plant as pl
@@ -107,6 +108,10 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     diagnostics there).
     """
     hw = hw or sc.hardware
+    if hw.dac_bits != DAC_BITS:
+        raise ScenarioError(f"hardware.dac.bits = {hw.dac_bits!r}: the co-simulated SoPC drives "
+                            f"the AD7541, a {DAC_BITS}-bit DAC (other resolutions: the ideal "
+                            f"and sampled modes only)")
     clock, rate = hw.clock_hz, hw.control_hz
     period = clock // rate
     config = SoPCConfig(clock_hz=clock)

@@ -57,6 +57,8 @@ from firmware import trajectory as tr
 from firmware.control import REGISTRY, SHARED_SECTIONS, ModelParams, controller_spec
 from firmware.control.params import toml_checks
 
+from hdl.spec.dac import BITS as DAC_BITS
+
 from .plant import PayloadEvent, PlantParams
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
@@ -181,7 +183,7 @@ _SCHEMA: dict = {
             "counts_per_rev": _F(_int(lambda v: v > 0, "an integer > 0"), 2000),
             "gear_ratio": _F(POS, 20.0),
         },
-        "dac": {"bits": _F(_int(lambda v: 1 <= v <= 24, "an integer in 1..24"), 12),
+        "dac": {"bits": _F(_int(lambda v: 1 <= v <= 24, "an integer in 1..24"), DAC_BITS),
                 "vref": _F(POS, 10.0)},
         "drive": {"u_max": _F(POS, 24.0)},
     },

@@ -52,6 +52,7 @@ from firmware.cost import CostMeter
 from firmware.drivers import DAC, QEP, InterruptController, IntervalTimer, SysID, Watchdog
 from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_rate_from_wheels
 from firmware.rtos import OS_FLAG_WAIT_SET_ANY, OS_ERR_TIMEOUT
+from hdl.spec.dac import BITS as DAC_BITS
 
 __all__ = ["AppConfig", "App", "build_app", "CONTROLLER_OPS", "TELEMETRY_FIELDS",
            "PRIO_CONTROL", "PRIO_SUPERVISOR", "PRIO_TELEMETRY",
@@ -127,7 +128,7 @@ class AppConfig:
     control_hz: int = 1000
     counts_per_rev: int = 2000
     gear_ratio: float = 20.0
-    dac_bits: int = 12
+    dac_bits: int = DAC_BITS
     dac_vref: float = 10.0
     u_max: float = 48.0
     amp_gain: float | None = None

@@ -209,3 +209,14 @@ def test_metrics_report_the_rtos_deadline_misses(monkeypatch, tmp_path):
                     out=tmp_path / "r", ideal=False, plots=False, progress=False)
     assert res.metrics["deadline_misses"] == 3
     assert res.metrics["firmware"]["rtos"]["deadline_misses"] == 3
+
+
+def test_dac_resolution_other_than_the_hardware_is_refused():
+    """The scenario's DAC resolution serves the ideal and sampled modes; the
+    co-simulated SoPC has the AD7541's 12 bits (hdl.spec.dac.BITS) and a run
+    that asks for another says so instead of scaling the codes wrongly."""
+    from hdl.spec.dac import BITS
+    sc, hw = short()
+    with pytest.raises(ScenarioError, match=rf"hardware.dac.bits = 10: the co-simulated SoPC "
+                                            rf"drives the AD7541, a {BITS}-bit DAC"):
+        run_case_cosim(sc, sc.cases[0], "adaptive", 0.01, hw=replace(hw, dac_bits=10))
