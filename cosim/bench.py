@@ -253,7 +253,7 @@ def _summary(runs, seconds):
 
 
 def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEFAULT_MODES,
-                   repeats=3, duration=None, verilator_seconds=1.0, pysim_seconds=0.005,
+                   repeats=3, duration=None, verilator_seconds=0.2, pysim_seconds=0.005,
                    log=print):
     """Every scenario x controller x mode, ``repeats`` times (see the module docs)."""
     from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario, scenario_names
@@ -352,8 +352,8 @@ def add_parser(sub):
     p.add_argument("--repeats", type=int, default=3, help="runs of each (default 3)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds of each run (default: the scenario's whole duration)")
-    p.add_argument("--verilator-seconds", type=float, default=1.0,
-                   help="simulated seconds of the verilator runs (default 1)")
+    p.add_argument("--verilator-seconds", type=float, default=0.2,
+                   help="simulated seconds of the verilator runs (default 0.2)")
     p.add_argument("--pysim-seconds", type=float, default=0.005,
                    help="simulated seconds of the pysim runs (default 0.005)")
     p.add_argument("--workload", action="store_true",
