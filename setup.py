@@ -8,6 +8,9 @@ Two pybind11 extensions, compiled with the same flags:
 * ``cosim._engine`` (``cosim/csrc/engine/``): the plant, the encoders, the
   DAC board and the co-simulation engine, which embeds the same core models.
 
+(:data:`EXTENSIONS`; the Python bindings of each compile as one unit, see
+:class:`build_ext`.)
+
 The register layout the C++ reads is generated at build time from the core
 descriptions (:mod:`hdl.spec`, pure Python) into ``layout.hpp``; nothing of it
 is typed in C++.
@@ -30,15 +33,37 @@ CXXFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fvisibility=hidden",
             "-Wall", "-Wno-unused-function"]
 
 
-def _sources(folder, *, bindings=True):
-    """The C++ sources of ``folder``; without its Python bindings (``bind_*``,
-    ``module.cpp``) when another extension compiles them in."""
-    return sorted(str(p.relative_to(ROOT)) for p in (ROOT / folder).glob("*.cpp")
-                  if bindings or not (p.name.startswith("bind_") or p.name == "module.cpp"))
+def _cpp(folder):
+    return sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / folder).glob("*.cpp"))
+
+
+def _is_binding(path):
+    name = Path(path).name
+    return name.startswith("bind_") or name == "module.cpp"
+
+
+def _unity(name):
+    """The generated translation unit that holds an extension's Python bindings."""
+    return (GEN / f"{name.replace('.', '_')}_bindings.cpp").as_posix()
+
+
+# extension -> (its folder, folders whose core sources it also compiles in)
+EXTENSIONS = {
+    "hdl.model._cores": ("hdl/model/csrc", ()),
+    # the engine holds the SoPC model directly: the core models again
+    "cosim._engine": ("cosim/csrc/engine", ("hdl/model/csrc",)),
+}
 
 
 class build_ext(_build_ext):
-    """Generate the layout header from the core descriptions, then compile."""
+    """Generate the layout header from the core descriptions and the bindings'
+    unity sources, then compile.
+
+    Each extension's pybind11 bindings (``bind_*.cpp``, ``module.cpp``) are
+    compiled as one translation unit that includes them all: the pybind11
+    headers are parsed once instead of once per file (a binding file costs
+    ~20 s of g++ at -O2, nearly all of it those headers; one unit of seven of
+    them ~45 s). The other sources compile one by one, in parallel."""
 
     def run(self):
         sys.path.insert(0, str(ROOT))
@@ -47,16 +72,24 @@ class build_ext(_build_ext):
         finally:
             sys.path.pop(0)
         write_cpp_headers(ROOT / GEN)
+        for name, (folder, _) in EXTENSIONS.items():
+            text = "".join(f'#include "{p}"\n' for p in _cpp(folder) if _is_binding(p))
+            path = ROOT / _unity(name)
+            if not path.exists() or path.read_text() != text:
+                path.write_text(text)
         super().run()
 
 
-def _ext(name, folder, *extra):
-    return Pybind11Extension(name, _sources(folder) + [s for d in extra for s in
-                                                         _sources(d, bindings=False)],
-                             cxx_std=17,
-                             include_dirs=[str(GEN), "hdl/model/csrc", "cosim/csrc/engine"],
+def _ext(name):
+    folder, extra = EXTENSIONS[name]
+    own = _cpp(folder)
+    sources = [p for p in own if not _is_binding(p)] + \
+        [p for d in extra for p in _cpp(d) if not _is_binding(p)] + [_unity(name)]
+    return Pybind11Extension(name, sources, cxx_std=17,
+                             include_dirs=[".", str(GEN), "hdl/model/csrc", "cosim/csrc/engine"],
                              extra_compile_args=CXXFLAGS,
                              depends=[str(GEN / "layout.hpp")] +
+                                     [p for p in own if _is_binding(p)] +
                                      [str(p.relative_to(ROOT)) for d in
                                       ("hdl/model/csrc", "cosim/csrc/engine")
                                       for p in (ROOT / d).glob("*.hpp")])
@@ -66,7 +99,4 @@ def _ext(name, folder, *extra):
 # OMNISOPC_BUILD_JOBS overrides)
 ParallelCompile("OMNISOPC_BUILD_JOBS", default=os.cpu_count() or 1).install()
 
-setup(ext_modules=[_ext("hdl.model._cores", "hdl/model/csrc"),
-                   # the engine holds the SoPC model directly: the core models again
-                   _ext("cosim._engine", "cosim/csrc/engine", "hdl/model/csrc")],
-      cmdclass={"build_ext": build_ext})
+setup(ext_modules=[_ext(name) for name in EXTENSIONS], cmdclass={"build_ext": build_ext})

@@ -127,20 +127,6 @@ private:
     std::vector<omni::OutputEvent> ev_;
 };
 
-py::array_t<double> state_array(const cosim::State& s) {
-    py::array_t<double> a(cosim::N_STATES);
-    std::copy(s.begin(), s.end(), a.mutable_data());
-    return a;
-}
-
-cosim::State state_from(const py::array_t<double, py::array::c_style | py::array::forcecast>& x) {
-    if (x.ndim() != 1 || x.shape(0) != cosim::N_STATES)
-        throw py::value_error("plant state: expected 12 values");
-    cosim::State s;
-    std::copy(x.data(), x.data() + cosim::N_STATES, s.begin());
-    return s;
-}
-
 // The engine with what keeps its hardware alive.
 struct PyEngine {
     std::unique_ptr<cosim::Hardware> owned;   // the Python adapter, if any
@@ -207,7 +193,7 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                  for (std::size_t i = 0; i < enc_scales.size(); ++i)
                      chans.push_back({enc_scales[i], enc_index_periods.at(i)});
                  pe->e = std::make_unique<cosim::Engine>(
-                     hw, cosim::plant_params_from(plant_params), state_from(x0),
+                     hw, cosim::plant_params_from(plant_params), cosim::state_from(x0),
                      cosim::EncoderBank(chans, clock_hz), dac_channels, bipolar, std::move(volts),
                      plant_step, clock_hz, w);
                  return pe;
@@ -229,7 +215,7 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
         .def("write32", [](PyEngine& p, uint32_t address, uint32_t data, unsigned byteenable) {
                  return p.e->write32(address, data, byteenable);
              }, py::arg("address"), py::arg("data"), py::arg("byteenable") = 0xF)
-        .def("state_now", [](const PyEngine& p) { return state_array(p.e->state_now()); })
+        .def("state_now", [](const PyEngine& p) { return cosim::to_array(p.e->state_now()); })
         .def_property_readonly("t", [](const PyEngine& p) {
             return double(p.e->now()) / double(p.clock_hz);
         })
@@ -274,7 +260,7 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
         .def("cut_states", [](const PyEngine& p) {
                  py::list l;
                  for (const auto& c : p.e->cut_states)
-                     l.append(py::make_tuple(c.cycle, state_array(c.x), c.probes));
+                     l.append(py::make_tuple(c.cycle, cosim::to_array(c.x), c.probes));
                  return l;
              }, "With trace_cuts: (cycle, plant state, probe reads) at every window cut.")
         .def("encoder_stats", [](const PyEngine& p) {

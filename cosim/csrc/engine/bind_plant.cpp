@@ -8,6 +8,8 @@
 
 namespace py = pybind11;
 
+using cosim::Array;
+
 namespace {
 
 using cosim::N_STATES;
@@ -22,7 +24,6 @@ bool is_int(const py::handle& obj, const char* name) {
     return PyLong_Check(v.ptr()) && !PyBool_Check(v.ptr());
 }
 
-using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 std::string shape_of(const Array& a) {
     // as Python prints a shape tuple: (12,) or (3, 4)
@@ -32,29 +33,30 @@ std::string shape_of(const Array& a) {
     return out + (a.ndim() == 1 ? ",)" : ")");
 }
 
-State state_from(const Array& x) {
-    if (x.ndim() != 1 || x.shape(0) != N_STATES)
-        throw py::value_error("plant state of shape " + shape_of(x) + ", expected (12,)");
-    State s;
-    const double* d = x.data();
-    for (int i = 0; i < N_STATES; ++i) s[i] = d[i];
-    return s;
-}
-
 const double* voltages_from(const Array& u) {
     if (u.ndim() != 1 || u.shape(0) != 3)
         throw py::value_error("plant voltages of shape " + shape_of(u) + ", expected (3,)");
     return u.data();
 }
 
-py::array_t<double> to_array(const State& s) {
+}  // namespace
+
+cosim::State cosim::state_from(const Array& x) {
+    if (x.ndim() != 1 || x.shape(0) != N_STATES)
+        throw py::value_error("plant state of shape " + shape_of(x) + ", expected (12,)");
+    cosim::State s;
+    const double* d = x.data();
+    for (int i = 0; i < N_STATES; ++i) s[i] = d[i];
+    return s;
+}
+
+py::array_t<double> cosim::to_array(const cosim::State& s) {
     py::array_t<double> out(N_STATES);
     double* d = out.mutable_data();
     for (int i = 0; i < N_STATES; ++i) d[i] = s[i];
     return out;
 }
 
-}  // namespace
 
 cosim::PlantParams cosim::plant_params_from(const py::handle& obj) {
     cosim::PlantParams p;
@@ -98,7 +100,7 @@ params : cosim.plant.PlantParams
         .def(
             "f",
             [](const cosim::PlantParams& p, double t, const Array& x, const Array& u) {
-                return to_array(cosim::f(t, state_from(x), voltages_from(u), p));
+                return cosim::to_array(cosim::f(t, cosim::state_from(x), voltages_from(u), p));
             },
             py::arg("t"), py::arg("x"), py::arg("u"),
             "As :func:`cosim.plant.f` ``(t, x, u, params)``: the state derivative, shape (12,).")
@@ -110,7 +112,7 @@ params : cosim.plant.PlantParams
                 if (!(h > 0.0))
                     throw py::value_error("step dt " + std::string(py::repr(dt)) +
                                           ", expected > 0 s");
-                return to_array(cosim::step(state_from(x), voltages_from(u), t, h, p));
+                return cosim::to_array(cosim::step(cosim::state_from(x), voltages_from(u), t, h, p));
             },
             py::arg("x"), py::arg("u"), py::arg("t"), py::arg("dt"),
             "As :func:`cosim.plant.step` ``(x, u, t, dt, params)``: the state at ``t + dt``, "
