@@ -16,6 +16,7 @@
 """
 
 import ast
+import inspect
 from pathlib import Path
 
 import pytest
@@ -30,13 +31,17 @@ from hdl.spec.base import DATA_WIDTH
 from hdl.spec.soc import KINDS, SoPCConfig, system
 
 ROOT = Path(__file__).resolve().parent.parent
+#: every core's RTL module (from the RTL registry: a new core is scanned without
+#: an edit here) and the modules that build them
+RTL_FILES = sorted({Path(inspect.getsourcefile(cls)).relative_to(ROOT).as_posix()
+                    for cls in RTL.values()}) + ["hdl/regs.py", "hdl/peripheral.py",
+                                                 "hdl/sopc.py"]
 
 
 def width(member):
     return Shape.cast(member.shape).width
 
-RTL_FILES = ["hdl/sysid.py", "hdl/intc.py", "hdl/timer.py", "hdl/watchdog.py", "hdl/dac.py",
-             "hdl/qep.py", "hdl/regs.py", "hdl/peripheral.py", "hdl/sopc.py"]
+
 CONFIGS = [SoPCConfig(), SoPCConfig(clock_hz=12_000_000, qep_channels=1),
            SoPCConfig(clock_hz=100_000_000, qep_channels=8)]
 

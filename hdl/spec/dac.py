@@ -141,3 +141,8 @@ def describe(*, channels=3, bipolar=True, clock_hz=50_000_000):
                 wires=(Wire("force_safe", 1, "in",
                             "while high every channel is driven to the 0 V code"),),
                 clock=f"strobe minimums derived at {clock_hz} Hz")
+
+
+#: The parameters that give this core its widest register layout (the one
+#: ``layout.hpp`` describes to the native models, :mod:`hdl.spec.codegen`).
+WIDEST = dict(channels=MAX_CHANNELS)

@@ -37,3 +37,8 @@ def describe(*, lines=32):
                 "pending, software IRQs", dict(lines=lines), items, irq=True, irq_sink=True,
                 wires=(Wire(IRQ_IN, lines, "in", "IRQ line n: the irq of the core with IRQ "
                             "number n (the SoPC zero-extends its vector)"),))
+
+
+#: The parameters that give this core its widest register layout (the one
+#: ``layout.hpp`` describes to the native models, :mod:`hdl.spec.codegen`).
+WIDEST = dict(lines=32)

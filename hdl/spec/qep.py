@@ -199,3 +199,8 @@ def reg_offset(name, channel=None):
     if channel is None:
         return GLOBAL_REGS[name]
     return CH_BASE + CH_STRIDE * channel + CH_REGS[name]
+
+
+#: The parameters that give this core its widest register layout (the one
+#: ``layout.hpp`` describes to the native models, :mod:`hdl.spec.codegen`).
+WIDEST = dict(channels=MAX_CHANNELS)

@@ -32,3 +32,8 @@ def describe(*, version, clock_hz):
     ]
     return core("sysid", "System ID: magic number, design version and system clock frequency",
                 dict(version=version, clock_hz=clock_hz), items)
+
+
+#: The parameters that give this core its widest register layout (the one
+#: ``layout.hpp`` describes to the native models, :mod:`hdl.spec.codegen`).
+WIDEST = dict(version=0, clock_hz=50_000_000)

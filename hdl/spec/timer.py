@@ -47,3 +47,8 @@ def describe(*, period=49_999):
     return core("interval_timer", "Interval timer (Intel Interval Timer core register map, "
                 "32-bit counter)", dict(period=period), items, irq=True,
                 clock="counts system clock cycles")
+
+
+#: The parameters that give this core its widest register layout (the one
+#: ``layout.hpp`` describes to the native models, :mod:`hdl.spec.codegen`).
+WIDEST = dict()

@@ -44,3 +44,8 @@ def describe(*, timeout=500_000):
                 "to 0 V", dict(timeout=timeout), items, irq=True,
                 wires=(Wire("fault", 1, "out", "latched fault: forces the DAC outputs to 0 V"),),
                 clock="counts system clock cycles")
+
+
+#: The parameters that give this core its widest register layout (the one
+#: ``layout.hpp`` describes to the native models, :mod:`hdl.spec.codegen`).
+WIDEST = dict()
