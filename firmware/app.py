@@ -83,7 +83,17 @@ def _floats(v) -> list:
     ``tolist()`` does exactly that for a float ndarray, without a loop)."""
     if isinstance(v, np.ndarray) and v.dtype.kind == "f":
         return v.tolist()
-    return [float(x) for x in v]
+    return list(map(float, v))
+
+
+def _ftuple(v) -> tuple:
+    """:func:`_floats` as a tuple (a tuple of Python floats is returned as is)."""
+    if v.__class__ is tuple:
+        for x in v:
+            if x.__class__ is not float:
+                return tuple(_floats(v))
+        return v
+    return tuple(_floats(v))
 
 
 @dataclass(frozen=True)
@@ -366,7 +376,6 @@ class App:
         qep, odo, vel, dac, ctrl = self.qep, self.odo, self.vel, self.dac, self.ctrl
         law_cycles, record_cycles = self._law_cycles, self._record_cycles
         control_cycles = self.control_cycles
-        array = np.array
         while True:
             yield sem.pend()
             release = self.release_cycle
@@ -378,8 +387,9 @@ class App:
             V = vel.update(odo.last_delta, snap.cap_period, snap.cap_timer)
             rate = pose_rate_from_wheels(pose[2], V, L)
             # 3. control law, charged from its op count before the DAC write
+            #    (the measurement as tuples of floats: the laws take any sequence)
             t = (snap_cycle - origin) / clk
-            out = ctrl.update(Measurement(array(pose), array(rate), array(V)), t)
+            out = ctrl.update(Measurement(pose, rate, V), t)
             U = _floats(out.U)
             yield os.compute(m.cycles(law_cycles).take())
             # 4. DAC: three staged writes + one simultaneous update
@@ -389,8 +399,8 @@ class App:
             control_cycles.append(dac_cycle - release)
             d = out.diag
             rec = (self.jobs, release, snap_cycle, dac_cycle, t, snap.pos, pose, rate, V,
-                   tuple(_floats(d.ref_pose)), tuple(_floats(d.Ze)), U,
-                   tuple(_floats(out.U_demand)), tuple(vals),
+                   _ftuple(d.ref_pose), _ftuple(d.Ze), U,
+                   _ftuple(out.U_demand), tuple(vals),
                    (d.m_hat, d.J_hat, d.c_hat), self.overruns)
             self.last_record = rec
             if tq.post(rec) != 0:

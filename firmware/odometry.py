@@ -117,6 +117,10 @@ class OdometryParams:
         return self.R * self.rad_per_count
 
 
+_S3 = kin.S3
+_K23 = kin.TWO_THIRDS
+
+
 def _wrap_delta(new, old):
     d = (int(new) - int(old)) & 0xFFFF_FFFF
     return d - (1 << 32) if d & (1 << 31) else d
@@ -155,6 +159,11 @@ class Odometry:
         self.params = params
         self.integration = integration
         self.meter = meter
+        # constants of the per-update path (the params are frozen)
+        self._m_per_count = params.m_per_count
+        self._L = params.L
+        self._priced_for = None
+        self._priced = 0
         self.reset(pose0, counts0)
 
     def reset(self, pose=(0.0, 0.0, 0.0), counts=None) -> None:
@@ -170,41 +179,81 @@ class Odometry:
     def pose(self) -> tuple:
         return (self.x, self.y, self.theta)
 
+    def _update_cost(self, meter) -> int:
+        """The cycles of :data:`UPDATE_OPS` on ``meter``'s cost table (priced once per
+        meter: the same total as charging the counts one by one)."""
+        if meter is not self._priced_for:
+            o = self.UPDATE_OPS
+            self._priced = CostMeter(meter.model).call(1).iops(alu=o["alu"]).fops(
+                i2f=o["i2f"], mul=o["mul"], add=o["add"]).trig(sin=o["sin"],
+                                                               cos=o["cos"]).take()
+            self._priced_for = meter
+        return self._priced
+
     def update(self, counts) -> tuple:
         """Advance by the wheel motion since the last counts; returns the pose."""
-        counts = tuple(int(c) for c in counts)
-        if len(counts) != 3:
-            raise ValueError(f"counts {counts!r}, expected 3 counter values")
-        if self.meter is not None:
-            o = self.UPDATE_OPS
-            self.meter.call(1).iops(alu=o["alu"]).fops(i2f=o["i2f"], mul=o["mul"],
-                                                       add=o["add"])
-            self.meter.trig(sin=o["sin"], cos=o["cos"])
-        if self.counts is None:
-            self.counts = counts
-            return self.pose
-        d = tuple(_wrap_delta(n, o) for n, o in zip(counts, self.counts))
-        self.counts = counts
-        self.last_delta = d
+        n1, n2, n3 = counts if counts.__class__ is tuple and len(counts) == 3 else \
+            self._counts3(counts)
+        if n1.__class__ is not int or n2.__class__ is not int or n3.__class__ is not int:
+            n1, n2, n3 = int(n1), int(n2), int(n3)
+        meter = self.meter
+        if meter is not None:
+            meter.cycles(self._update_cost(meter))
+        old = self.counts
+        self.counts = (n1, n2, n3)
+        if old is None:
+            return (self.x, self.y, self.theta)
+        # deltas modulo 2**32, signed (_wrap_delta)
+        d1 = (n1 - old[0]) & 0xFFFF_FFFF
+        d2 = (n2 - old[1]) & 0xFFFF_FFFF
+        d3 = (n3 - old[2]) & 0xFFFF_FFFF
+        if d1 & 0x8000_0000:
+            d1 -= 1 << 32
+        if d2 & 0x8000_0000:
+            d2 -= 1 << 32
+        if d3 & 0x8000_0000:
+            d3 -= 1 << 32
+        self.last_delta = (d1, d2, d3)
         self.updates += 1
-        k = self.params.m_per_count
-        s1, s2, s3 = k * d[0], k * d[1], k * d[2]
-        dth = (s1 + s2 + s3) / (3.0 * self.params.L)
-        if self.integration == "euler":
+        k = self._m_per_count
+        L = self._L
+        s1, s2, s3 = k * d1, k * d2, k * d3
+        dth = (s1 + s2 + s3) / (3.0 * L)
+        integration = self.integration
+        if integration == "midpoint":
+            # the midpoint rule, as below with scale 1.0 (1.0 * d is d, to the bit)
+            th = self.theta + 0.5 * dth
+            c0, s0 = math.cos(th), math.sin(th)
+            # kin.wheel_normals_sc and the first two rows of pose_rate_from_wheels_n
+            c1 = -0.5 * c0 - _S3 * s0
+            sn1 = -0.5 * s0 + _S3 * c0
+            c2 = -0.5 * c0 + _S3 * s0
+            sn2 = -0.5 * s0 - _S3 * c0
+            self.x += _K23 * (-s0 * s1 - sn1 * s2 - sn2 * s3)
+            self.y += _K23 * (c0 * s1 + c1 * s2 + c2 * s3)
+            self.theta += dth
+            return (self.x, self.y, self.theta)
+        if integration == "euler":
             th = self.theta
             scale = 1.0
         else:
             th = self.theta + 0.5 * dth
             scale = 1.0
-            if self.integration == "arc" and dth != 0.0:
+            if integration == "arc" and dth != 0.0:
                 h = 0.5 * dth
                 scale = math.sin(h) / h
-        dx, dy, _ = kin.pose_rate_from_wheels_n(kin.wheel_normals(th), self.params.L,
-                                                s1, s2, s3)
+        dx, dy, _ = kin.pose_rate_from_wheels_n(kin.wheel_normals(th), L, s1, s2, s3)
         self.x += scale * dx
         self.y += scale * dy
         self.theta += dth
-        return self.pose
+        return (self.x, self.y, self.theta)
+
+    @staticmethod
+    def _counts3(counts) -> tuple:
+        counts = tuple(int(c) for c in counts)
+        if len(counts) != 3:
+            raise ValueError(f"counts {counts!r}, expected 3 counter values")
+        return counts
 
 
 class VelocityEstimator:
@@ -247,6 +296,10 @@ class VelocityEstimator:
         self.meter = meter
         self.V = [0.0, 0.0, 0.0]
         self._sign = [1.0, 1.0, 1.0]
+        # constants of the per-update path
+        self._k = params.m_per_count / self.dt
+        self._priced_for = None
+        self._priced = 0
 
     def reset(self) -> None:
         self.V = [0.0, 0.0, 0.0]
@@ -262,29 +315,43 @@ class VelocityEstimator:
         f_cap = self.clock_hz / (1 << self.ccps)
         return self._sign[i] * (1 << self.upps) * self.params.m_per_count * f_cap / t
 
+    def _update_cost(self, meter) -> int:
+        """The cycles one :meth:`update` charges on ``meter`` (priced once per meter)."""
+        if meter is not self._priced_for:
+            m = CostMeter(meter.model).call(1).fops(i2f=3, mul=3).iops(alu=6)
+            if self.method != "delta":
+                m.fops(div=3, mul=3, cmp=3).branch(taken=3)
+            if self.tau:
+                m.fops(add=6, mul=3)
+            self._priced = m.take()
+            self._priced_for = meter
+        return self._priced
+
     def update(self, delta, cap_period=None, cap_timer=None) -> tuple:
         """New estimate from the count deltas of the period (and the capture
         snapshot for ``"capture"``/``"mt"``); returns ``(V1, V2, V3)``."""
-        k = self.params.m_per_count / self.dt
-        out = []
-        for i in range(3):
-            dn = int(delta[i])
-            if self.method == "delta" or (self.method == "mt" and abs(dn) >= self.mt_switch):
-                v = k * dn
-            else:
-                if cap_period is None or cap_timer is None:
-                    raise ValueError(f"velocity method {self.method!r} needs cap_period and "
-                                     f"cap_timer")
-                v = self._capture(i, dn, int(cap_period[i]), int(cap_timer[i]))
-            out.append(v)
-        if self.meter is not None:
-            self.meter.call(1).fops(i2f=3, mul=3).iops(alu=6)
-            if self.method != "delta":
-                self.meter.fops(div=3, mul=3, cmp=3).branch(taken=3)
-            if self.tau:
-                self.meter.fops(add=6, mul=3)
+        k = self._k
+        if self.method == "delta":
+            dn1, dn2, dn3 = delta
+            out = [k * int(dn1), k * int(dn2), k * int(dn3)]
+        else:
+            out = []
+            for i in range(3):
+                dn = int(delta[i])
+                if self.method == "mt" and abs(dn) >= self.mt_switch:
+                    v = k * dn
+                else:
+                    if cap_period is None or cap_timer is None:
+                        raise ValueError(f"velocity method {self.method!r} needs cap_period "
+                                         f"and cap_timer")
+                    v = self._capture(i, dn, int(cap_period[i]), int(cap_timer[i]))
+                out.append(v)
+        meter = self.meter
+        if meter is not None:
+            meter.cycles(self._update_cost(meter))
         if self.tau:
-            self.V = [y + self.a * (x - y) for x, y in zip(out, self.V)]
+            a = self.a
+            self.V = [y + a * (x - y) for x, y in zip(out, self.V)]
         else:
             self.V = out
         return tuple(self.V)
