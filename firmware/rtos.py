@@ -1081,18 +1081,16 @@ class Kernel:
         self._in_run = True
         try:
             # ``c`` is the current cycle: read back after anything that may make bus
-            # transfers (ISR, task code, a switch), counted on after an advance
-            # (which moves time by exactly what it returns)
+            # transfers (ISR, task code), counted on after an advance (which moves
+            # time by exactly what it returns) and a charge (exactly what it charged)
             c = now()
             while c < end:
                 if self._crit == 0 and irq():
-                    self._interrupt()
-                    c = now()
+                    c = self._interrupt(c)
                     continue
                 t = self._hi                                # the highest ready task
                 if t is not self._cur:
-                    self._switch(t)
-                    c = now()
+                    c = self._switch(t, c)
                     continue
                 if t is idle:
                     if self._owner is not t:
@@ -1111,7 +1109,7 @@ class Kernel:
                         t.compute_left = n - got
                         c += got
                 else:
-                    self._step(t)
+                    self._step(t, c)
                     c = now()
         finally:
             self._in_run = False
@@ -1180,19 +1178,27 @@ class Kernel:
         while n > 0:
             n -= self._adv(n)
 
-    def _switch(self, nxt: _TCB) -> None:
+    def _switch(self, nxt: _TCB, now: int | None = None) -> int:
+        """Switch to ``nxt`` (``now``: the current cycle, if the caller knows it);
+        returns the cycle after the switch."""
         prev = self._cur
         reason = "isr" if self._from_isr else self._why
         if prev is None:
             reason = "start"
-        if prev is not None and prev.state == _DELETED:
+        elif prev.state == _DELETED:
             reason = "exit"
-        now = self.platform.now()
+        if now is None:
+            now = self.platform.now()
         # tuple.__new__ builds the same TraceEntry without the Python-level __new__
         self.trace.append(_tuple_new(TraceEntry, (now, prev.name if prev else None,
                                                   nxt.name, reason)))
-        self._set_owner(_OS, now)
-        self._charge(self._cost.os_int_ctx_sw if self._from_isr else self._cost.os_ctx_sw)
+        if self._owner is not _OS:
+            self._flush(now)
+            self._owner = _OS
+        n = self._cost.os_int_ctx_sw if self._from_isr else self._cost.os_ctx_sw
+        if n > 0:
+            self._charge(n)            # exactly n cycles, or PlatformError
+            now += n
         self._from_isr = False
         self._why = "sched"
         if prev is not None:
@@ -1201,11 +1207,13 @@ class Kernel:
         self._cur = nxt
         nxt.runs += 1
         self.OSCtxSwCtr += 1
-        self._set_owner(nxt)
+        self._flush(now)
+        self._owner = nxt
+        return now
 
-    def _step(self, t: _TCB) -> None:
+    def _step(self, t: _TCB, now: int | None = None) -> None:
         if self._owner is not t:
-            self._set_owner(t)
+            self._set_owner(t, now)
         val, t.send = t.send, None
         try:
             req = t.gen.send(val)
@@ -1335,11 +1343,13 @@ class Kernel:
             self._block(t, _PERIOD)
             self._why = "wait_period"
 
-    def _interrupt(self) -> None:
+    def _interrupt(self, now: int | None = None) -> int:
+        """Take the interrupt (``now``: the current cycle, if the caller knows it);
+        returns the cycle after the ISR exit."""
         if self._handler is None:
             raise OSUsageError("IRQ line is high but no interrupt handler is registered "
                                "(OSIntHandlerSet)")
-        self._set_owner(_ISR)
+        self._set_owner(_ISR, now)
         saved_crit, self._crit = self._crit, 0
         self.OSIntNesting += 1
         self.OSIntCtr += 1
@@ -1372,7 +1382,9 @@ class Kernel:
         self._crit = saved_crit
         if self._cur is not None and self._hi is not self._cur:
             self._from_isr = True
-        self._set_owner(self._cur if self._cur is not None else _OS)
+        now = self.platform.now()
+        self._set_owner(self._cur if self._cur is not None else _OS, now)
+        return now
 
     # ----------------------------------------------------- statistics
 
