@@ -263,7 +263,7 @@ class PolarTrajectory:
 
     def at(self, t) -> RefSample:
         """Evaluate the reference at time ``t`` (s), scalar or 1-D array."""
-        if np.ndim(t) == 0:
+        if t.__class__ is float or np.ndim(t) == 0:
             return self._at_scalar(float(t))
         t = np.asarray(t, dtype=float)
         ph, dph, ddph = self.phi.f(t), self.phi.df(t), self.phi.ddf(t)
@@ -310,7 +310,13 @@ class PolarTrajectory:
         return all(hasattr(p, "eval_scalar") for p in (self.curve, self.phi, self.theta))
 
     def _at_scalar(self, t: float) -> RefSample:
-        return RefSample(*(np.array(v) for v in self.at_scalar(t)))
+        v = self.at_scalar(t)
+        # one (5, 3) array, its rows the fields: the same float64 values as one
+        # np.array per field (every element is a Python float)
+        a = np.array(v)
+        if a.dtype != np.float64 or a.shape != (5, 3):
+            return RefSample(*(np.array(x) for x in v))
+        return RefSample(a[0], a[1], a[2], a[3], a[4])
 
 
 def _scalar3(obj, f, df, ddf, x: float) -> tuple:

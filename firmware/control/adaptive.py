@@ -32,6 +32,7 @@ products (``eta1 * eta1``).
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -42,6 +43,10 @@ from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagno
                      Measurement, ModelParams, PolarMeasure, arith, ops_sum)
 from .params import CHOICE, NUMBER, NUMBER_OR_VEC3, VEC3, gains_dataclass, param
 from .registry import ControllerSpec
+
+_sqrt, _atan2, _sin, _cos = math.sqrt, math.atan2, math.sin, math.cos
+_PI, _TWO_PI = math.pi, 2.0 * math.pi
+_S3, _K23 = kin.S3, kin.TWO_THIRDS
 
 __all__ = ["AdaptiveGains", "AdaptivePolarController", "literal_law", "VARIANTS",
            "lyapunov_V2", "lyapunov_V2_dot", "CONTROLLER_SPECS"]
@@ -232,6 +237,7 @@ class AdaptivePolarController(Controller):
         self.gains = gains
         self.model = model
         self._law = VARIANTS[gains.variant]
+        self._c = None
         super().__init__(reference, dt, u_max, float32=float32)
         self.polar = PolarMeasure(gains.r_eps, self.dtype)
 
@@ -243,7 +249,101 @@ class AdaptivePolarController(Controller):
         super().reset()
         self.polar.reset()
 
+    def _constants(self):
+        """The constants of :func:`literal_law` in double precision, as it
+        computes them on every call (``float()`` of each gain; ``3.0 * L * L``
+        is the subexpression of ``B q'``, evaluated in the same order)."""
+        g, m = self.gains, self.model
+        k1, k2 = tuple(map(float, g.k1)), tuple(map(float, g.k2))
+        w = tuple(map(float, g.boundary_layer))
+        alpha, beta, L = float(m.alpha), float(m.beta), float(m.L)
+        return (k1 + k2 + w + (alpha, beta, L, float(g.lambda_m), float(g.lambda_J),
+                               float(g.lambda_c), 3.0 * L * L, float(g.emod_tau)))
+
     def law(self, meas: Measurement, t: float, state):
+        if self._law is literal_law and not self.float32:
+            return self._literal_f64(meas, t, state)
+        return self._law_generic(meas, t, state)
+
+    def _literal_f64(self, meas, t, state):
+        """:meth:`_law_generic` with :func:`literal_law`, in double precision,
+        written out: the same operations in the same order (the same bits),
+        without the per-call conversions and calls."""
+        c = self._c
+        if c is None:
+            c = self._c = self._constants()
+        (k11, k12, k13, k21, k22, k23, w1, w2, w3, alpha, beta, L, lm, lJ, lc, L3,
+         emod) = c
+        Zd, dZd, ddZd, rpose, _ = self._at(float(t))
+        p, q = meas.pose, meas.pose_rate
+        x, y, th = float(p[0]), float(p[1]), float(p[2])
+        xd, yd, thdot = float(q[0]), float(q[1]), float(q[2])
+        # PolarMeasure.measure
+        pm = self.polar
+        r = _sqrt(x * x + y * y)
+        r_eps = pm._r_eps
+        clamped = r < r_eps
+        prev = pm.phi_prev
+        if prev is None:
+            prev = float(Zd[1])
+        if not clamped:
+            phi = prev + ((_atan2(y, x) - prev + _PI) % _TWO_PI - _PI)
+        else:
+            phi = prev
+        pm.phi_prev = phi
+        if r_eps > r:
+            r = r_eps
+        rdot, phidot = (x * xd + y * yd) / r, (x * yd - y * xd) / (r * r)
+        Z = (r, phi, th)
+        mh, Jh, ch = float(state[0]), float(state[1]), float(state[2])
+        # literal_law
+        ze1, ze2, ze3 = r - Zd[0], phi - Zd[1], th - Zd[2]
+        e1 = rdot + k11 * ze1 - dZd[0]
+        e2 = phidot + k12 * ze2 - dZd[1]
+        e3 = thdot + k13 * ze3 - dZd[2]
+        a1, a2, a3 = ddZd
+        cp, sp = _cos(phi), _sin(phi)
+        rp2 = phidot * phidot                                  # kin.Gamma, term by term
+        G1 = -2.0 * rdot * phidot * sp - r * phidot * phidot * cp
+        G2 = 2.0 * rdot * phidot * cp - r * phidot * phidot * sp
+        del rp2
+        Bq1 = beta * (1.5 * xd)
+        Bq2 = beta * (1.5 * yd)
+        Bq3 = beta * (L3 * thdot)
+        i1 = mh * a1 - (k21 + mh * k11) * e1 - ch * _sgn(e1, w1, 1.0, 0.0)
+        i2 = mh * a2 - (k22 + mh * k12) * e2 - ch * _sgn(e2, w2, 1.0, 0.0)
+        i3 = Jh * a3 - (k23 + Jh * k13) * e3 - ch * _sgn(e3, w3, 1.0, 0.0)
+        p1, p2 = cp * i1 - r * sp * i2, sp * i1 + r * cp * i2   # kin.Phi_apply
+        F1 = mh * G1 + Bq1 + p1
+        F2 = mh * G2 + Bq2 + p2
+        F3 = Bq3 + i3
+        c0, s0 = _cos(th), _sin(th)                             # kin.wheel_normals_sc
+        c1 = -0.5 * c0 - _S3 * s0
+        s1 = -0.5 * s0 + _S3 * c0
+        c2 = -0.5 * c0 + _S3 * s0
+        s2 = -0.5 * s0 - _S3 * c0
+        w = F3 / (3.0 * L)                                      # kin.P_inv_T_apply
+        u1 = (_K23 * (-s0 * F1 + c0 * F2) + w) / alpha
+        u2 = (_K23 * (-s1 * F1 + c1 * F2) + w) / alpha
+        u3 = (_K23 * (-s2 * F1 + c2 * F2) + w) / alpha
+        W = e1 * (cp * G1 + sp * G2) + e2 * (-sp * G1 + cp * G2) / r
+        dm = lm * (-(e1 * a1 + e2 * a2) + k11 * (e1 * e1) + k12 * (e2 * e2) - W)
+        dJ = lJ * (-e3 * a3 + k13 * (e3 * e3))
+        dc = lc * (abs(e1) + abs(e2) + abs(e3))
+        if emod > 0:
+            tn = emod * _sqrt(e1 * e1 + e2 * e2 + e3 * e3)
+            dm = dm - lm * tn * mh
+            dJ = dJ - lJ * tn * Jh
+            dc = dc - lc * tn * ch
+        um = self._um
+        U = (um if u1 > um else (-um if u1 < -um else u1),
+             um if u2 > um else (-um if u2 < -um else u2),
+             um if u3 > um else (-um if u3 < -um else u3))
+        diag = Diagnostics(mh, Jh, ch, Z, Zd, (ze1, ze2, ze3), (e1, e2, e3), rpose, NAN3,
+                           clamped)
+        return ControlOutput(U, (u1, u2, u3), diag), (dm, dJ, dc)
+
+    def _law_generic(self, meas: Measurement, t: float, state):
         F = self.num.F
         Zd, dZd, ddZd, rpose, _ = self._ref(t)
         pose, rate = self._meas(meas)
