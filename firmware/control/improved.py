@@ -66,6 +66,8 @@ from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagno
 from .params import BOOL, BOUNDS, NUMBER, VEC3, gains_dataclass, param
 from .registry import ControllerSpec
 
+_S3, _K23 = kin.S3, kin.TWO_THIRDS
+
 __all__ = ["ImprovedGains", "ImprovedAdaptiveController", "sampled_gain_bound",
            "loop_matrix", "ABLATIONS", "CONTROLLER_SPECS"]
 
@@ -278,8 +280,14 @@ class ImprovedAdaptiveController(Controller):
         L, alpha, beta, B1, B3 = self._geo
         vs, v_pull, headroom, eps, adapt_radius, u_floor, beta15, bl_rad = self._lim
         um = self._um
-        Zd, dZd, ddZd, rpose, rrate = self._ref(t)
-        pose, rate = self._meas(meas)
+        if self.float32:
+            Zd, dZd, ddZd, rpose, rrate = self._ref(t)
+            pose, rate = self._meas(meas)
+        else:                                              # _ref and _meas of a float law
+            Zd, dZd, ddZd, rpose, rrate = self._at(float(t))
+            p, q = meas.pose, meas.pose_rate
+            pose = (float(p[0]), float(p[1]), float(p[2]))
+            rate = (float(q[0]), float(q[1]), float(q[2]))
         Z, Zdot, clamped = self.polar.measure(*pose, *rate, Zd[1])
         mh, Jh, ch, fwh, fth = tuple(map(F, state)) if self.float32 else state
         r, phi, th = Z
@@ -288,7 +296,12 @@ class ImprovedAdaptiveController(Controller):
         Ze = (r - Zd[0], phi - Zd[1], th - Zd[2])
         # h = (1, r, L): polar -> physical (m/s) scale;  w = K1 Ze: pull-in, polar units
         w1, w2, w3 = k11 * Ze[0], k12 * Ze[1], k13 * Ze[2]
-        n = kin.wheel_normals_sc(sin(th), cos(th))
+        # the kinematics helpers written out (firmware.kinematics, the same expressions)
+        s0, c0 = sin(th), cos(th)                          # kin.wheel_normals_sc
+        c1 = -0.5 * c0 - _S3 * s0
+        s1_ = -0.5 * s0 + _S3 * c0
+        c2 = -0.5 * c0 + _S3 * s0
+        s2_ = -0.5 * s0 - _S3 * c0
         # --- feed-forward along the reference (noise-free) -------------------
         rd, phid = Zd[0], Zd[1]
         rdd1, phid1 = dZd[0], dZd[1]
@@ -298,10 +311,19 @@ class ImprovedAdaptiveController(Controller):
         a_tan = rd * ddZd[1] + 2 * rdd1 * phid1
         ad1, ad2, ad3 = a_rad * cd - a_tan * sd, a_rad * sd + a_tan * cd, ddZd[2]
         qx, qy, qt = rrate                                 # q_d'
-        V1, V2, V3 = kin.rim_speeds_n(n, L, qx, qy, qt)    # V_d = P q_d'
-        Yw1, Yw2, Yw3 = kin.PT_apply(n, L, tanh(V1 / vs), tanh(V2 / vs), tanh(V3 / vs))
-        t1, t2, t3 = kin.normal_speeds(n, qx, qy)          # n_i . v_d
-        Yt1, Yt2 = kin.normals_combine(n, tanh(t1 / vs), tanh(t2 / vs), tanh(t3 / vs))
+        V1 = -s0 * qx + c0 * qy + L * qt                   # V_d = P q_d' (kin.rim_speeds_n)
+        V2 = -s1_ * qx + c1 * qy + L * qt
+        V3 = -s2_ * qx + c2 * qy + L * qt
+        f1, f2, f3 = tanh(V1 / vs), tanh(V2 / vs), tanh(V3 / vs)
+        Yw1 = -s0 * f1 - s1_ * f2 - s2_ * f3               # kin.PT_apply
+        Yw2 = c0 * f1 + c1 * f2 + c2 * f3
+        Yw3 = L * (f1 + f2 + f3)
+        t1 = c0 * qx + s0 * qy                             # n_i . v_d (kin.normal_speeds)
+        t2 = c1 * qx + s1_ * qy
+        t3 = c2 * qx + s2_ * qy
+        a1, a2, a3 = tanh(t1 / vs), tanh(t2 / vs), tanh(t3 / vs)
+        Yt1 = a1 * c0 + a2 * c1 + a3 * c2                  # kin.normals_combine
+        Yt2 = a1 * s0 + a2 * s1_ + a3 * s2_
         Ff1 = mh * ad1 + B1 * qx
         Ff2 = mh * ad2 + B1 * qy
         Ff3 = Jh * ad3 + B3 * qt
@@ -312,7 +334,10 @@ class ImprovedAdaptiveController(Controller):
         # --- governor: limit the pull-in speed to the voltage budget ----------
         kap1 = kap2 = kap3 = one
         if g.governor:
-            p1, p2, p3 = kin.P_inv_T_apply(n, L, Ff1, Ff2, Ff3)
+            w = Ff3 / (3.0 * L)                            # kin.P_inv_T_apply
+            p1 = _K23 * (-s0 * Ff1 + c0 * Ff2) + w
+            p2 = _K23 * (-s1_ * Ff1 + c1 * Ff2) + w
+            p3 = _K23 * (-s2_ * Ff1 + c2 * Ff2) + w
             u_ff = max(abs(p1), abs(p2), abs(p3)) / alpha
             room = max(um - u_ff, u_floor)
             vlim = min(v_pull, headroom * room * alpha / beta15)
@@ -326,11 +351,12 @@ class ImprovedAdaptiveController(Controller):
         e1, e2, e3 = rdot - Zr1, phidot - Zr2, thdot - Zr3     # eta = Z' - Z'_r
         s1, s2, s3 = e1, r * e2, L * e3                    # radial, tangential, rim (m/s)
         # --- mass terms: adapted on a_d, nominal on the error-dependent rest ---
-        G1, G2 = kin.Gamma(cp, sp, r, rdot, phidot)
+        G1 = -2.0 * rdot * phidot * sp - r * phidot * phidot * cp     # kin.Gamma
+        G2 = 2.0 * rdot * phidot * cp - r * phidot * phidot * sp
         i1 = ddZd[0] - kap1 * k11 * e1                     # polar accel. (paper: Zd'' - K1 eta)
         i2 = ddZd[1] - kap2 * k12 * e2
         i3 = ddZd[2] - kap3 * k13 * e3
-        as1, as2 = kin.Phi_apply(cp, sp, r, i1, i2)
+        as1, as2 = cp * i1 - r * sp * i2, sp * i1 + r * cp * i2       # kin.Phi_apply
         as1, as2, as3 = as1 + G1, as2 + G2, i3
         if g.dcal:
             m_n, J_n = self._nominal
@@ -343,7 +369,7 @@ class ImprovedAdaptiveController(Controller):
             reg1, reg2, reg3 = as1, as2, as3
         # --- damping ---------------------------------------------------------
         if g.keep_damping:
-            qr1, qr2 = kin.Phi_apply(cp, sp, r, Zr1, Zr2)
+            qr1, qr2 = cp * Zr1 - r * sp * Zr2, sp * Zr1 + r * cp * Zr2   # kin.Phi_apply
             Fb1, Fb2, Fb3 = B1 * qr1, B1 * qr2, B3 * Zr3
         else:
             Fb1, Fb2, Fb3 = B1 * rate[0], B1 * rate[1], B3 * rate[2]
@@ -370,8 +396,10 @@ class ImprovedAdaptiveController(Controller):
             Fx = Fx + fwh * Yw1 + fth * Yt1
             Fy = Fy + fwh * Yw2 + fth * Yt2
             Ft = Ft + fwh * Yw3
-        u1, u2, u3 = kin.P_inv_T_apply(n, L, Fx, Fy, Ft)  # U = (P^T)^-1 F / alpha
-        u1, u2, u3 = u1 / alpha, u2 / alpha, u3 / alpha
+        w = Ft / (3.0 * L)                                 # U = (P^T)^-1 F / alpha
+        u1 = (_K23 * (-s0 * Fx + c0 * Fy) + w) / alpha     # (kin.P_inv_T_apply)
+        u2 = (_K23 * (-s1_ * Fx + c1 * Fy) + w) / alpha
+        u3 = (_K23 * (-s2_ * Fx + c2 * Fy) + w) / alpha
         Ud = (u1, u2, u3)
         U = (um if u1 > um else (-um if u1 < -um else u1),
              um if u2 > um else (-um if u2 < -um else u2),
