@@ -298,6 +298,11 @@ class HAL:
         # bound once: every access calls them directly
         self._read32 = _bus_method(bus, "read32")
         self._write32 = _bus_method(bus, "write32")
+        # optional: the bus makes a sequence of transfers in one call (the
+        # co-simulation engine), else read_many / write_many loop here
+        many = getattr(bus, "read32_many", None), getattr(bus, "write32_many", None)
+        self._read_many, self._write_many = (many if all(callable(f) for f in many)
+                                             else (None, None))
         self._regs = {}
 
     # -- the access every path ends in ---------------------------------------------
@@ -317,6 +322,37 @@ class HAL:
         self.writes += 1
         if resp:
             raise BusError("write", address, resp, self.mm.describe_address(address))
+
+    def read_many(self, addresses) -> list:
+        """:meth:`read_at` of each address of the tuple ``addresses`` in turn
+        (the same transfers, in one call when the bus offers ``read32_many``);
+        the data words, or :class:`BusError` at the first error response."""
+        fast = self._read_many
+        if fast is None:
+            rd = self.read_at
+            return [rd(a) for a in addresses]
+        data, resp = fast(addresses)
+        self.reads += len(data)
+        if resp:
+            a = addresses[len(data) - 1]
+            raise BusError("read", a, resp, self.mm.describe_address(a))
+        return data
+
+    def write_many(self, addresses, words) -> None:
+        """:meth:`write_at` (all bytes) of each word to its address in turn (the
+        same transfers, in one call when the bus offers ``write32_many``);
+        :class:`BusError` at the first error response."""
+        fast = self._write_many
+        if fast is None:
+            wr = self.write_at
+            for a, w in zip(addresses, words):
+                wr(a, w)
+            return
+        done, resp = fast(addresses, words)
+        self.writes += done
+        if resp:
+            a = addresses[done - 1]
+            raise BusError("write", a, resp, self.mm.describe_address(a))
 
     # -- register objects ---------------------------------------------------------------
     def regs(self, periph: str) -> PeripheralRegs:

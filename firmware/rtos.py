@@ -1111,10 +1111,14 @@ class Kernel:
                 else:
                     self._step(t, c)
                     c = now()
-        finally:
+        except BaseException:
             self._in_run = False
             self._flush()
-        return p.now()
+            raise
+        # ``c`` is exact here (the loop keeps it so): no platform call needed
+        self._in_run = False
+        self._flush(c)
+        return c
 
     # -------------------------------------------------------- internals
 

@@ -103,6 +103,7 @@ class DAC(Driver):
         self._req_mask, self._req_shift = (1 << value.width) - 1, value.shift
         self._ch_addrs = tuple(c.address for c in r.ch)
         self._ctrl_addr = r.ctrl.address
+        self._send_addrs = self._ch_addrs + (self._ctrl_addr,)
         self._update_word = {sim: r.ctrl.pack(sim=int(sim), update=1) for sim in (False, True)}
         # one write_value() per channel, one update() in simultaneous mode
         self._values_cycles = {sim: (n + sim) * self._call_cycles for sim in (False, True)}
@@ -197,11 +198,12 @@ class DAC(Driver):
         m = self._meter
         if m is not None:
             m.cycles(self._values_cycles[self._sim])
-        wr, mask, shift = self._wr, self._req_mask, self._req_shift
-        for a, v in zip(self._ch_addrs, req):
-            wr(a, (v & mask) << shift)
+        mask, shift = self._req_mask, self._req_shift
+        words = [(v & mask) << shift for v in req]
         if self._sim:
-            wr(self._ctrl_addr, self._update_word[True])
+            self.hal.write_many(self._send_addrs, words + [self._update_word[True]])
+        else:
+            self.hal.write_many(self._ch_addrs, words)
 
     def write_volts(self, volts) -> list:
         """Convert and write one voltage per channel (simultaneous update if

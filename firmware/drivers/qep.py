@@ -280,8 +280,7 @@ class QEP(Driver):
         if m is not None:
             m.cycles(self._snap_cycles)
         self._wr(self._latch_addr, self._latch_word)
-        rd = self._rd
-        words = [rd(a) for a in self._snap_addrs]
+        words = self.hal.read_many(self._snap_addrs)
         # (list comprehensions: cheaper than generators for a few items)
         s, k, g = self._x_pos
         pos = tuple([((w >> s) & k ^ g) - g for w in words[0::3]])

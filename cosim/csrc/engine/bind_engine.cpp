@@ -6,6 +6,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <climits>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -158,6 +159,148 @@ py::list transfers_list(const std::vector<cosim::Transfer>& ts) {
     return l;
 }
 
+// -- the firmware's hot path as plain CPython methods -------------------------------------
+//
+// now, irq, advance, advance_masked, read32 and write32 are called tens of times
+// per control period; pybind11's generic dispatcher costs more than the work of
+// most of them. These METH_FASTCALL methods do the same for positional integer
+// arguments and hand any other call (keywords, arguments pybind11 would convert
+// or reject) to the pybind11 definition (kept as ``_<name>``), so results and
+// errors are those of the pybind11 methods; C++ exceptions go through pybind11's
+// translators (EngineError included).
+namespace fastcall {
+
+PyObject* slow[6];   // the pybind11 methods, by the order of `names`
+const char* const names[6] = {"now", "irq", "advance", "advance_masked", "read32", "write32"};
+
+PyObject* fallback(int which, PyObject* self, PyObject* const* args, Py_ssize_t n,
+                   PyObject* kwnames) {
+    PyObject* bound = PyObject_GetAttr(self, PyTuple_GET_ITEM(slow[which], 0));
+    if (bound == nullptr) return nullptr;
+    PyObject* r = PyObject_Vectorcall(bound, args, size_t(n), kwnames);
+    Py_DECREF(bound);
+    return r;
+}
+
+// the engine of `self` (a PyEngine instance), or nullptr (no exception set) if
+// it is not one
+cosim::Engine* engine_of(PyObject* self) {
+    py::detail::make_caster<PyEngine> c;
+    if (!c.load(self, false)) return nullptr;
+    PyEngine* pe = py::detail::cast_op<PyEngine*>(c);
+    return pe != nullptr ? pe->e.get() : nullptr;
+}
+
+// an exact int in [lo, hi] (no conversion: pybind11 decides the rest)
+bool int_arg(PyObject* o, long long lo, long long hi, long long* out) {
+    if (!PyLong_CheckExact(o)) return false;
+    int overflow = 0;
+    const long long v = PyLong_AsLongLongAndOverflow(o, &overflow);
+    if (overflow || (v == -1 && PyErr_Occurred())) {
+        PyErr_Clear();
+        return false;
+    }
+    if (v < lo || v > hi) return false;
+    *out = v;
+    return true;
+}
+
+template <class F>
+PyObject* guarded(F&& f) {
+    try {
+        return f();
+    } catch (...) {
+        py::detail::try_translate_exceptions();
+        return nullptr;
+    }
+}
+
+PyObject* now(PyObject* self, PyObject* const* args, Py_ssize_t n, PyObject* kw) {
+    cosim::Engine* e = engine_of(self);
+    if (e == nullptr || n != 0 || kw != nullptr) return fallback(0, self, args, n, kw);
+    return guarded([&] { return PyLong_FromLongLong(e->now()); });
+}
+
+PyObject* irq(PyObject* self, PyObject* const* args, Py_ssize_t n, PyObject* kw) {
+    cosim::Engine* e = engine_of(self);
+    if (e == nullptr || n != 0 || kw != nullptr) return fallback(1, self, args, n, kw);
+    return guarded([&] { return PyBool_FromLong(e->irq()); });
+}
+
+PyObject* advance(PyObject* self, PyObject* const* args, Py_ssize_t n, PyObject* kw) {
+    cosim::Engine* e = engine_of(self);
+    long long cycles;
+    if (e == nullptr || kw != nullptr || n < 1 || n > 2 ||
+        !int_arg(args[0], LLONG_MIN, LLONG_MAX, &cycles) ||
+        (n == 2 && !PyBool_Check(args[1])))
+        return fallback(2, self, args, n, kw);
+    const bool stop = n == 1 || args[1] == Py_True;
+    return guarded([&] { return PyLong_FromLongLong(e->advance(cycles, stop)); });
+}
+
+PyObject* advance_masked(PyObject* self, PyObject* const* args, Py_ssize_t n, PyObject* kw) {
+    cosim::Engine* e = engine_of(self);
+    long long cycles;
+    if (e == nullptr || kw != nullptr || n != 1 || !int_arg(args[0], LLONG_MIN, LLONG_MAX, &cycles))
+        return fallback(3, self, args, n, kw);
+    return guarded([&] { return PyLong_FromLongLong(e->advance(cycles, false)); });
+}
+
+PyObject* read32(PyObject* self, PyObject* const* args, Py_ssize_t n, PyObject* kw) {
+    cosim::Engine* e = engine_of(self);
+    long long a;
+    if (e == nullptr || kw != nullptr || n != 1 || !int_arg(args[0], 0, 0xFFFFFFFFLL, &a))
+        return fallback(4, self, args, n, kw);
+    return guarded([&]() -> PyObject* {
+        const auto r = e->read32(uint32_t(a));
+        return Py_BuildValue("(ki)", (unsigned long)r.first, r.second);
+    });
+}
+
+PyObject* write32(PyObject* self, PyObject* const* args, Py_ssize_t n, PyObject* kw) {
+    cosim::Engine* e = engine_of(self);
+    long long a, d, be = 0xF;
+    if (e == nullptr || kw != nullptr || n < 2 || n > 3 ||
+        !int_arg(args[0], 0, 0xFFFFFFFFLL, &a) || !int_arg(args[1], 0, 0xFFFFFFFFLL, &d) ||
+        (n == 3 && !int_arg(args[2], 0, 0xFFFFFFFFLL, &be)))
+        return fallback(5, self, args, n, kw);
+    return guarded([&] {
+        return PyLong_FromLong(e->write32(uint32_t(a), uint32_t(d), unsigned(be)));
+    });
+}
+
+PyMethodDef defs[6] = {
+    {"now", (PyCFunction)(void (*)())now, METH_FASTCALL | METH_KEYWORDS,
+     "The current cycle."},
+    {"irq", (PyCFunction)(void (*)())irq, METH_FASTCALL | METH_KEYWORDS,
+     "The level of the SoPC's IRQ line."},
+    {"advance", (PyCFunction)(void (*)())advance, METH_FASTCALL | METH_KEYWORDS,
+     "advance(cycles, stop_on_irq=True): run up to `cycles` cycles; stop once the IRQ "
+     "line is high (stop_on_irq). Returns the cycles advanced."},
+    {"advance_masked", (PyCFunction)(void (*)())advance_masked, METH_FASTCALL | METH_KEYWORDS,
+     "advance_masked(cycles): exactly `cycles` cycles, whatever the IRQ line."},
+    {"read32", (PyCFunction)(void (*)())read32, METH_FASTCALL | METH_KEYWORDS,
+     "read32(address) -> (data, response)"},
+    {"write32", (PyCFunction)(void (*)())write32, METH_FASTCALL | METH_KEYWORDS,
+     "write32(address, data, byteenable=0xF) -> response"},
+};
+
+// Move the pybind11 methods to `_<name>` and put the fast ones in their place.
+void install(py::object cls) {
+    auto* type = reinterpret_cast<PyTypeObject*>(cls.ptr());
+    for (int i = 0; i < 6; ++i) {
+        py::object m = cls.attr(names[i]);
+        const std::string hidden = std::string("_") + names[i];
+        cls.attr(hidden.c_str()) = m;
+        slow[i] = py::make_tuple(py::str(hidden)).release().ptr();
+        PyObject* d = PyDescr_NewMethod(type, &defs[i]);
+        if (d == nullptr) throw py::error_already_set();
+        cls.attr(names[i]) = py::reinterpret_steal<py::object>(d);
+    }
+}
+
+}  // namespace fastcall
+
 }  // namespace
 
 std::unique_ptr<cosim::Hardware> cosim::native_model(const py::dict& d) {
@@ -165,11 +308,12 @@ std::unique_ptr<cosim::Hardware> cosim::native_model(const py::dict& d) {
 }
 
 void bind_engine(py::module_& m) {
-    py::class_<PyEngine>(m, "Engine", R"(The co-simulation engine (cosim/csrc/engine/engine.hpp).
+    py::class_<PyEngine> engine_class(m, "Engine", R"(The co-simulation engine (cosim/csrc/engine/engine.hpp).
 
 Built by :class:`cosim.engine.HardwareSide`; the firmware sees it as its
 platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
-(``read32``, ``write32``).)")
+(``read32``, ``write32``).)");
+    engine_class
         .def(py::init([](py::object hardware, py::object plant_params,
                          py::array_t<double, py::array::c_style | py::array::forcecast> x0,
                          std::vector<double> enc_scales, std::vector<int64_t> enc_index_periods,
@@ -229,6 +373,42 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
         .def("write32", [](PyEngine& p, uint32_t address, uint32_t data, unsigned byteenable) {
                  return p.e->write32(address, data, byteenable);
              }, py::arg("address"), py::arg("data"), py::arg("byteenable") = 0xF)
+        // -- the same transfers as that many read32 / write32 calls in turn, made
+        //    from C++ (a driver's fixed sequence: no Python between them, none of
+        //    it takes CPU cycles); they stop after the first transfer that
+        //    answers an error, where the firmware's HAL would raise
+        .def("read32_many", [](PyEngine& p, const std::vector<uint32_t>& addresses) {
+                 py::list data;
+                 int response = 0;
+                 for (uint32_t a : addresses) {
+                     const auto r = p.e->read32(a);
+                     data.append(r.first);
+                     if (r.second) {
+                         response = r.second;
+                         break;
+                     }
+                 }
+                 return py::make_tuple(data, response);
+             }, py::arg("addresses"),
+             "read32 of each address in turn: (data of the reads made, response of the "
+             "last); stops after the first error response.")
+        .def("write32_many", [](PyEngine& p, const std::vector<uint32_t>& addresses,
+                                const std::vector<uint32_t>& words) {
+                 if (addresses.size() != words.size())
+                     throw py::value_error("write32_many: " + std::to_string(addresses.size()) +
+                                           " addresses, " + std::to_string(words.size()) +
+                                           " words");
+                 std::size_t done = 0;
+                 int response = 0;
+                 for (; done < addresses.size();) {
+                     response = p.e->write32(addresses[done], words[done], 0xF);
+                     ++done;
+                     if (response) break;
+                 }
+                 return py::make_tuple(done, response);
+             }, py::arg("addresses"), py::arg("words"),
+             "write32 (all bytes) of each word in turn: (writes made, response of the "
+             "last); stops after the first error response.")
         .def("state_now", [](const PyEngine& p) { return state_array(p.e->state_now()); })
         .def_property_readonly("t", [](const PyEngine& p) {
             return double(p.e->now()) / double(p.clock_hz);
@@ -312,4 +492,5 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                  return out;
              }, "What set_waves recorded: values before the window, changes, voltages, transfers.");
     py::register_exception<cosim::EngineError>(m, "EngineError", PyExc_RuntimeError);
+    fastcall::install(engine_class);
 }
