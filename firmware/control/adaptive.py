@@ -47,6 +47,7 @@ from .registry import ControllerSpec
 _sqrt, _atan2, _sin, _cos = math.sqrt, math.atan2, math.sin, math.cos
 _PI, _TWO_PI = math.pi, 2.0 * math.pi
 _S3, _K23 = kin.S3, kin.TWO_THIRDS
+_tuple_new = tuple.__new__
 
 __all__ = ["AdaptiveGains", "AdaptivePolarController", "literal_law", "VARIANTS",
            "lyapunov_V2", "lyapunov_V2_dot", "CONTROLLER_SPECS"]
@@ -339,9 +340,10 @@ class AdaptivePolarController(Controller):
         U = (um if u1 > um else (-um if u1 < -um else u1),
              um if u2 > um else (-um if u2 < -um else u2),
              um if u3 > um else (-um if u3 < -um else u3))
-        diag = Diagnostics(mh, Jh, ch, Z, Zd, (ze1, ze2, ze3), (e1, e2, e3), rpose, NAN3,
-                           clamped)
-        return ControlOutput(U, (u1, u2, u3), diag), (dm, dJ, dc)
+        # the NamedTuples built with tuple.__new__ (their generated __new__ does the same)
+        diag = _tuple_new(Diagnostics, (mh, Jh, ch, Z, Zd, (ze1, ze2, ze3), (e1, e2, e3), rpose,
+                                        NAN3, clamped))
+        return _tuple_new(ControlOutput, (U, (u1, u2, u3), diag)), (dm, dJ, dc)
 
     def _law_generic(self, meas: Measurement, t: float, state):
         F = self.num.F

@@ -67,6 +67,7 @@ from .params import BOOL, BOUNDS, NUMBER, VEC3, gains_dataclass, param
 from .registry import ControllerSpec
 
 _S3, _K23 = kin.S3, kin.TWO_THIRDS
+_tuple_new = tuple.__new__
 
 __all__ = ["ImprovedGains", "ImprovedAdaptiveController", "sampled_gain_bound",
            "loop_matrix", "ABLATIONS", "CONTROLLER_SPECS"]
@@ -430,15 +431,23 @@ class ImprovedAdaptiveController(Controller):
                 dm = dJ = zero
         if g.projection:                                   # est + dt est' kept in [lo, hi]
             dt = self._dt
-            dm = (_clip(mh + dt * dm, *self._mb) - mh) / dt
-            dJ = (_clip(Jh + dt * dJ, *self._Jb) - Jh) / dt
-            dc = (_clip(ch + dt * dc, *self._cb) - ch) / dt
-            dfw = (_clip(fwh + dt * dfw, *self._fb) - fwh) / dt
-            dft = (_clip(fth + dt * dft, *self._fb) - fth) / dt
+            # _clip(x, lo, hi) written out
+            (mlo, mhi), (jlo, jhi), (clo, chi), (flo, fhi) = self._mb, self._Jb, self._cb, self._fb
+            x = mh + dt * dm
+            dm = ((mhi if x > mhi else (mlo if x < mlo else x)) - mh) / dt
+            x = Jh + dt * dJ
+            dJ = ((jhi if x > jhi else (jlo if x < jlo else x)) - Jh) / dt
+            x = ch + dt * dc
+            dc = ((chi if x > chi else (clo if x < clo else x)) - ch) / dt
+            x = fwh + dt * dfw
+            dfw = ((fhi if x > fhi else (flo if x < flo else x)) - fwh) / dt
+            x = fth + dt * dft
+            dft = ((fhi if x > fhi else (flo if x < flo else x)) - fth) / dt
         est_dot = (dm, dJ, dc, dfw, dft)
-        diag = Diagnostics(float(mh), float(Jh), float(ch), Z, Zd, Ze, (e1, e2, e3), rpose,
-                           NAN3, clamped)
-        return ControlOutput(U, Ud, diag), est_dot
+        # the NamedTuples built with tuple.__new__ (their generated __new__ does the same)
+        diag = _tuple_new(Diagnostics, (float(mh), float(Jh), float(ch), Z, Zd, Ze,
+                                        (e1, e2, e3), rpose, NAN3, clamped))
+        return _tuple_new(ControlOutput, (U, Ud, diag)), est_dot
 
 
 CONTROLLER_SPECS = (ControllerSpec(
