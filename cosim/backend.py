@@ -36,7 +36,7 @@ import threading
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
-from hdl.avalon import Response
+from hdl.spec.bus import Response
 from hdl.sim import BusTimeout, _transfer
 
 __all__ = ["BusResult", "AdvanceResult", "HardwareBackend", "PysimBackend", "BackendError",

@@ -24,11 +24,10 @@ cycles and output events as the RTL (tests/test_backends.py).
 
 from __future__ import annotations
 
-from hdl.avalon import Response
+from hdl.spec.bus import Response
 from hdl.model import _cores
-from hdl.sopc import SoPCConfig, memory_map
 from hdl.spec.base import DATA_WIDTH
-from hdl.spec.soc import system
+from hdl.spec.soc import SoPCConfig, memory_map, system
 
 from .backend import HardwareBackend, AdvanceResult, BusResult, BackendError
 

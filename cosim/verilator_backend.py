@@ -45,7 +45,7 @@ import numpy as np
 
 from hdl.toolchain import SETUP_HINT, ToolError, cache_dir, verilator_tools
 
-from hdl.avalon import Response
+from hdl.spec.bus import Response
 
 from .backend import HardwareBackend, AdvanceResult, BusResult, BackendError, _ports_of
 

@@ -27,23 +27,16 @@ Conventions of this fabric
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 
 from amaranth.hdl import Module, Signal, Cat, Const, Elaboratable
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
+from .spec.bus import Response
+
 __all__ = ["Response", "Signature", "Decoder", "ErrorResponder", "ProtocolChecker",
            "ProtocolError", "Window"]
-
-
-class Response(enum.IntEnum):
-    """Avalon-MM ``response`` encodings."""
-    OKAY = 0b00
-    RESERVED = 0b01
-    SLVERR = 0b10
-    DECODEERROR = 0b11
 
 
 class Signature(wiring.Signature):

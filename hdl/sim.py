@@ -7,7 +7,7 @@ really takes.
 
 from __future__ import annotations
 
-from .avalon import Response
+from .spec.bus import Response
 
 __all__ = ["BusTimeout", "avalon_read", "avalon_write"]
 
