@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Signal", "SIGNALS", "signal_table", "Progress", "RunFolder", "provenance",
-           "save_telemetry", "load_telemetry", "write_json"]
+           "save_telemetry", "load_telemetry", "write_json", "describe_error"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,11 @@ SIGNALS = {
     "est": Signal(("kg", "kg m^2", "N"), ("m_hat", "J_hat", "c_hat"),
                   "adaptive estimates (NaN for the baselines)"),
     "Ze": Signal(("m", "rad", "rad"), ("r", "phi", "theta"), "polar tracking error"),
+    "Zd": Signal(("m", "rad", "rad"), ("r", "phi", "theta"), "polar reference (ideal mode)"),
+    "eta": Signal(("m/s", "rad/s", "rad/s"), ("r", "phi", "theta"),
+                  "backstepping error Z' + K1 Ze - Zd' (adaptive laws; NaN otherwise)"),
+    "v_cmd": Signal("m/s", _WHEELS, "wheel-speed command of the PI loop (baselines; NaN "
+                                    "otherwise)"),
     "odo_pose": Signal(_POSE_U, _POSE, "pose from the firmware's dead reckoning"),
     "odo_rate": Signal(_RATE_U, ("vx", "vy", "omega"), "pose rate the controller is given"),
     "wheel_speed_est": Signal("m/s", _WHEELS, "wheel rim speeds the controller is given"),
@@ -191,6 +196,12 @@ class Progress:
                                         "{total:.2f} s [{elapsed}<{remaining}{postfix}]")
         self._last = 0.0
 
+    @property
+    def active(self) -> bool:
+        """True while a bar is drawn; callers pass ``None`` instead of an inactive
+        progress, so that a run without a terminal pays nothing per sample."""
+        return self._bar is not None
+
     def __call__(self, t, total=None, force=False):
         if self._bar is None:
             return
@@ -216,7 +227,10 @@ class RunFolder:
 
     Parameters
     ----------
-    out : path
+    out : path or None
+        The folder (created if missing). ``None``: nothing is written, the
+        metrics (with their provenance) are only returned (``run_sampled``
+        without ``out``).
     head : dict
         What ``metrics.json`` says from the start (scenario, mode, options...).
     scenario_text : str
@@ -225,27 +239,36 @@ class RunFolder:
     """
 
     def __init__(self, out, head, scenario_text, options):
-        self.dir = Path(out)
-        if self.dir.exists() and not self.dir.is_dir():
-            raise FileExistsError(f"--out {str(self.dir)!r} is a file, expected a folder (or a "
-                                  f"path that does not exist yet)")
-        self.dir.mkdir(parents=True, exist_ok=True)
-        (self.dir / "scenario.toml").write_text(scenario_text, encoding="utf-8")
+        self.dir = None if out is None else Path(out)
+        if self.dir is not None:
+            if self.dir.exists() and not self.dir.is_dir():
+                raise FileExistsError(f"--out {str(self.dir)!r} is a file, expected a folder "
+                                      f"(or a path that does not exist yet)")
+            self.dir.mkdir(parents=True, exist_ok=True)
+            (self.dir / "scenario.toml").write_text(scenario_text, encoding="utf-8")
         self.head = dict(head, complete=False,
                          provenance=provenance(scenario_text, options))
-        write_json(self.dir / "metrics.json", self.head)
+        if self.dir is not None:
+            write_json(self.dir / "metrics.json", self.head)
         self.t0 = time.perf_counter()
 
     def finish(self, metrics: dict, tels: list, labels: list, error: str | None = None) -> dict:
-        """Write the telemetry (if any) and the final metrics; return them."""
+        """Write the telemetry of the cases that have samples (if any) and the final
+        metrics (``complete`` is ``error is None``); return the metrics."""
         m = dict(self.head)
         m.update(metrics)
         done = [t for t in tels if len(t["t"])]
-        if done:
+        if done and self.dir is not None:
             save_telemetry(self.dir / "telemetry.npz", done, labels[:len(done)])
         m["wall_time_s"] = time.perf_counter() - self.t0
         m["complete"] = error is None
         if error:
             m["error"] = error
-        write_json(self.dir / "metrics.json", m)
+        if self.dir is not None:
+            write_json(self.dir / "metrics.json", m)
         return m
+
+
+def describe_error(e: BaseException) -> str:
+    """How ``metrics.json`` records the exception that ended a run."""
+    return f"{type(e).__name__}: {e}"
