@@ -22,9 +22,7 @@ for ``--continuous``): ``scenario.toml`` (copy), ``metrics.json``,
 
 from __future__ import annotations
 
-import json
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +32,7 @@ from firmware.control import Measurement, make_controller
 
 from . import plant as pl
 from .metrics import combine_cases, compute_metrics
+from .runner import Progress, RunFolder, describe_error
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["RunResult", "run_case", "run_ideal", "add_parser"]
@@ -45,30 +44,6 @@ class RunResult:
     out_dir: Path
     metrics: dict
     telemetry: list = field(default_factory=list)
-
-
-class _Progress:
-    """A ``\\r``-rewritten progress line on stderr, at most once per second."""
-
-    def __init__(self, label: str, enabled: bool):
-        self.label, self.enabled = label, enabled
-        self.last = 0.0
-        self.shown = False
-
-    def __call__(self, t: float, T: float, force: bool = False):
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if force or now - self.last >= 1.0:
-            self.last = now
-            self.shown = True
-            sys.stderr.write(f"\r{self.label}: t = {t:7.2f} / {T:.2f} s ({100 * t / T:5.1f} %)")
-            sys.stderr.flush()
-
-    def done(self):
-        if self.enabled and self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def _alloc(n: int) -> dict:
@@ -160,18 +135,6 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
     return _trim({k: v for k, v in tel.items() if k != "n"}, tel["n"])
 
 
-def _save_telemetry(path: Path, tels: list[dict], labels: list[str]):
-    n = min(len(t["t"]) for t in tels) if tels else 0
-    arrays = {k: np.stack([t[k][:n] for t in tels]) for k in tels[0]} if tels else {}
-    np.savez_compressed(path, labels=np.array(labels), **arrays)
-
-
-def _write_json(path: Path, obj: dict):
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False, default=str) + "\n")
-    tmp.replace(path)
-
-
 def run_ideal(scenario: Scenario | str, controller: str | None = None, *,
               duration: float | None = None, out: Path | str | None = None,
               continuous: bool = False, float32: bool | None = None, plots: bool = True,
@@ -202,27 +165,26 @@ def run_ideal(scenario: Scenario | str, controller: str | None = None, *,
         raise ValueError(f"duration {duration!r}, expected > 0 s")
     mode = "ideal-ct" if continuous else "ideal"
     out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{controller}-{mode}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "scenario.toml").write_text(sc.raw.get("_text", ""), encoding="utf-8")
+    labels = [c.label or "main" for c in sc.cases]
     head = {"scenario": sc.name, "controller": controller, "mode": mode,
             "dt": sc.hardware.dt, "duration": duration, "u_max": sc.hardware.u_max,
-            "steady_from": sc.steady_from, "cases": [c.label or "main" for c in sc.cases],
-            "complete": False}
-    _write_json(out_dir / "metrics.json", head)
-    t0 = time.perf_counter()
+            "steady_from": sc.steady_from, "cases": labels}
+    options = {"mode": mode, "controller": controller, "duration": duration,
+               "continuous": bool(continuous), "float32": float32,
+               "control_hz": sc.hardware.control_hz, "cases": labels}
+    folder = RunFolder(out_dir, head, sc.raw.get("_text", ""), options)
     tels: list[dict] = []
-    labels = [c.label or "main" for c in sc.cases]
-    complete = False
     error = None
     try:
         for i, case in enumerate(sc.cases):
             lab = f"{sc.name}/{controller}" + (f" {case.label} ({i + 1}/{len(sc.cases)})"
                                                if case.label else "")
-            prog = _Progress(lab, progress)
+            prog = Progress(lab, duration, enabled=progress)
             sink: list = []
             try:
                 tels.append(run_case(sc, case, controller, duration, continuous=continuous,
-                                     float32=float32, progress=prog, sink=sink))
+                                     float32=float32, progress=prog if prog.active else None,
+                                     sink=sink))
             except BaseException:
                 if sink:
                     n = sink[0]["n"]
@@ -230,28 +192,21 @@ def run_ideal(scenario: Scenario | str, controller: str | None = None, *,
                 raise
             finally:
                 prog.done()
-        complete = True
     except BaseException as e:  # noqa: BLE001 - we re-raise after saving
-        error = f"{type(e).__name__}: {e}"
+        error = describe_error(e)
         raise
     finally:
-        wall = time.perf_counter() - t0
-        m = dict(head)
+        m = {}
         done = [t for t in tels if len(t["t"])]
         if done:
             m.update(combine_cases(done, sc.hardware.u_max, sc.steady_from))
             if len(done) > 1:
                 m["per_case"] = {labels[i]: compute_metrics(t, sc.hardware.u_max, sc.steady_from)
                                  for i, t in enumerate(done)}
-            _save_telemetry(out_dir / "telemetry.npz", done, labels[:len(done)])
-        m["wall_time_s"] = wall
-        m["complete"] = complete
-        if error:
-            m["error"] = error
-        _write_json(out_dir / "metrics.json", m)
-        if complete and plots and done:
-            from .plots import plot_run
-            plot_run(done, out_dir, f"{sc.name} / {controller}", sc.hardware.u_max)
+        m = folder.finish(m, tels, labels, error)
+    if plots and done:
+        from .plots import plot_run
+        plot_run(done, out_dir, f"{sc.name} / {controller}", sc.hardware.u_max)
     return RunResult(out_dir, m, tels)
 
 

@@ -1,43 +1,158 @@
-"""PNG figures of runs, like the paper's (matplotlib, Agg backend).
+"""PNG figures of runs, like the paper's (matplotlib, Agg).
 
-Shared by the ideal mode and the co-simulation; the models and controllers
-never plot.  Telemetry layout: see :mod:`cosim.metrics`.
+Shared by the ideal, sampled and co-simulated modes; the models and
+controllers never plot. Telemetry layout: see :mod:`cosim.metrics` and
+:data:`cosim.runner.SIGNALS`.
+
+What a figure costs, and what it shows
+--------------------------------------
+A 40 s run has 40 000 samples per line, far more than an axes has pixel
+columns (about 600-700 here). Before a line is drawn it is thinned to what
+the pixels can show, without losing what a reader sees:
+
+* a line over time keeps, per bin of samples (about two bins per pixel
+  column), the sample with the smallest and the one with the largest value,
+  in time order (:func:`envelope`): every peak, every rail hit and the full
+  vertical extent of a fast oscillation survive, and the line looks as the
+  full one does at this resolution;
+* a path in the plane keeps the first and last point and every point that
+  enters a new cell of a grid finer than half a pixel (:func:`thin_path`).
+
+The layout is fixed (margins chosen for these sizes, no ``bbox_inches=
+"tight"``, which draws every figure twice), legends have a fixed place on
+time axes, and matplotlib is imported only when a figure is drawn (the
+``Figure`` class directly, no ``pyplot`` state).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .metrics import errors
 
-from .metrics import errors  # noqa: E402
+__all__ = ["plot_run", "plot_compare", "plot_overlay", "envelope", "thin_path"]
 
-__all__ = ["plot_run", "plot_compare"]
+_COLORS = {"adaptive": "C0", "polar": "C1", "cartesian": "C2", "improved": "C3"}
+_DPI = 110
+#: bins per inch of axes width for :func:`envelope` (two per pixel column at _DPI)
+_BINS_PER_INCH = 2 * _DPI
+#: grid cells per axes span for :func:`thin_path` (about 2.5 per pixel)
+_PATH_CELLS = 1600
 
-_COLORS = {"adaptive": "C0", "polar": "C1", "cartesian": "C2"}
+
+def envelope(t, y, bins: int):
+    """``(t, y)`` thinned to the smallest and the largest sample of each of ``bins``
+    equal bins of samples, in time order (``2 bins`` points at most; a series
+    that short is returned as it is). NaN samples are skipped inside a bin; a
+    bin of NaN only stays NaN (a gap)."""
+    t, y = np.asarray(t), np.asarray(y, dtype=float)
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
+        raise ValueError(f"bins {bins!r}, expected an integer >= 1")
+    n = len(y)
+    if len(t) != n:
+        raise ValueError(f"t has {len(t)} samples and y {n}, expected the same number")
+    if n <= 2 * bins:
+        return t, y
+    b = -(-n // bins)                      # samples per bin
+    nb = -(-n // b)
+    pad = nb * b - n
+    yy = np.concatenate([y, np.repeat(y[-1:], pad)]) if pad else y
+    Y = yy.reshape(nb, b)
+    nan = np.isnan(Y)
+    lo = np.where(nan, np.inf, Y).argmin(axis=1)
+    hi = np.where(nan, -np.inf, Y).argmax(axis=1)
+    i = np.stack([np.minimum(lo, hi), np.maximum(lo, hi)], axis=1) + (np.arange(nb) * b)[:, None]
+    i = np.minimum(i.ravel(), n - 1)
+    return t[i], y[i]
 
 
-def _path(ax, tels, color="C0", label="actual", ref=True):
+def thin_path(x, y, cell: float):
+    """The points of the path ``(x, y)`` that enter a new square of side ``cell``
+    (data units), with the first and the last point."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    n = len(x)
+    if not cell > 0 or n <= 2:
+        return x, y
+    with np.errstate(invalid="ignore"):
+        cx, cy = np.floor(x / cell), np.floor(y / cell)
+    keep = np.ones(n, dtype=bool)
+    keep[1:-1] = (cx[1:-1] != cx[:-2]) | (cy[1:-1] != cy[:-2])
+    return x[keep], y[keep]
+
+
+def _figure(w, h, nrows=1, ncols=1, *, sharex=False, left=0.1, right=0.97, bottom=0.08,
+            top=0.92, hspace=0.12, wspace=0.25):
+    """A pyplot-free figure with a fixed layout; returns ``(fig, axes)``."""
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(w, h), dpi=_DPI)
+    axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top, hspace=hspace,
+                        wspace=wspace)
+    return fig, axs
+
+
+def _bins(ax):
+    """Bins for :func:`envelope` on this axes: about two per pixel column."""
+    fig = ax.get_figure()
+    return max(100, int(ax.get_position().width * fig.get_figwidth() * _BINS_PER_INCH))
+
+
+def _span(lines):
+    """Cell size for :func:`thin_path` from the extent of every ``(x, y)`` in ``lines``."""
+    xs = [np.asarray(a, float) for a, _ in lines]
+    ys = [np.asarray(b, float) for _, b in lines]
+    with np.errstate(invalid="ignore"):
+        ext = [np.nanmax(v) - np.nanmin(v) for v in xs + ys if np.isfinite(v).any()]
+    return max(ext, default=0.0) / _PATH_CELLS
+
+
+def _line(ax, t, y, *args, **kw):
+    tt, yy = envelope(t, y, _bins(ax))
+    return ax.plot(tt, yy, *args, **kw)
+
+
+def _save(fig, path):
+    """PNG at zlib level 1: a third of the encoding time of the default 6, for
+    files about a third larger."""
+    path = Path(path)
+    fig.savefig(path, dpi=_DPI, pil_kwargs={"compress_level": 1})
+    return path
+
+
+def _log_axis(ax):
+    """Log y axis whose tick labels are plain text (no mathtext to lay out)."""
+    from matplotlib.ticker import LogFormatter, NullLocator
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=True))
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
+def _path(ax, tels, color="C0", label="actual", ref=True, cell=None):
+    if cell is None:
+        lines = [(tl["x"][:, 0], tl["x"][:, 1]) for tl in tels]
+        if ref:
+            lines += [(tl["ref_pose"][:, 0], tl["ref_pose"][:, 1]) for tl in tels]
+        cell = _span(lines)
     for i, tl in enumerate(tels):
         x, r = np.asarray(tl["x"]), np.asarray(tl["ref_pose"])
         if ref:
-            ax.plot(r[:, 0], r[:, 1], "k--", lw=1, label="desired" if i == 0 else None)
+            ax.plot(*thin_path(r[:, 0], r[:, 1], cell), "k--", lw=1,
+                    label="desired" if i == 0 else None)
             ax.plot(r[-1, 0], r[-1, 1], "kx")
-        ax.plot(x[:, 0], x[:, 1], color=color, lw=1.2, label=label if i == 0 else None)
+        ax.plot(*thin_path(x[:, 0], x[:, 1], cell), color=color, lw=1.2,
+                label=label if i == 0 else None)
         ax.plot(x[0, 0], x[0, 1], "o", color=color, ms=3)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
 
 
 def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[Path]:
-    """Write ``path.png``, ``errors.png``, ``estimates.png``, ``voltages.png``.
+    """Write ``path.png``, ``errors.png``, ``estimates.png`` (adaptive laws only),
+    ``voltages.png``.
 
     Parameters
     ----------
@@ -49,59 +164,113 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
     """
     out_dir = Path(out_dir)
     files = []
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, axs = _figure(6, 6, left=0.13, right=0.96, bottom=0.09, top=0.93)
+    ax = axs[0, 0]
     _path(ax, tels)
-    ax.set_title(f"{title}: path")
-    files.append(out_dir / "path.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{title}: path", fontsize=10)
+    files.append(_save(fig, out_dir / "path.png"))
 
-    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i, tl in enumerate(tels):
+    fig, axs = _figure(8, 6, 2, 1, sharex=True, top=0.93)
+    for tl in tels:
         pe, he = errors(tl)
-        axs[0].plot(tl["t"], pe, lw=1)
-        axs[1].plot(tl["t"], he, lw=1)
-    axs[0].set_ylabel("position error (m)")
-    axs[1].set_ylabel("heading error (rad)")
-    axs[1].set_xlabel("t (s)")
-    for a in axs:
+        _line(axs[0, 0], tl["t"], pe, lw=1)
+        _line(axs[1, 0], tl["t"], he, lw=1)
+    axs[0, 0].set_ylabel("position error (m)")
+    axs[1, 0].set_ylabel("heading error (rad)")
+    axs[1, 0].set_xlabel("t (s)")
+    for a in axs[:, 0]:
         a.grid(True, alpha=0.3)
-    axs[0].set_title(f"{title}: tracking errors")
-    files.append(out_dir / "errors.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    axs[0, 0].set_title(f"{title}: tracking errors", fontsize=10)
+    files.append(_save(fig, out_dir / "errors.png"))
 
     est = np.asarray(tels[-1]["est"])
     if np.any(np.isfinite(est)):
-        fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+        fig, axs = _figure(8, 7, 3, 1, sharex=True, left=0.11, top=0.94, bottom=0.07)
         for tl in tels:
             e = np.asarray(tl["est"])
-            for k, lab in enumerate(("m_hat (kg)", "J_hat (kg m²)", "c_hat")):
-                axs[k].plot(tl["t"], e[:, k], lw=1)
-                axs[k].set_ylabel(lab)
-                axs[k].grid(True, alpha=0.3)
-        axs[0].set_title(f"{title}: estimates")
-        axs[2].set_xlabel("t (s)")
-        files.append(out_dir / "estimates.png")
-        fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-        plt.close(fig)
+            for k in range(3):
+                _line(axs[k, 0], tl["t"], e[:, k], lw=1)
+        for k, lab in enumerate(("m_hat (kg)", "J_hat (kg m²)", "c_hat (N)")):
+            axs[k, 0].set_ylabel(lab)
+            axs[k, 0].grid(True, alpha=0.3)
+        axs[0, 0].set_title(f"{title}: estimates", fontsize=10)
+        axs[2, 0].set_xlabel("t (s)")
+        files.append(_save(fig, out_dir / "estimates.png"))
 
-    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fig, axs = _figure(8, 7, 3, 1, sharex=True, top=0.94, bottom=0.07)
     for tl in tels:
         U = np.asarray(tl["U"])
         for k in range(3):
-            axs[k].plot(tl["t"], U[:, k], lw=0.8)
+            _line(axs[k, 0], tl["t"], U[:, k], lw=0.8)
     for k in range(3):
-        axs[k].axhline(u_max, color="r", lw=0.6, ls=":")
-        axs[k].axhline(-u_max, color="r", lw=0.6, ls=":")
-        axs[k].set_ylabel(f"U{k + 1} (V)")
-        axs[k].grid(True, alpha=0.3)
-    axs[0].set_title(f"{title}: wheel voltages")
-    axs[2].set_xlabel("t (s)")
-    files.append(out_dir / "voltages.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+        axs[k, 0].axhline(u_max, color="r", lw=0.6, ls=":")
+        axs[k, 0].axhline(-u_max, color="r", lw=0.6, ls=":")
+        axs[k, 0].set_ylabel(f"U{k + 1} (V)")
+        axs[k, 0].grid(True, alpha=0.3)
+    axs[0, 0].set_title(f"{title}: wheel voltages", fontsize=10)
+    axs[2, 0].set_xlabel("t (s)")
+    files.append(_save(fig, out_dir / "voltages.png"))
     return files
+
+
+def plot_overlay(tels: list[dict], ideal_tels: list[dict] | None, path: Path,
+                 title: str) -> Path:
+    """Co-simulated over ideal mode (``cosim_vs_ideal.png``): path (with the
+    odometry), position error, voltages of the first case, dead-reckoning drift."""
+    fig, axs = _figure(12, 9, 2, 2, left=0.07, right=0.98, bottom=0.06, top=0.93,
+                       hspace=0.25, wspace=0.2)
+    ax = axs[0, 0]
+    lines = [(t["x"][:, 0], t["x"][:, 1]) for t in tels + (ideal_tels or [])]
+    lines += [(t["ref_pose"][:, 0], t["ref_pose"][:, 1]) for t in tels]
+    cell = _span(lines)
+    for i, t in enumerate(tels):
+        ax.plot(*thin_path(t["ref_pose"][:, 0], t["ref_pose"][:, 1], cell), "k--", lw=0.8,
+                label="reference" if i == 0 else None)
+        ax.plot(*thin_path(t["x"][:, 0], t["x"][:, 1], cell), "C0", lw=1.2,
+                label="co-simulated (true)" if i == 0 else None)
+        ax.plot(*thin_path(t["odo_pose"][:, 0], t["odo_pose"][:, 1], cell), "C2:", lw=1,
+                label="odometry" if i == 0 else None)
+    for i, t in enumerate(ideal_tels or []):
+        ax.plot(*thin_path(t["x"][:, 0], t["x"][:, 1], cell), "C1", lw=1, alpha=0.7,
+                label="ideal mode" if i == 0 else None)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.legend(fontsize=8, loc="best")
+    ax.set_title("path", fontsize=10)
+
+    ax = axs[0, 1]
+    _log_axis(ax)
+    for i, t in enumerate(tels):
+        pe, _ = errors(t)
+        _line(ax, t["t"], np.maximum(pe, 1e-6), "C0", lw=1,
+              label="co-simulated" if i == 0 else None)
+    for i, t in enumerate(ideal_tels or []):
+        pe, _ = errors(t)
+        _line(ax, t["t"], np.maximum(pe, 1e-6), "C1", lw=1, alpha=0.7,
+              label="ideal" if i == 0 else None)
+    ax.set_xlabel("t (s)"), ax.set_ylabel("position error (m)")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title("tracking error", fontsize=10)
+
+    ax = axs[1, 0]
+    t = tels[0]
+    for w in range(3):
+        _line(ax, t["t"], t["U"][:, w], lw=0.8, label=f"U{w + 1} co-sim")
+    if ideal_tels:
+        _line(ax, ideal_tels[0]["t"], ideal_tels[0]["U"][:, 0], "k", lw=0.6, alpha=0.6,
+              label="U1 ideal")
+    ax.set_xlabel("t (s)"), ax.set_ylabel("V"), ax.legend(fontsize=8, ncol=2, loc="upper right")
+    ax.set_title("wheel voltages (first case)", fontsize=10)
+
+    ax = axs[1, 1]
+    _log_axis(ax)
+    for i, t in enumerate(tels):
+        d = np.hypot(t["odo_pose"][:, 0] - t["x"][:, 0], t["odo_pose"][:, 1] - t["x"][:, 1])
+        _line(ax, t["t"], np.maximum(d, 1e-7), lw=1)
+    ax.set_xlabel("t (s)"), ax.set_ylabel("|odometry − true| (m)")
+    ax.set_title("dead-reckoning drift", fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    return _save(fig, path)
 
 
 def plot_compare(runs: dict[str, list[dict]], out_path: Path, title: str, u_max: float) -> Path:
@@ -111,30 +280,31 @@ def plot_compare(runs: dict[str, list[dict]], out_path: Path, title: str, u_max:
     ----------
     runs : dict controller name -> list of telemetry dicts
     """
-    fig, axs = plt.subplots(2, 2, figsize=(12, 9))
+    fig, axs = _figure(12, 9, 2, 2, left=0.07, right=0.98, bottom=0.06, top=0.95,
+                       hspace=0.22, wspace=0.2)
+    lines = [(tl["x"][:, 0], tl["x"][:, 1]) for tels in runs.values() for tl in tels]
+    cell = _span(lines)
     first = True
     for name, tels in runs.items():
         c = _COLORS.get(name, None)
-        _path(axs[0, 0], tels, color=c, label=name, ref=first)
+        _path(axs[0, 0], tels, color=c, label=name, ref=first, cell=cell)
         first = False
         for i, tl in enumerate(tels):
             pe, he = errors(tl)
             lab = name if i == 0 else None
-            axs[0, 1].plot(tl["t"], pe, color=c, lw=1, label=lab)
-            axs[1, 0].plot(tl["t"], he, color=c, lw=1, label=lab)
-            axs[1, 1].plot(tl["t"], np.max(np.abs(np.asarray(tl["U"])), axis=1), color=c,
-                           lw=0.8, label=lab)
-    axs[0, 0].set_title(f"{title}: paths")
+            _line(axs[0, 1], tl["t"], pe, color=c, lw=1, label=lab)
+            _line(axs[1, 0], tl["t"], he, color=c, lw=1, label=lab)
+            _line(axs[1, 1], tl["t"], np.max(np.abs(np.asarray(tl["U"])), axis=1), color=c,
+                  lw=0.8, label=lab)
+    axs[0, 0].legend(loc="best", fontsize=8)
+    axs[0, 0].set_title(f"{title}: paths", fontsize=10)
     axs[0, 1].set_ylabel("position error (m)")
-    axs[0, 1].set_yscale("log")
+    _log_axis(axs[0, 1])
     axs[1, 0].set_ylabel("heading error (rad)")
     axs[1, 1].set_ylabel("max_i |U_i| (V)")
     axs[1, 1].axhline(u_max, color="r", lw=0.6, ls=":")
     for a in (axs[0, 1], axs[1, 0], axs[1, 1]):
         a.set_xlabel("t (s)")
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out_path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return Path(out_path)
+        a.legend(fontsize=8, loc="upper right")
+    return _save(fig, out_path)

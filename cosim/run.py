@@ -24,7 +24,6 @@ two counts); the same scenario and seed give bit-identical results.
 from __future__ import annotations
 
 import argparse
-import json
 import random
 import sys
 import time
@@ -45,6 +44,7 @@ from .backend import make_backend, BACKENDS
 from .encoder import EncoderParams
 from .engine import fill_waves, hardware_side
 from .metrics import combine_cases, compute_metrics
+from .runner import Progress, RunFolder, describe_error
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult"]
@@ -55,31 +55,6 @@ class CoSimResult:
     out_dir: Path | None
     metrics: dict
     telemetry: list = field(default_factory=list)
-
-
-class _Progress:
-    def __init__(self, label, enabled, duration):
-        self.label, self.enabled, self.T = label, enabled, duration
-        self.t0 = time.perf_counter()
-        self.last = 0.0
-        self.shown = False
-
-    def __call__(self, t, force=False):
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if force or now - self.last >= 1.0:
-            self.last = now
-            self.shown = True
-            wall = max(now - self.t0, 1e-9)
-            sys.stderr.write(f"\r{self.label}: t = {t:7.3f} / {self.T:.2f} s "
-                             f"({100 * t / self.T:5.1f} %), {t / wall:6.3f}x real time")
-            sys.stderr.flush()
-
-    def done(self):
-        if self.enabled and self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def _hardware(sc: Scenario, clock_hz=None, control_hz=None):
@@ -204,34 +179,6 @@ def _assemble(truth, fw):
     return tel
 
 
-def _write_json(path: Path, obj: dict):
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False, default=_json_default) + "\n")
-    tmp.replace(path)
-
-
-def _json_default(o):
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        v = float(o)
-        return None if np.isnan(v) else v
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def _clean(obj):
-    """NaN → None, recursively (metrics.json is strict JSON)."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and obj != obj:
-        return None
-    return obj
-
-
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
               progress=True, cases=None) -> CoSimResult:
@@ -248,21 +195,24 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
         raise ScenarioError(f"duration {duration!r}, expected > 0 s")
     selected = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
     out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{controller}-{backend}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "scenario.toml").write_text(sc.raw.get("_text", ""), encoding="utf-8")
     labels = [c.label or "main" for c in selected]
     head = {"scenario": sc.name, "controller": controller, "mode": "cosim", "backend": backend,
             "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "duration": duration,
-            "seed": seed, "u_max": hw.u_max, "steady_from": sc.steady_from, "cases": labels,
-            "complete": False}
-    _write_json(out_dir / "metrics.json", head)
+            "seed": seed, "u_max": hw.u_max, "steady_from": sc.steady_from, "cases": labels}
+    options = {"mode": "cosim", "controller": controller, "backend": backend,
+               "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "duration": duration,
+               "seed": seed, "cases": labels,
+               "case_indices": None if cases is None else [int(i) for i in cases],
+               "waves": list(waves) if waves else None, "ideal_overlay": bool(ideal and plots)}
+    folder = RunFolder(out_dir, head, sc.raw.get("_text", ""), options)
+    # the ideal-mode runs of the overlay plot go on in a worker meanwhile
+    overlay = _IdealOverlay(sc, selected, controller, duration) if plots and ideal else None
     tels, reports = [], []
     error = None
-    t0 = time.perf_counter()
     try:
         for i, case in enumerate(selected):
             lab = f"{sc.name}/{controller}/{backend}" + (f" {case.label}" if case.label else "")
-            prog = _Progress(lab, progress, duration)
+            prog = Progress(lab, duration, enabled=progress)
             sink = []
             rec = None
             if waves and i == 0:
@@ -273,7 +223,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                                    clock_hz=hw.clock_hz)
             try:
                 tel, rep = run_case_cosim(sc, case, controller, duration, backend=backend,
-                                          hw=hw, seed=seed + i, progress=prog, sink=sink,
+                                          hw=hw, seed=seed + i,
+                                          progress=prog if prog.active else None, sink=sink,
                                           waves=rec)
             except BaseException:
                 if len(sink) == 2 and sink[0]["n"]:
@@ -286,17 +237,18 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             if rec is not None:
                 rec.write(out_dir / "waves.vcd")
     except BaseException as e:
-        error = f"{type(e).__name__}: {e}"
+        error = describe_error(e)
+        if overlay is not None:
+            overlay.cancel()
         raise
     finally:
-        m = dict(head)
+        m = {}
         done = [t for t in tels if len(t["t"])]
         if done:
             m.update(combine_cases(done, hw.u_max, sc.steady_from))
             if len(done) > 1:
                 m["per_case"] = {labels[i]: compute_metrics(t, hw.u_max, sc.steady_from)
                                  for i, t in enumerate(done)}
-            _save_npz(out_dir / "telemetry.npz", done, labels[:len(done)])
         if reports:
             m["firmware"] = reports if len(reports) > 1 else reports[0]
             m["cpu_load_percent"] = [r["rtos"].get("cpu_usage_pct")
@@ -305,86 +257,80 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             m["overruns"] = sum(r["overruns"] for r in reports)
             m["qep_phase_errors"] = [r["phase_errors"] for r in reports]
             m["real_time_factor"] = [r["engine"]["real_time_factor"] for r in reports]
-        m["wall_time_s"] = time.perf_counter() - t0
-        m["complete"] = error is None and len(reports) == len(selected)
-        if error:
-            m["error"] = error
-        _write_json(out_dir / "metrics.json", _clean(m))
+        m = folder.finish(m, tels, labels, error)
     if plots and done:
-        ideal_tels = None
-        if ideal:
-            from .ideal import run_case
-            ideal_tels = [run_case(sc, c, controller, duration) for c in selected]
-        from .plots import plot_run
+        ideal_tels = overlay.result() if overlay is not None else None
+        from .plots import plot_overlay, plot_run
         plot_run(done, out_dir, f"{sc.name} / {controller} / {backend} (co-simulated)",
                  hw.u_max)
-        _plot_overlay(done, ideal_tels, out_dir, sc, controller, backend)
+        plot_overlay(done, ideal_tels, out_dir / "cosim_vs_ideal.png",
+                     f"{sc.name} / {controller}: co-simulated on {backend} vs ideal mode")
+    elif overlay is not None:
+        overlay.cancel()
     return CoSimResult(out_dir, m, tels)
 
 
-def _save_npz(path, tels, labels):
-    n = min(len(t["t"]) for t in tels)
-    keys = sorted(set.intersection(*(set(t) for t in tels)))
-    np.savez_compressed(path, labels=np.array(labels),
-                        **{k: np.stack([np.asarray(t[k])[:n] for t in tels]) for k in keys})
+def _ideal_runs(sc, cases, controller, duration):
+    from .ideal import run_case
+    return [run_case(sc, c, controller, duration) for c in cases]
 
 
-def _plot_overlay(tels, ideal_tels, out_dir, sc, controller, backend):
-    """Co-simulated vs ideal: path, position error, voltages; odometry vs truth."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from .metrics import errors
-    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
-    ax = axes[0, 0]
-    for i, t in enumerate(tels):
-        ax.plot(t["ref_pose"][:, 0], t["ref_pose"][:, 1], "k--", lw=0.8,
-                label="reference" if i == 0 else None)
-        ax.plot(t["x"][:, 0], t["x"][:, 1], "C0", lw=1.2,
-                label="co-simulated (true)" if i == 0 else None)
-        ax.plot(t["odo_pose"][:, 0], t["odo_pose"][:, 1], "C2:", lw=1,
-                label="odometry" if i == 0 else None)
-    if ideal_tels:
-        for i, t in enumerate(ideal_tels):
-            ax.plot(t["x"][:, 0], t["x"][:, 1], "C1", lw=1, alpha=0.7,
-                    label="ideal mode" if i == 0 else None)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.legend(fontsize=8)
-    ax.set_title("path")
-    ax = axes[0, 1]
-    for i, t in enumerate(tels):
-        pe, _ = errors(t)
-        ax.semilogy(t["t"], np.maximum(pe, 1e-6), "C0", lw=1,
-                    label="co-simulated" if i == 0 else None)
-    if ideal_tels:
-        for i, t in enumerate(ideal_tels):
-            pe, _ = errors(t)
-            ax.semilogy(t["t"], np.maximum(pe, 1e-6), "C1", lw=1, alpha=0.7,
-                        label="ideal" if i == 0 else None)
-    ax.set_xlabel("t (s)"), ax.set_ylabel("position error (m)"), ax.legend(fontsize=8)
-    ax.set_title("tracking error")
-    ax = axes[1, 0]
-    t = tels[0]
-    for w in range(3):
-        ax.plot(t["t"], t["U"][:, w], lw=0.8, label=f"U{w + 1} co-sim")
-    if ideal_tels:
-        ax.plot(ideal_tels[0]["t"], ideal_tels[0]["U"][:, 0], "k", lw=0.6, alpha=0.6,
-                label="U1 ideal")
-    ax.set_xlabel("t (s)"), ax.set_ylabel("V"), ax.legend(fontsize=8, ncol=2)
-    ax.set_title("wheel voltages (first case)")
-    ax = axes[1, 1]
-    for i, t in enumerate(tels):
-        d = np.hypot(t["odo_pose"][:, 0] - t["x"][:, 0], t["odo_pose"][:, 1] - t["x"][:, 1])
-        ax.semilogy(t["t"], np.maximum(d, 1e-7), lw=1,
-                    label=(t.get("label") or f"case {i + 1}") if i < 8 else None)
-    ax.set_xlabel("t (s)"), ax.set_ylabel("|odometry − true| (m)")
-    ax.set_title("dead-reckoning drift")
-    fig.suptitle(f"{sc.name} / {controller}: co-simulated on {backend} vs ideal mode")
-    fig.tight_layout()
-    p = out_dir / "cosim_vs_ideal.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+def _ideal_child(conn, args):
+    try:
+        conn.send((True, _ideal_runs(*args)))
+    except BaseException as e:  # noqa: BLE001 - reported to the parent
+        conn.send((False, describe_error(e)))
+    finally:
+        conn.close()
+
+
+class _IdealOverlay:
+    """The ideal-mode runs the overlay plot needs, computed in a forked worker
+    while the co-simulation runs (they cost about as much as it does), or in
+    this process when there is one CPU, no ``fork``, or this process is itself
+    a daemon worker (which may not have children). The results are those of
+    :func:`cosim.ideal.run_case` either way."""
+
+    def __init__(self, sc, cases, controller, duration):
+        import multiprocessing as mp
+        import os
+        self.args = (sc, list(cases), controller, duration)
+        self.proc = self.conn = None
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
+            (os.cpu_count() or 1)
+        if cpus < 2 or "fork" not in mp.get_all_start_methods() or \
+                mp.current_process().daemon:
+            return
+        ctx = mp.get_context("fork")
+        self.conn, child = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_ideal_child, args=(child, self.args), daemon=True,
+                                name="omnisopc-ideal-overlay")
+        self.proc.start()
+        child.close()
+
+    def result(self) -> list:
+        if self.proc is None:
+            return _ideal_runs(*self.args)
+        try:
+            ok, value = self.conn.recv()
+        except EOFError:
+            ok, value = False, f"the worker ended with exit code {self.proc.exitcode}"
+        finally:
+            self.conn.close()
+            self.proc.join()
+            self.proc = None
+        if not ok:
+            print(f"omnisopc run: the ideal-mode worker failed ({value}); running the ideal "
+                  f"mode here", file=sys.stderr)
+            return _ideal_runs(*self.args)
+        return value
+
+    def cancel(self):
+        if self.proc is not None:
+            self.proc.terminate()
+            self.proc.join()
+            self.conn.close()
+            self.proc = None
 
 
 def _parse_waves(text):

@@ -41,11 +41,9 @@ backend) by :func:`validate` (see ``docs/controller.md`` for the figures).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import random
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +54,7 @@ from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_
 from . import plant as pl
 from .ideal import _alloc, _record
 from .metrics import combine_cases, compute_metrics
+from .runner import Progress, RunFolder, describe_error, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["DEFAULT_LATENCY", "SampledLoop", "run_case_sampled", "run_sampled", "validate"]
@@ -118,19 +117,33 @@ class SampledLoop:
         return [math.floor(p * self.cpw / (2 * math.pi)) for p in self.x[6:9]]
 
     def measure(self) -> Measurement:
+        """What the controller is given now (from the plant's wheel angles)."""
         if not self.quantize:
             return Measurement(self.x[0:3].copy(), self.x[3:6].copy(), pl.wheel_speed(self.x))
-        pose = self.odo.update(self._counts())
+        return self.measure_counts(self._counts())
+
+    def measure_counts(self, counts) -> Measurement:
+        """Steps 2-3 of the module docstring on the QEP positions ``counts``: the
+        firmware's control task (:mod:`firmware.app`) does the same calls in the
+        same order on its snapshot (tests/test_runner.py ties the two sample
+        for sample on a co-simulated run)."""
+        pose = self.odo.update(counts)
         V = self.vel.update(self.odo.last_delta)
         rate = pose_rate_from_wheels(pose[2], V, self.sc.plant.L)
         return Measurement(np.array(pose), np.array(rate), np.array(V))
 
+    def dac_values(self, U) -> list:
+        """The signed DAC requests the firmware's driver writes for the motor
+        voltages ``U`` (:meth:`firmware.drivers.dac.DAC.write_volts`)."""
+        return [min(max(math.floor(float(u) / self.gain / self.lsb + 0.5), self.lo), self.hi)
+                for u in U]
+
     def applied(self, U) -> np.ndarray:
+        """Motor volts after the DAC and the drive rails."""
         if not self.quantize:
             return np.clip(np.asarray(U, float), -self.u_max, self.u_max)
         out = np.empty(3)
-        for i, u in enumerate(U):
-            v = min(max(math.floor(float(u) / self.gain / self.lsb + 0.5), self.lo), self.hi)
+        for i, v in enumerate(self.dac_values(U)):
             out[i] = min(max(v * self.lsb * self.gain, -self.u_max), self.u_max)
         return out
 
@@ -159,10 +172,13 @@ _KEYS3 = ("odo_pose", "odo_rate", "wheel_speed_est", "U_applied")
 
 def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
                      latency=DEFAULT_LATENCY, velocity_tau: float = 0.0, seed: int = 0,
-                     quantize: bool = True, params: dict | None = None, progress=None) -> dict:
+                     quantize: bool = True, params: dict | None = None, progress=None,
+                     sink=None) -> dict:
     """Run one case in sampled mode; return its telemetry.
 
     ``params`` overrides controller parameters (``make_controller`` keywords).
+    ``sink`` (a list) receives ``(telemetry, done)`` up front, ``done[0]`` the
+    number of samples recorded, so that a caller can save a partial run.
     """
     dt = sc.hardware.dt
     n = int(round(duration / dt))
@@ -173,6 +189,9 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
                        quantize=quantize)
     tel = _alloc(n)
     tel.update({k: np.full((n, 3), np.nan) for k in _KEYS3})
+    done = [0]
+    if sink is not None:
+        sink += [tel, done]
     for k in range(n):
         t, x, meas, out, Ua = loop.step()
         _record(tel, k, t, x, out)
@@ -181,46 +200,75 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
         tel["odo_rate"][k] = meas.pose_rate
         tel["wheel_speed_est"][k] = meas.wheel_speed
         tel["U_applied"][k] = Ua
-        if progress and k % 1000 == 0:
+        done[0] = k + 1
+        if progress and k % 100 == 0:
             progress(t, duration)
     return tel
 
 
 def run_sampled(scenario: Scenario | str, controller: str | None = None, *, duration=None,
                 out=None, latency=DEFAULT_LATENCY, velocity_tau: float = 0.0, seed: int = 0,
-                quantize: bool = True, params: dict | None = None, cases=None) -> dict:
+                quantize: bool = True, params: dict | None = None, cases=None,
+                progress: bool = True) -> dict:
     """Run a scenario (all or the selected cases) in sampled mode.
 
     Returns the metrics dict (as :func:`cosim.ideal.run_ideal`'s
-    ``metrics.json``) with the telemetry under ``"telemetry"``; writes
-    ``metrics.json`` and ``telemetry.npz`` to ``out`` if given.
+    ``metrics.json``, with ``provenance``) with the telemetry under
+    ``"telemetry"``; writes the run folder (:class:`cosim.runner.RunFolder`:
+    ``scenario.toml``, ``metrics.json``, ``telemetry.npz``) to ``out`` if given.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     controller = controller or sc.controller
     if controller not in CONTROLLER_NAMES:
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
     duration = sc.duration if duration is None else float(duration)
+    if not duration > 0:
+        raise ScenarioError(f"duration {duration!r}, expected > 0 s")
     sel = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
-    t0 = time.perf_counter()
-    tels = [run_case_sampled(sc, c, controller, duration, latency=latency,
-                             velocity_tau=velocity_tau, seed=seed + i, quantize=quantize,
-                             params=params) for i, c in enumerate(sel)]
-    m = {"scenario": sc.name, "controller": controller, "mode": "sampled",
-         "latency": latency, "velocity_tau": velocity_tau, "duration": duration,
-         "u_max": sc.hardware.u_max, "steady_from": sc.steady_from}
-    m.update(combine_cases(tels, sc.hardware.u_max, sc.steady_from))
     labels = [c.label or "main" for c in sel]
-    if len(tels) > 1:
-        m["per_case"] = {labels[i]: compute_metrics(t, sc.hardware.u_max, sc.steady_from)
-                         for i, t in enumerate(tels)}
-    m["wall_time_s"] = time.perf_counter() - t0
-    m["complete"] = True
-    if out:
-        o = Path(out)
-        o.mkdir(parents=True, exist_ok=True)
-        (o / "metrics.json").write_text(json.dumps(m, indent=2, default=str) + "\n")
-        np.savez_compressed(o / "telemetry.npz", labels=np.array(labels),
-                            **{k: np.stack([t[k] for t in tels]) for k in tels[0]})
+    head = {"scenario": sc.name, "controller": controller, "mode": "sampled",
+            "latency": latency, "velocity_tau": velocity_tau, "duration": duration,
+            "seed": seed, "u_max": sc.hardware.u_max, "steady_from": sc.steady_from,
+            "cases": labels}
+    options = {"mode": "sampled", "controller": controller, "duration": duration,
+               "latency": latency, "velocity_tau": velocity_tau, "seed": seed,
+               "quantize": bool(quantize), "params": dict(params or {}),
+               "control_hz": sc.hardware.control_hz, "cases": labels}
+    folder = RunFolder(out, head, sc.raw.get("_text", ""), options)
+    tels = []
+    error = None
+    try:
+        for i, c in enumerate(sel):
+            prog = Progress(f"{sc.name}/{controller} sampled"
+                            + (f" {c.label} ({i + 1}/{len(sel)})" if c.label else ""),
+                            duration, enabled=progress)
+            sink: list = []
+            try:
+                tels.append(run_case_sampled(sc, c, controller, duration, latency=latency,
+                                             velocity_tau=velocity_tau, seed=seed + i,
+                                             quantize=quantize, params=params,
+                                             progress=prog if prog.active else None,
+                                             sink=sink))
+            except BaseException:
+                if sink:
+                    tel, done = sink
+                    tels.append({k: v[:done[0]] for k, v in tel.items()})
+                raise
+            finally:
+                prog.done()
+    except BaseException as e:  # noqa: BLE001 - re-raised after saving
+        error = describe_error(e)
+        raise
+    finally:
+        m = {}
+        done_tels = [t for t in tels if len(t["t"])]
+        if done_tels:
+            m.update(combine_cases(done_tels, sc.hardware.u_max, sc.steady_from))
+            if len(done_tels) > 1:
+                m["per_case"] = {labels[i]: compute_metrics(t, sc.hardware.u_max,
+                                                            sc.steady_from)
+                                 for i, t in enumerate(done_tels)}
+        m = folder.finish(m, tels, labels, error)
     m["telemetry"] = tels
     return m
 
@@ -242,26 +290,37 @@ def _window_metrics(tel, u_max, t_from=0.0):
 
 
 def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed: int = 0,
-             case: int = 0, cosim_tel: dict | None = None) -> dict:
-    """Sampled mode vs the co-simulation (model backend) on one short window.
+             case: int = 0, latency=DEFAULT_LATENCY, velocity_tau: float = 0.0,
+             cosim_tel: dict | None = None, sampled_tel: dict | None = None) -> dict:
+    """Sampled mode vs the co-simulation (model backend) on one case.
 
     Returns both sets of window metrics, and the RMS and max over the window
-    of the difference of the true positions (m) and of the applied voltages
-    ``U`` (V) sample by sample.
+    of the difference of the true positions (m) and of the commanded voltages
+    ``U`` (V) sample by sample. ``cosim_tel`` / ``sampled_tel``: telemetry
+    already computed (with the same case, duration and seed). ``omnisopc
+    sampled --validate`` calls it on the first case of its run.
     """
     sc = sc if isinstance(sc, Scenario) else load_scenario(sc)
+    if not 0 <= case < len(sc.cases):
+        raise ScenarioError(f"case {case!r}, expected 0..{len(sc.cases) - 1}")
     if cosim_tel is None:
         from .run import run_case_cosim
         cosim_tel, _ = run_case_cosim(sc, sc.cases[case], controller, duration, backend="model",
                                       seed=seed)
-    st = run_case_sampled(sc, sc.cases[case], controller, duration, seed=seed)
+    st = sampled_tel if sampled_tel is not None else run_case_sampled(
+        sc, sc.cases[case], controller, duration, latency=latency, velocity_tau=velocity_tau,
+        seed=seed)
     n = min(len(st["t"]), len(cosim_tel["t"]))
+    if n < 2:
+        raise ValueError(f"validate: {n} common samples, expected at least 2 "
+                         f"(duration {duration!r} s)")
     # cosim truth row k is at the end of period k; sampled row k at its start
     xs = np.asarray(st["x"])[1:n]
     xc = np.asarray(cosim_tel["x"])[:n - 1]
     dp = np.hypot(xs[:, 0] - xc[:, 0], xs[:, 1] - xc[:, 1])
     du = np.abs(np.asarray(st["U"])[:n] - np.asarray(cosim_tel["U"])[:n])
-    return {"sampled": _window_metrics(st, sc.hardware.u_max),
+    return {"case": case, "duration": duration, "samples": n,
+            "sampled": _window_metrics(st, sc.hardware.u_max),
             "cosim": _window_metrics(cosim_tel, sc.hardware.u_max),
             "pos_diff_rms": float(np.sqrt(np.mean(dp ** 2))), "pos_diff_max": float(dp.max()),
             "U_diff_rms": float(np.sqrt(np.mean(du ** 2))), "U_diff_max": float(du.max())}
@@ -287,22 +346,41 @@ def _arguments(p):
     p.add_argument("--velocity-tau", type=float, default=0.0,
                    help="low-pass time constant of the velocity estimate, s")
     p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")
-    p.add_argument("--out", type=Path, default=None, help="run folder")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run folder (default: runs/<scenario>-<controller>-sampled)")
+    p.add_argument("--validate", action="store_true",
+                   help="also co-simulate the first case (model backend, same duration and "
+                        "seed) and record the sample-by-sample difference under "
+                        "'validation' in metrics.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
 def _run(a) -> int:
     try:
-        m = run_sampled(a.scenario, a.controller, duration=a.duration, out=a.out,
-                        latency=a.latency, velocity_tau=a.velocity_tau, seed=a.seed)
-    except ScenarioError as e:
+        sc = load_scenario(a.scenario)
+        controller = a.controller or sc.controller
+        out = a.out or Path("runs") / f"{sc.name}-{controller}-sampled"
+        m = run_sampled(sc, controller, duration=a.duration, out=out, latency=a.latency,
+                        velocity_tau=a.velocity_tau, seed=a.seed, progress=not a.quiet)
+    except (ScenarioError, ValueError) as e:
         print(f"omnisopc sampled: {e}", file=sys.stderr)
         return 2
+    tels = m.pop("telemetry")
     s = m["steady"]
-    print(f"{m['scenario']}/{m['controller']} sampled: steady rms {s['rms_pos_err']} m, "
-          f"max {s['max_pos_err']} m, peak |U| {m['peak_abs_U']:.1f} V, rail-hit "
-          f"{m['rail_hit_fraction']:.3f}, est {m['final_m_hat']}, {m['final_J_hat']}, "
-          f"{m['final_c_hat']}, wall {m['wall_time_s']:.1f} s")
+    line = (f"{out}: {m['scenario']}/{m['controller']} sampled: steady rms {s['rms_pos_err']} "
+            f"m, max {s['max_pos_err']} m, peak |U| {m['peak_abs_U']:.1f} V, rail-hit "
+            f"{m['rail_hit_fraction']:.3f}, est {m['final_m_hat']}, {m['final_J_hat']}, "
+            f"{m['final_c_hat']}, wall {m['wall_time_s']:.1f} s")
+    if a.validate:
+        v = validate(sc, controller, m["duration"], seed=a.seed, latency=a.latency,
+                     velocity_tau=a.velocity_tau, sampled_tel=tels[0])
+        m["validation"] = v
+        write_json(Path(out) / "metrics.json", m)
+        line += (f"; vs co-simulation (case 0, {v['samples']} samples): position diff rms "
+                 f"{v['pos_diff_rms']:.3g} m, max {v['pos_diff_max']:.3g} m, U diff rms "
+                 f"{v['U_diff_rms']:.3g} V, max {v['U_diff_max']:.3g} V")
+    print(line)
     return 0
 
 
