@@ -35,11 +35,13 @@ from .metrics import errors
 __all__ = ["plot_run", "plot_compare", "plot_overlay", "envelope", "thin_path"]
 
 _COLORS = {"adaptive": "C0", "polar": "C1", "cartesian": "C2", "improved": "C3"}
-_DPI = 110
+_DPI = 100
 #: bins per inch of axes width for :func:`envelope` (two per pixel column at _DPI)
 _BINS_PER_INCH = 2 * _DPI
 #: grid cells per axes span for :func:`thin_path` (about 2.5 per pixel)
 _PATH_CELLS = 1600
+#: axes titles at a fixed height: an automatic one measures the x tick labels first
+_TITLE = {"fontsize": 10, "y": 1.0, "pad": 4}
 
 
 def envelope(t, y, bins: int):
@@ -86,10 +88,14 @@ def _figure(w, h, nrows=1, ncols=1, *, sharex=False, left=0.1, right=0.97, botto
             top=0.92, hspace=0.12, wspace=0.25):
     """A pyplot-free figure with a fixed layout; returns ``(fig, axes)``."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
     fig = Figure(figsize=(w, h), dpi=_DPI)
     axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
     fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top, hspace=hspace,
                         wspace=wspace)
+    for ax in axs.flat:                    # ticks are the costliest artists: at most 6 each
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.yaxis.set_major_locator(MaxNLocator(5))
     return fig, axs
 
 
@@ -168,7 +174,7 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
     ax = axs[0, 0]
     _path(ax, tels)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{title}: path", fontsize=10)
+    ax.set_title(f"{title}: path", **_TITLE)
     files.append(_save(fig, out_dir / "path.png"))
 
     fig, axs = _figure(8, 6, 2, 1, sharex=True, top=0.93)
@@ -181,7 +187,7 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
     axs[1, 0].set_xlabel("t (s)")
     for a in axs[:, 0]:
         a.grid(True, alpha=0.3)
-    axs[0, 0].set_title(f"{title}: tracking errors", fontsize=10)
+    axs[0, 0].set_title(f"{title}: tracking errors", **_TITLE)
     files.append(_save(fig, out_dir / "errors.png"))
 
     est = np.asarray(tels[-1]["est"])
@@ -194,7 +200,7 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
         for k, lab in enumerate(("m_hat (kg)", "J_hat (kg m²)", "c_hat (N)")):
             axs[k, 0].set_ylabel(lab)
             axs[k, 0].grid(True, alpha=0.3)
-        axs[0, 0].set_title(f"{title}: estimates", fontsize=10)
+        axs[0, 0].set_title(f"{title}: estimates", **_TITLE)
         axs[2, 0].set_xlabel("t (s)")
         files.append(_save(fig, out_dir / "estimates.png"))
 
@@ -208,7 +214,7 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
         axs[k, 0].axhline(-u_max, color="r", lw=0.6, ls=":")
         axs[k, 0].set_ylabel(f"U{k + 1} (V)")
         axs[k, 0].grid(True, alpha=0.3)
-    axs[0, 0].set_title(f"{title}: wheel voltages", fontsize=10)
+    axs[0, 0].set_title(f"{title}: wheel voltages", **_TITLE)
     axs[2, 0].set_xlabel("t (s)")
     files.append(_save(fig, out_dir / "voltages.png"))
     return files
@@ -236,7 +242,7 @@ def plot_overlay(tels: list[dict], ideal_tels: list[dict] | None, path: Path,
                 label="ideal mode" if i == 0 else None)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.legend(fontsize=8, loc="best")
-    ax.set_title("path", fontsize=10)
+    ax.set_title("path", **_TITLE)
 
     ax = axs[0, 1]
     _log_axis(ax)
@@ -250,7 +256,7 @@ def plot_overlay(tels: list[dict], ideal_tels: list[dict] | None, path: Path,
               label="ideal" if i == 0 else None)
     ax.set_xlabel("t (s)"), ax.set_ylabel("position error (m)")
     ax.legend(fontsize=8, loc="upper right")
-    ax.set_title("tracking error", fontsize=10)
+    ax.set_title("tracking error", **_TITLE)
 
     ax = axs[1, 0]
     t = tels[0]
@@ -260,7 +266,7 @@ def plot_overlay(tels: list[dict], ideal_tels: list[dict] | None, path: Path,
         _line(ax, ideal_tels[0]["t"], ideal_tels[0]["U"][:, 0], "k", lw=0.6, alpha=0.6,
               label="U1 ideal")
     ax.set_xlabel("t (s)"), ax.set_ylabel("V"), ax.legend(fontsize=8, ncol=2, loc="upper right")
-    ax.set_title("wheel voltages (first case)", fontsize=10)
+    ax.set_title("wheel voltages (first case)", **_TITLE)
 
     ax = axs[1, 1]
     _log_axis(ax)
@@ -268,7 +274,7 @@ def plot_overlay(tels: list[dict], ideal_tels: list[dict] | None, path: Path,
         d = np.hypot(t["odo_pose"][:, 0] - t["x"][:, 0], t["odo_pose"][:, 1] - t["x"][:, 1])
         _line(ax, t["t"], np.maximum(d, 1e-7), lw=1)
     ax.set_xlabel("t (s)"), ax.set_ylabel("|odometry − true| (m)")
-    ax.set_title("dead-reckoning drift", fontsize=10)
+    ax.set_title("dead-reckoning drift", **_TITLE)
     fig.suptitle(title, fontsize=11)
     return _save(fig, path)
 
@@ -297,7 +303,7 @@ def plot_compare(runs: dict[str, list[dict]], out_path: Path, title: str, u_max:
             _line(axs[1, 1], tl["t"], np.max(np.abs(np.asarray(tl["U"])), axis=1), color=c,
                   lw=0.8, label=lab)
     axs[0, 0].legend(loc="best", fontsize=8)
-    axs[0, 0].set_title(f"{title}: paths", fontsize=10)
+    axs[0, 0].set_title(f"{title}: paths", **_TITLE)
     axs[0, 1].set_ylabel("position error (m)")
     _log_axis(axs[0, 1])
     axs[1, 0].set_ylabel("heading error (rad)")
