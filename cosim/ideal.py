@@ -1,7 +1,7 @@
 """Ideal (no-hardware) mode: controller + plant, no encoders, DAC or bus.
 
 ``omnisopc ideal SCENARIO [--controller NAME] [--duration S] [--out DIR]
-[--continuous] [--float32]``
+[--continuous] [--float32] [--quiet]``
 
 Sampled mode (default): the controller runs at ``hardware.control_hz`` on the
 exact plant state (measured pose, pose rate and wheel rim speeds = true
@@ -13,11 +13,13 @@ the plant by :func:`scipy.integrate.solve_ivp` (restarted at payload events);
 telemetry is sampled on the same grid.
 
 Output folder (default ``runs/<scenario>-<controller>-ideal/``, ``-ideal-ct``
-for ``--continuous``): ``scenario.toml`` (copy), ``metrics.json``,
-``telemetry.npz`` (arrays with a leading case axis, see
-:mod:`cosim.metrics`), and PNG plots.  ``metrics.json`` is written first with
+for ``--continuous``; :class:`cosim.runner.RunFolder`): ``scenario.toml``
+(copy), ``metrics.json`` (with ``provenance``), ``telemetry.npz`` (arrays
+with a leading case axis, see :mod:`cosim.metrics`, and their units in
+``signals``), and PNG plots.  ``metrics.json`` is written first with
 ``"complete": false`` and rewritten at the end; an interrupted run
-(Ctrl-C, exception) leaves its partial telemetry and ``"complete": false``.
+(Ctrl-C, exception) leaves its partial telemetry, ``"complete": false`` and
+the ``"error"``.
 """
 
 from __future__ import annotations

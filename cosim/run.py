@@ -6,16 +6,22 @@ plant → encoder pins → QEP IP → bus → firmware (RTOS, drivers, controlle
 
 ``omnisopc run SCENARIO [--controller NAME] [--backend model|pysim|verilator]
 [--clock-hz HZ] [--control-hz HZ] [--duration S] [--seed N] [--out DIR]
-[--waves T0:T1] [--no-ideal]``
+[--waves T0:T1] [--no-ideal] [--quiet]``
 
-The run folder (default ``runs/<scenario>-<controller>-<backend>/``) holds:
-``scenario.toml`` (copy), ``metrics.json`` (the ideal runner's metrics plus
-CPU load, deadline misses, control latency, QEP error counts, backend speed;
-``"complete": false`` until the run ends, so an interrupted run says so),
-``telemetry.npz`` (true pose, odometry pose, reference, errors, DAC codes,
-voltages, estimates per control period), PNG plots that overlay the
-ideal-mode result, and with ``--waves`` a VCD of that window
-(:mod:`cosim.waves`: the SoPC's pins, IRQ, bus transfers, motor voltages).
+The run folder (default ``runs/<scenario>-<controller>-<backend>/``,
+:class:`cosim.runner.RunFolder`) holds: ``scenario.toml`` (copy),
+``metrics.json`` (the ideal runner's metrics plus CPU load, deadline misses,
+control latency, QEP error counts, backend speed, and ``provenance``;
+``"complete": false`` until the run ends, so an interrupted or failed run
+says so), ``telemetry.npz`` (true pose, odometry pose, reference, errors, DAC
+codes, voltages, estimates per control period, with their units in
+``signals``), PNG plots (:mod:`cosim.plots`) that overlay the ideal-mode
+result (computed in a forked worker while the co-simulation runs), and with
+``--waves`` a VCD of that window (:mod:`cosim.waves`: the SoPC's pins, IRQ,
+bus transfers, motor voltages).
+
+The model backend needs no Amaranth: nothing on its path imports it (the
+pysim backend loads it when it is built).
 
 The seed draws the encoders' initial phase (where each wheel sits between
 two counts); the same scenario and seed give bit-identical results.

@@ -1,8 +1,9 @@
 """Implementation-faithful fast mode: the firmware's measurement and output
 chain without the RTL.
 
-``python -m cosim.sampled SCENARIO [--controller NAME] [--duration S]
-[--latency S|sample] [--velocity-tau S] [--seed N] [--out DIR]``
+``omnisopc sampled SCENARIO [--controller NAME] [--duration S]
+[--latency S|sample] [--velocity-tau S] [--seed N] [--out DIR] [--validate]
+[--quiet]`` (or ``python -m cosim.sampled``)
 
 What the controller sees and does at every control sample ``t_k = k T``
 (``T = 1 / hardware.control_hz``), built like :mod:`firmware.app`:
@@ -34,8 +35,15 @@ given) and ``U_applied`` (motor volts after DAC and rails).  ``U`` is the
 controller's (saturated, unquantised) output, as in the co-simulation's
 firmware record, so :func:`cosim.metrics.compute_metrics` applies unchanged.
 
+The run folder (default ``runs/<scenario>-<controller>-sampled/`` from the
+command line; :class:`cosim.runner.RunFolder`) is that of the other modes.
+
 Validated against the co-simulation (:func:`cosim.run.run_case_cosim`, model
-backend) by :func:`validate` (see ``docs/controller.md`` for the figures).
+backend) by :func:`validate`, which ``--validate`` runs on the first case
+(see ``docs/controller.md`` for the figures). Steps 2-3 and the DAC request
+of step 5 are tied to the firmware's sample for sample (tests/test_runner.py:
+the QEP counts of a co-simulated run in, the firmware's pose, pose rate,
+wheel speeds and DAC requests out, bit for bit).
 """
 
 from __future__ import annotations
