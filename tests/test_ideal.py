@@ -10,6 +10,7 @@ from cosim import ideal, plant
 from cosim.cli import main
 from cosim.compare import bandwidths, run_compare
 from cosim.metrics import compute_metrics, errors
+from cosim.runner import load_telemetry
 from cosim.scenario import load_scenario
 
 
@@ -21,7 +22,7 @@ def test_run_folder_and_metrics(tmp_path):
         assert (out / f).is_file(), f
     m = json.loads((out / "metrics.json").read_text())
     assert m["complete"] is True and m["controller"] == "adaptive" and m["u_max"] == 240.0
-    tel = np.load(out / "telemetry.npz")
+    tel, _ = load_telemetry(out / "telemetry.npz")
     assert tel["x"].shape == (1, 500, plant.N_STATES)
     one = {k: tel[k][0] for k in ("t", "x", "U", "U_demand", "est", "ref_pose")}
     again = compute_metrics(one, 240.0, 20.0)
@@ -53,7 +54,7 @@ def test_interrupted_run_says_incomplete(tmp_path, monkeypatch):
         ideal.run_ideal("limacon", "polar", duration=1.0, out=out, progress=False)
     m = json.loads((out / "metrics.json").read_text())
     assert m["complete"] is False and "KeyboardInterrupt" in m["error"]
-    tel = np.load(out / "telemetry.npz")
+    tel, _ = load_telemetry(out / "telemetry.npz")
     assert tel["t"].shape == (1, 121)
     assert np.all(np.isfinite(tel["x"]))
     assert not (out / "path.png").exists()
@@ -73,7 +74,7 @@ def test_continuous_mode_agrees_with_sampled():
 def test_point_scenario_runs_all_goals(tmp_path):
     res = ideal.run_ideal("point", "adaptive", duration=0.3, out=tmp_path / "p",
                           progress=False, plots=False)
-    tel = np.load(tmp_path / "p" / "telemetry.npz")
+    tel, _ = load_telemetry(tmp_path / "p" / "telemetry.npz")
     assert tel["x"].shape[:2] == (8, 300)
     assert list(tel["labels"]) == [f"goal{k}" for k in range(8)]
     assert set(res.metrics["per_case"]) == {f"goal{k}" for k in range(8)}
