@@ -43,7 +43,7 @@ from firmware.control import make_controller
 from firmware.hal import HAL
 from firmware.rtos import Kernel
 from hdl.spec.dac import BITS as DAC_BITS
-from hdl.spec.soc import SoPCConfig, memory_map
+from hdl.spec.soc import SoPCConfig, memory_map, system
 
 from . import plant as pl
 from .analog import AnalogParams
@@ -228,9 +228,10 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             rec = None
             if waves and i == 0:
                 from .waves import WaveRecorder
+                # the board pins and their widths from the SoPC's description
+                pins = system(SoPCConfig(clock_hz=hw.clock_hz)).pins
                 rec = WaveRecorder(int(waves[0] * hw.clock_hz), int(waves[1] * hw.clock_hz),
-                                   inputs={f"qep__{p}": 3 for p in ("a", "b", "index")},
-                                   outputs={"dac__data": 12, "dac__le": 3, "dac__ldac": 1},
+                                   inputs=pins("in"), outputs=pins("out"),
                                    clock_hz=hw.clock_hz)
             try:
                 tel, rep = run_case_cosim(sc, case, controller, duration, backend=backend,

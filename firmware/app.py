@@ -304,11 +304,13 @@ class App:
         irq = ("perr", "ovf", "unf") + (("wd",) if wd_q else ())
         self.qep.configure_all(mode="x4", filt=c.qep_filter, upps=c.upps, ccps=c.ccps,
                                watchdog=min(wd_q, (1 << 24) - 1), irq=irq)
-        for ch in range(3):
+        for ch in range(self.qep.channels):          # every channel's IRQs are on
             self.qep.clear_flags(ch)
             self.qep.clear_phase_errors(ch)
-        # the dead reckoning starts from pose0 at the counts of now
-        self.odo.reset(c.pose0, self.qep.snapshot().pos)
+        # the dead reckoning starts from pose0 at the counts of now (channels
+        # 0..2 are the wheels; a further channel, e.g. a measuring wheel, is
+        # read with them and left to other code)
+        self.odo.reset(c.pose0, self.qep.snapshot().pos[:3])
         # DAC: minimum timing, simultaneous mode, all motors at 0 V
         self.dac.set_timing(**self.dac.timing_min())
         self.dac.set_simultaneous(True)
@@ -384,7 +386,8 @@ class App:
             snap_cycle = now()
             snap = qep.snapshot()
             # 2. odometry and velocity
-            pose = odo.update(snap.pos)
+            counts = snap.pos[:3]           # the same tuple when there are 3 channels
+            pose = odo.update(counts)
             V = vel.update(odo.last_delta, snap.cap_period, snap.cap_timer)
             rate = pose_rate_from_wheels(pose[2], V, L)
             # 3. control law, charged from its op count before the DAC write
@@ -399,7 +402,7 @@ class App:
             self.jobs += 1
             control_cycles.append(dac_cycle - release)
             d = out.diag
-            rec = (self.jobs, release, snap_cycle, dac_cycle, t, snap.pos, pose, rate, V,
+            rec = (self.jobs, release, snap_cycle, dac_cycle, t, counts, pose, rate, V,
                    _ftuple(d.ref_pose), _ftuple(d.Ze), U,
                    _ftuple(out.U_demand), tuple(vals),
                    (d.m_hat, d.J_hat, d.c_hat), self.overruns)
@@ -430,7 +433,7 @@ class App:
                         _, ch, names = self.qep_events.popleft()
                         for n in names:
                             self.qep_flag_counts[n][ch] += 1
-                    for ch in range(3):
+                    for ch in range(len(self.phase_errors)):
                         self.phase_errors[ch] = self.qep_sup.phase_errors(ch)
                 if flags & EV_WATCHDOG:
                     st = self.wd.status()

@@ -150,3 +150,30 @@ def test_configuration_errors():
         m = CostMeter()
         m.fops(add=ops["add"], mul=ops["mul"]).trig(sin=ops["sin"], cos=ops["cos"])
         assert 1_000 < m.take() < 10_000
+
+
+def test_app_on_a_sopc_with_a_fourth_encoder_channel():
+    """The wheels are channels 0..2; a fourth channel (a measuring wheel) is
+    read with them, its flags cleared and its phase errors reported (the app
+    cleared and used only three channels and broke on a 4-channel SoPC)."""
+    from cosim.model_backend import ModelBackend
+    cfg = SoPCConfig(clock_hz=1_000_000, qep_channels=4)
+    be = ModelBackend(cfg)
+    p = SimPlatform(be)
+    hal = HAL(p, memory_map(cfg))
+    ctrl = make_controller("adaptive", rose(6.0, 5.0, 1 / 3), 1 / 250, 120.0)
+    os = Kernel(p, cost=NIOS2F_FPH2_50MHZ, ticks_per_sec=250)
+    app = build_app(os, hal, controller=ctrl, controller_ops={"calls": 1},
+                    config=AppConfig(clock_hz=1_000_000, control_hz=250, u_max=120.0,
+                                     pose0=(11.0, 0.0, 0.0)))
+    assert app.qep.channels == 4
+    app.main()
+    t0 = p.now()
+    ev, _, _ = quad_events(t0 + 300, (40, 0, 0, 12), gap=60, state=(0, 0, 0, 0))
+    p.pins += ev
+    os.run_until(t0 + 2 * app.cfg.period_cycles + 2500)
+    assert app.jobs == 2 and app.overruns == 0
+    assert list(app.last_record[5]) == [40, 0, 0]         # the wheels' counts
+    assert app.qep.snapshot().pos[3] == 12                # the fourth channel counted
+    r = app.report()
+    assert r["phase_errors"] == [0, 0, 0, 0]
