@@ -33,7 +33,7 @@ import numpy as np
 from firmware.control import Measurement, make_controller
 
 from . import plant as pl
-from .metrics import combine_cases, compute_metrics
+from .metrics import run_metrics
 from .runner import Progress, RunFolder, describe_error
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -198,13 +198,7 @@ def run_ideal(scenario: Scenario | str, controller: str | None = None, *,
         error = describe_error(e)
         raise
     finally:
-        m = {}
-        done = [t for t in tels if len(t["t"])]
-        if done:
-            m.update(combine_cases(done, sc.hardware.u_max, sc.steady_from))
-            if len(done) > 1:
-                m["per_case"] = {labels[i]: compute_metrics(t, sc.hardware.u_max, sc.steady_from)
-                                 for i, t in enumerate(done)}
+        m, done = run_metrics(tels, labels, sc.hardware.u_max, sc.steady_from)
         m = folder.finish(m, tels, labels, error)
     if plots and done:
         from .plots import plot_run

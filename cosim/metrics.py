@@ -89,6 +89,20 @@ def compute_metrics(tel: dict, u_max: float, steady_from: float) -> dict:
     return out
 
 
+def run_metrics(tels: list[dict], labels: list[str], u_max: float,
+                steady_from: float) -> tuple[dict, list[dict]]:
+    """The metrics of a run's cases (those with samples): pooled over the cases
+    (:func:`combine_cases`), with ``per_case`` by label when there are several.
+    Returns ``(metrics, the telemetry of the cases with samples)``."""
+    done = [(lab, t) for lab, t in zip(labels, tels) if len(t["t"])]
+    if not done:
+        return {}, []
+    m = combine_cases([t for _, t in done], u_max, steady_from)
+    if len(done) > 1:
+        m["per_case"] = {lab: compute_metrics(t, u_max, steady_from) for lab, t in done}
+    return m, [t for _, t in done]
+
+
 def combine_cases(tels: list[dict], u_max: float, steady_from: float) -> dict:
     """Metrics over all cases of a scenario: errors pooled over every sample
     of every case; peaks are maxima; final estimates are those of the last case."""

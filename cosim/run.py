@@ -50,7 +50,7 @@ from .analog import AnalogParams
 from .backend import make_backend, BACKENDS
 from .encoder import EncoderParams
 from .engine import fill_waves, hardware_side
-from .metrics import combine_cases, compute_metrics
+from .metrics import run_metrics
 from .runner import Progress, RunFolder, describe_error
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -254,13 +254,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             overlay.cancel()
         raise
     finally:
-        m = {}
-        done = [t for t in tels if len(t["t"])]
-        if done:
-            m.update(combine_cases(done, hw.u_max, sc.steady_from))
-            if len(done) > 1:
-                m["per_case"] = {labels[i]: compute_metrics(t, hw.u_max, sc.steady_from)
-                                 for i, t in enumerate(done)}
+        m, done = run_metrics(tels, labels, hw.u_max, sc.steady_from)
         if reports:
             m["firmware"] = reports if len(reports) > 1 else reports[0]
             m["cpu_load_percent"] = [r["rtos"].get("cpu_usage_pct")

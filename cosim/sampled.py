@@ -61,7 +61,7 @@ from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_
 
 from . import plant as pl
 from .ideal import _alloc, _record
-from .metrics import combine_cases, compute_metrics
+from .metrics import run_metrics
 from .runner import Progress, RunFolder, describe_error, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -268,14 +268,7 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
         error = describe_error(e)
         raise
     finally:
-        m = {}
-        done_tels = [t for t in tels if len(t["t"])]
-        if done_tels:
-            m.update(combine_cases(done_tels, sc.hardware.u_max, sc.steady_from))
-            if len(done_tels) > 1:
-                m["per_case"] = {labels[i]: compute_metrics(t, sc.hardware.u_max,
-                                                            sc.steady_from)
-                                 for i, t in enumerate(done_tels)}
+        m, _ = run_metrics(tels, labels, sc.hardware.u_max, sc.steady_from)
         m = folder.finish(m, tels, labels, error)
     m["telemetry"] = tels
     return m
