@@ -61,6 +61,8 @@ $(VENV)/.installed: pyproject.toml
 	  echo "note: iverilog not installed and apt-get not usable; Icarus test cases will be skipped"; \
 	fi
 	@touch $@
+	@# the editable install has just built the extensions in place
+	@touch $(VENV)/.native
 
 test: setup  ## run the whole test suite (Amaranth simulator, cocotb on Verilator and Icarus)
 	$(BIN)/pytest -n $(JOBS) -q
