@@ -9,6 +9,7 @@ editable install of this checkout, are not run), so only the wheel provides
 ``omnisopc``; nothing is downloaded.
 """
 
+import fcntl
 import os
 import subprocess
 import sys
@@ -21,14 +22,29 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _wheel(tmp_path_factory):
+    """The wheel, built once per test session: pytest-xdist workers share it
+    (two builds in one source tree at once collide in its build/ folder)."""
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent                          # this session's, common to the workers
+    wheels = shared / "omnisopc-wheel"
+    with open(shared / "omnisopc-wheel.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        found = sorted(wheels.glob("omnisopc-*.whl"))
+        if not found:
+            subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                            "-q", "-w", str(wheels), str(ROOT)], check=True, cwd=shared,
+                           env=dict(os.environ, PIP_DISABLE_PIP_VERSION_CHECK="1"))
+            found = sorted(wheels.glob("omnisopc-*.whl"))
+    (wheel,) = found
+    return wheel
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
-    wheels = tmp / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
-                    "-q", "-w", str(wheels), str(ROOT)], check=True, cwd=tmp,
-                   env=dict(os.environ, PIP_DISABLE_PIP_VERSION_CHECK="1"))
-    (wheel,) = wheels.glob("omnisopc-*.whl")
+    wheel = _wheel(tmp_path_factory)
     env_dir = tmp / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
