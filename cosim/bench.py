@@ -228,7 +228,7 @@ def _one_run(sc, controller, mode, seconds):
         from .run import run_case_cosim
         _tel, rep = run_case_cosim(sc, case, controller, seconds, backend=mode)
         e = rep["engine"]
-        extra = {"loop_wall_s": e["wall_s"], "edges": e["encoder_events"],
+        extra = {"loop_wall_s": e["wall_s"], "edges": e["encoder_pin_events"],
                  "transfers": e["bus_transfers"], "cycles": e["cycles"]}
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     return dict(wall_s=wall, cpu_s=cpu, **extra)

@@ -151,8 +151,11 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             "plant_windows": side.windows, "window_cuts": side.cuts,
             "bus_cycles": side.bus_cycles, "bus_transfers": side.bus_transfers,
             "latch_events": len(side.latch_events()),
-            "encoder_events": sum(s["events"] for s in stats),
-            "encoder_merged_edges": sum(s["merged"] for s in stats),
+            # pin events the hardware was given over the whole run (the encoder
+            # statistics below start again at every resync, i.e. at every latch)
+            "encoder_pin_events": side.pin_events,
+            "encoder_events_since_resync": sum(s["events"] for s in stats),
+            "encoder_merged_edges_since_resync": sum(s["merged"] for s in stats),
             "encoder_resyncs": side.resyncs,
         }
         if trace:

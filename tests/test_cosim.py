@@ -220,3 +220,14 @@ def test_dac_resolution_other_than_the_hardware_is_refused():
     with pytest.raises(ScenarioError, match=rf"hardware.dac.bits = 10: the co-simulated SoPC "
                                             rf"drives the AD7541, a {BITS}-bit DAC"):
         run_case_cosim(sc, sc.cases[0], "adaptive", 0.01, hw=replace(hw, dac_bits=10))
+
+
+def test_engine_reports_the_pin_events_of_the_whole_run():
+    """The engine counts the encoder pin events it hands the hardware over the
+    whole run (the encoder statistics start again at every resync, i.e. at
+    every DAC latch: a report summed from them counted only the last window)."""
+    sc, hw = short()
+    _, rep = run_case_cosim(sc, sc.cases[0], "adaptive", 0.2, hw=hw, seed=1)
+    e = rep["engine"]
+    assert e["encoder_pin_events"] > 20 * e["encoder_events_since_resync"] > 0
+    assert e["encoder_pin_events"] > 1000

@@ -405,6 +405,8 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
         .def_property_readonly("bus_cycles", [](const PyEngine& p) { return p.e->bus_cycles; })
         .def_property_readonly("bus_transfers", [](const PyEngine& p) { return p.e->bus_transfers; })
         .def_property_readonly("resyncs", [](const PyEngine& p) { return p.e->resyncs; })
+        .def_property_readonly("pin_events", [](const PyEngine& p) { return p.e->pin_events; },
+                               "Encoder pin events applied to the hardware in the whole run.")
         .def_property("trace", [](const PyEngine& p) { return p.e->trace; },
                       [](PyEngine& p, bool v) { p.e->trace = v; })
         .def_property("trace_cuts", [](const PyEngine& p) { return p.e->trace_cuts; },

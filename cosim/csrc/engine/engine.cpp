@@ -109,6 +109,7 @@ std::size_t Engine::pins_before(int64_t end) const {
 }
 
 void Engine::consume(std::size_t n) {
+    pin_events += int64_t(n);
     if (waves.on)
         for (std::size_t i = 0; i < n; ++i) waves.pin(pins_[head_ + i]);
     head_ += n;

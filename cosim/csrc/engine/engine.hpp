@@ -166,6 +166,8 @@ public:
 
     // -- statistics and logs ------------------------------------------------------
     int64_t windows = 0, cuts = 0, bus_cycles = 0, bus_transfers = 0, resyncs = 0;
+    //! encoder pin events (port changes) the hardware has been given, over the whole run
+    int64_t pin_events = 0;
     bool trace = false;                     // record transfers and output events
     std::vector<Transfer> transfers;        // with trace
     std::vector<OutEvent> output_log;       // with trace
