@@ -300,12 +300,13 @@ def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEF
     return table
 
 
-def _fmt_rtf(entry):
+def _fmt_rtf(entry, row_s):
+    """``median× (min–max)``, with ``[n s]`` when the mode ran other than ``row_s``."""
     if entry is None:
         return "—"
     r = entry["real_time_factor"]
     return (f"{r['median']:.3g}× ({r['min']:.3g}–{r['max']:.3g})"
-            + ("" if entry["simulated_s"] == entry.get("_row_s") else f" [{entry['simulated_s']:g} s]"))
+            + ("" if entry["simulated_s"] == row_s else f" [{entry['simulated_s']:g} s]"))
 
 
 def format_table(table, modes) -> str:
@@ -318,8 +319,7 @@ def format_table(table, modes) -> str:
         m = row["modes"].get("model") or row["modes"].get("verilator") or {}
         s = m.get("simulated_s", row["duration_s"])
         cells = [row["scenario"], row["controller"], f"{s:g}"]
-        cells += [_fmt_rtf(dict(row["modes"][k], _row_s=s) if k in row["modes"] else None)
-                  for k in modes]
+        cells += [_fmt_rtf(row["modes"].get(k), s) for k in modes]
         cells += [f"{m['edges_per_simulated_s']:,.0f}" if "edges_per_simulated_s" in m else "—",
                   f"{m['transfers_per_simulated_s']:,.0f}"
                   if "transfers_per_simulated_s" in m else "—",
