@@ -262,6 +262,10 @@ class RegisterBank(wiring.Component):
 
         hit_any = Signal()
         hit_list = []
+        # The read mux: an AND-OR of every register's value gated by its one-hot
+        # address hit (the hits are exclusive; a hole hits none and reads 0), so
+        # each read-back bit costs one gate input, not a priority chain.
+        selected = []
         for reg in self.registers:
             ports = self._ports[reg.name]
             hit = Signal(name=f"{reg.name}__hit")
@@ -280,8 +284,7 @@ class RegisterBank(wiring.Component):
             if reg.name in shadows:
                 # A shadow register returns what was latched by its partner's read.
                 m.d.comb += value.eq(shadows[reg.name])
-            with m.If(rd):
-                m.d.sync += readdata.eq(value)
+            selected.append(value & hit.replicate(DATA_WIDTH))
             # Latch shadows of this register's partner on read of this register.
             for sreg in self.registers:
                 if sreg.shadow_of == reg.name:
@@ -292,11 +295,24 @@ class RegisterBank(wiring.Component):
                     with m.If(rd):
                         m.d.sync += shadows[sreg.name].eq(live)
         m.d.comb += hit_any.eq(Cat(hit_list).any())
+        mux = Signal(DATA_WIDTH)
+        m.d.comb += mux.eq(_or_tree(selected))
         with m.If(first):
-            with m.If(~hit_any & bus.read):
-                m.d.sync += readdata.eq(0)
+            with m.If(bus.read):
+                m.d.sync += readdata.eq(mux)
             m.d.sync += error.eq(~hit_any)
         return m
+
+
+def _or_tree(values):
+    """The OR of ``values`` as a balanced tree (0 for none)."""
+    values = list(values)
+    if not values:
+        return Const(0, DATA_WIDTH)
+    while len(values) > 1:
+        values = [values[i] | values[i + 1] if i + 1 < len(values) else values[i]
+                  for i in range(0, len(values), 2)]
+    return values[0]
 
 
 class EventManager:
