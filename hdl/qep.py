@@ -176,31 +176,24 @@ class QEPChannel(wiring.Component):
                     with m.Default():            # x1 (dir is decoded above)
                         m.d.comb += count.eq(ca & ~fb)
 
-        # -- position counter with wrap
+        # -- position counter with wrap: one adder (pos + inc, inc = +1, -1 or 0)
+        #    and the two wrap cases of max_en
         width = len(self.pos)
         top = (1 << (width - 1)) - 1            # largest signed position, then the smallest
         pos = Signal(width, name="pos")
         counted = Signal(width, name="counted")
         max_en = self._ctrl("max_en")
-        m.d.comb += counted.eq(pos)
-        with m.If(count & up):
-            with m.If(max_en):
-                with m.If(pos >= self.max):
-                    m.d.comb += [counted.eq(0), ev["ovf"].eq(1)]
-                with m.Else():
-                    m.d.comb += counted.eq(pos + 1)
-            with m.Else():
-                m.d.comb += [counted.eq(pos + 1), ev["ovf"].eq(pos == top)]
-        with m.Elif(count):
-            with m.If(max_en):
-                with m.If(pos == 0):
-                    m.d.comb += [counted.eq(self.max), ev["unf"].eq(1)]
-                with m.Else():
-                    m.d.comb += counted.eq(pos - 1)
-            with m.Else():
-                m.d.comb += [counted.eq(pos - 1), ev["unf"].eq(pos == top + 1)]
         inc = Signal(width, name="inc")     # +1, -1 or 0 in two's complement
         m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << width) - 1), 0))
+        at_max, at_zero = Signal(), Signal()
+        m.d.comb += [at_max.eq(pos >= self.max), at_zero.eq(pos == 0)]
+        wrap_up = count & up & max_en & at_max
+        wrap_dn = count & ~up & max_en & at_zero
+        m.d.comb += [
+            counted.eq(Mux(wrap_up, 0, Mux(wrap_dn, self.max, (pos + inc)[:width]))),
+            ev["ovf"].eq(count & up & Mux(max_en, at_max, pos == top)),
+            ev["unf"].eq(count & ~up & Mux(max_en, at_zero, pos == top + 1)),
+        ]
 
         # -- index
         idx_event = Signal()
