@@ -239,6 +239,7 @@ class QEPChannel(wiring.Component):
 
         # -- capture unit
         dir_ = Signal()
+        dir_known = Signal()    # a counted edge since reset: dir_ holds a real direction
         cap_max = (1 << CAP_W) - 1
         upc = Signal(UPC_W)
         pre = Signal(PRE_W)
@@ -252,12 +253,14 @@ class QEPChannel(wiring.Component):
         tick = Signal()
         pmask = Signal(PRE_W)
         m.d.comb += [
-            dchg_now.eq(count & (up != dir_)),
+            # a direction change needs a known previous direction: the first
+            # counted edge after reset is none, whichever way it goes
+            dchg_now.eq(count & dir_known & (up != dir_)),
             pmask.eq((Const(1, PRE_W + 1) << self._ctrl("ccps")) - 1),
             tick.eq((pre & pmask) == pmask),
         ]
         with m.If(count):
-            m.d.sync += dir_.eq(up)
+            m.d.sync += [dir_.eq(up), dir_known.eq(1)]
             # 1 << upps for every value of the field: 2^width bits hold 1 << (2^width - 1)
             upps = self._ctrl("upps")
             with m.If(upc + 1 >= (Const(1, 1 << len(upps)) << upps)):

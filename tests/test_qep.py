@@ -474,6 +474,27 @@ def test_capture_unit():
     sim(t)
 
 
+@pytest.mark.parametrize("steps", [8, -8])
+def test_first_motion_is_no_direction_change(steps):
+    """From reset, the first unit position event reports no direction change,
+    whichever way the shaft first turns (the direction resets to "down": a
+    forward start looked like a reversal, with cap_period.dchg, the cap_dir
+    flag and its interrupt); a real reversal after it still does."""
+    async def t(ls):
+        await ls.write("ctrl", ctrl(upps=1, ccps=0), ch=0)      # an event every 2 edges
+        await ls.write("irq_en", F["cap_dir"], ch=0)
+        await ls.quad(0, steps, gap=6)
+        assert await ls.read("flags", 0) & F["cap"]
+        assert not await ls.read("cap_period", 0) >> 17 & 1
+        assert not await ls.read("flags", 0) & F["cap_dir"]
+        assert not ls.ctx.get(ls.dut.irq)
+        await ls.quad(0, -steps // abs(steps) * 2, gap=6)       # now reverse
+        assert await ls.read("cap_period", 0) >> 17 & 1
+        assert await ls.read("flags", 0) & F["cap_dir"]
+        assert ls.ctx.get(ls.dut.irq)
+    sim(t, channels=1)
+
+
 def test_capture_overflow_model_and_rtl():
     async def t(ls):
         await ls.write("ctrl", ctrl(upps=0, ccps=0), ch=0)

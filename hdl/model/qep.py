@@ -41,7 +41,7 @@ class QEPChannelState(SimpleNamespace):
     """A snapshot of one channel's state, under the RTL's names
     (:class:`hdl.qep.QEPChannel`): the configuration ``ctrl``, ``max``,
     ``ut_period``, ``wd_timeout``, ``irq_en``, the ``flags``, the counter
-    (``pos``, ``dir``, ``idx_pos``, ``idx_seen``, ``perr_count``), the unit
+    (``pos``, ``dir``, ``dir_known``, ``idx_pos``, ``idx_seen``, ``perr_count``), the unit
     timer (``ut_cnt``, ``acc``, ``ut_pos``, ``ut_delta``), the capture unit
     (``pre``, ``timer``, ``upc``, ``cdir``, ``cap_period``, ``cap_povf``,
     ``cap_pdchg``), the watchdog ``wd``, the snapshot registers, and the

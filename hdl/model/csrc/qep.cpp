@@ -186,7 +186,9 @@ uint32_t Channel::step(uint32_t a, uint32_t b, uint32_t i, const Commands* cmd) 
         acc = acc_inc;
     }
     // -- capture unit: a unit position event every 2^upps counted edges
-    const bool dchg_now = count && up != dir;
+    // a direction change needs a known previous direction (none before the
+    // first counted edge after reset)
+    const bool dchg_now = count && dir_known && up != dir;
     bool uev = false;
     if (count) {
         const uint32_t upps = field(c, L::CH_CTRL_UPPS_SHIFT, L::CH_CTRL_UPPS_MASK);
@@ -216,7 +218,10 @@ uint32_t Channel::step(uint32_t a, uint32_t b, uint32_t i, const Commands* cmd) 
         }
         pre = (pre + 1) & PRE_MASK;
     }
-    if (count) dir = up;
+    if (count) {
+        dir = up;
+        dir_known = 1;
+    }
     // -- watchdog
     const uint32_t t = wd_timeout;
     if (ca || cb) {

@@ -69,7 +69,8 @@ struct Channel {
     // inputs
     Filter fa, fb, fi;
     // counter, index, unit timer, capture unit, watchdog, snapshot
-    uint32_t pos = 0, dir = 0, idx_pos = 0, idx_seen = 0, perr_count = 0;
+    // dir_known: a counted edge since reset, so that dir is a real direction
+    uint32_t pos = 0, dir = 0, dir_known = 0, idx_pos = 0, idx_seen = 0, perr_count = 0;
     uint32_t ut_cnt = 0, acc = 0, ut_pos = 0, ut_delta = 0;
     uint32_t pre = 0, timer = 0, upc = 0, cdir = 0;
     uint32_t cap_period = 0, cap_povf = 0, cap_pdchg = 0;
@@ -137,7 +138,8 @@ public:
         const qep::Channel& c = ch_[k];
         f("ctrl", c.ctrl), f("max", c.max), f("ut_period", c.ut_period);
         f("wd_timeout", c.wd_timeout), f("irq_en", c.irq_en), f("flags", c.flags);
-        f("pos", c.pos), f("dir", c.dir), f("idx_pos", c.idx_pos), f("idx_seen", c.idx_seen);
+        f("pos", c.pos), f("dir", c.dir), f("dir_known", c.dir_known), f("idx_pos", c.idx_pos);
+        f("idx_seen", c.idx_seen);
         f("perr_count", c.perr_count), f("ut_cnt", c.ut_cnt), f("acc", c.acc);
         f("ut_pos", c.ut_pos), f("ut_delta", c.ut_delta), f("pre", c.pre), f("timer", c.timer);
         f("upc", c.upc), f("cdir", c.cdir), f("cap_period", c.cap_period);
