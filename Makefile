@@ -73,11 +73,8 @@ test-fast: setup  ## the tests without the cocotb runs
 verilog: setup  ## generate Verilog, system.h, memmap.json, registers.md into build/
 	$(BIN)/omnisopc generate --out $(BUILD)
 
-lint: verilog  ## verilator --lint-only on every generated Verilog file
-	@set -e; for f in $(BUILD)/verilog/*.v; do \
-	  echo "lint $$f"; \
-	  (cd $(BUILD) && verilator --lint-only -Wno-WIDTHEXPAND -Wno-WIDTHTRUNC $(CURDIR)/$$f); \
-	done; echo "lint: clean"
+lint: verilog  ## verilator --lint-only on every generated Verilog file, no warning off, each classified
+	$(BIN)/omnisopc lint $(BUILD)/verilog/*.v
 
 cosim: setup  ## the main job: closed-loop co-simulation (SCENARIO, CONTROLLER, BACKEND, DURATION)
 	$(BIN)/omnisopc run $(SCENARIO) --controller $(CONTROLLER) --backend $(BACKEND) \

@@ -18,6 +18,7 @@ SUBCOMMANDS: dict[str, str] = {
     "ideal": "cosim.ideal",
     "compare": "cosim.compare",
     "synth": "hdl.synth",
+    "lint": "hdl.lint",
     "board": "hdl.boards.build",
     "run": "cosim.run",
     "paper": "cosim.paper",
