@@ -11,11 +11,13 @@ ALL = sorted(BOARDS)
 
 
 def test_registry():
-    assert ALL == ["de0nano", "de10_lite", "icebreaker"]
+    assert ALL == ["de0nano", "de10_lite", "hx8k", "icebreaker", "ulx3s"]
     with pytest.raises(ValueError, match=r"unknown board 'de2'; boards are \['de0nano', "):
         get_board("de2")
     assert get_board("icebreaker").clock_hz == 12_000_000
-    assert {get_board(b).clock_hz for b in ("de0nano", "de10_lite")} == {50_000_000}
+    assert {get_board(b).clock_hz for b in ("de0nano", "de10_lite", "ulx3s")} == {50_000_000}
+    # the HX8K's PLL: 12 MHz x 67 / 16
+    assert get_board("hx8k").clock_hz == 50_250_000
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -43,16 +45,31 @@ def check_verilog(path):
         assert re.search(rf"\b{sub}\b", verilog), sub
 
 
-def test_icebreaker_top_elaborates(tmp_path):
+@pytest.mark.parametrize("name", ["icebreaker", "hx8k"])
+def test_ice40_top_elaborates(name, tmp_path):
     """The iCE40 project without the toolchain run: the flow reads RTLIL, the same
-    design is written as debug Verilog."""
-    folder = build_board("icebreaker", tmp_path, build=False)
+    design is written as debug Verilog; every pin is constrained; the HX8K's
+    SoPC clock comes from its PLL."""
+    folder = build_board(name, tmp_path, build=False)
+    verilog = (folder / f"{NAME}.debug.v").read_text()
     check_verilog(folder / f"{NAME}.debug.v")
     assert (folder / f"{NAME}.il").exists()
     pcf = (folder / f"{NAME}.pcf").read_text()
-    for signal, bit, fpga, _, _ in pinout(get_board("icebreaker")):
+    for signal, bit, fpga, _, _ in pinout(get_board(name)):
         assert re.search(rf" {fpga}$", pcf, re.M), (signal, bit, fpga)
     assert "| dac.ldac | 0 |" in (folder / "pins.md").read_text()
+    assert ("SB_PLL40_CORE" in verilog) == (name == "hx8k")
+
+
+def test_ecp5_top_elaborates(tmp_path):
+    """The ULX3S project without the toolchain run: every pin in the LPF, the
+    SoPC clock from the EHXPLLL."""
+    folder = build_board("ulx3s", tmp_path, build=False)
+    check_verilog(folder / f"{NAME}.debug.v")
+    assert "EHXPLLL" in (folder / f"{NAME}.debug.v").read_text()
+    lpf = (folder / f"{NAME}.lpf").read_text()
+    for signal, bit, fpga, _, _ in pinout(get_board("ulx3s")):
+        assert re.search(rf'LOCATE COMP "[^"]+" SITE "{fpga}";', lpf), (signal, bit, fpga)
 
 
 @pytest.mark.parametrize("name", ["de0nano", "de10_lite"])

@@ -1,4 +1,4 @@
-"""Synthesis report: yosys on a small real design, the stat parser, the nextpnr log parser."""
+"""Synthesis report: yosys on a small real design, the stat parser, the nextpnr report parser."""
 
 import json
 import shutil
@@ -9,7 +9,7 @@ import pytest
 
 from hdl import synth
 from hdl.boards import get_board
-from hdl.boards.build import parse_nextpnr_log, timing_markdown
+from hdl.boards.build import parse_nextpnr_report, timing_markdown
 
 
 def _have_yosys():
@@ -62,18 +62,24 @@ def test_bad_arguments():
         synth.run_yosys(Path("x.v"), "x", "ecp5", Path("."))
 
 
-NEXTPNR_LOG = Path(__file__).parent / "data" / "nextpnr_ice40.log"
+NEXTPNR_REPORT = Path(__file__).parent / "data" / "nextpnr_report_hx8k.json"
 
 
-def test_parse_nextpnr_log():
-    report = parse_nextpnr_log(NEXTPNR_LOG.read_text())
-    clocks = {c["clock"]: c for c in report["clocks"]}
-    assert len(clocks) == 1
-    (clk,) = clocks.values()
-    assert clk["target_mhz"] == 12.0 and clk["pass"] and clk["fmax_mhz"] > 12
-    # The post-route line (the last one) is kept.
-    last = [l for l in NEXTPNR_LOG.read_text().splitlines() if "Max frequency for clock" in l][-1]
-    assert f"{clk['fmax_mhz']:.2f} MHz" in last
-    assert report["utilisation"]["ICESTORM_LC"]["total"] == 5280
-    md = timing_markdown(get_board("icebreaker"), report)
-    assert "| PASS |" in md and "ICESTORM_LC" in md
+def test_parse_nextpnr_report():
+    """A real report (``nextpnr-ice40 --report``, the HX8K build: its fmax and
+    utilization; the critical paths left out)."""
+    report = parse_nextpnr_report(json.loads(NEXTPNR_REPORT.read_text()))
+    (clk,) = report["clocks"]
+    assert clk["clock"] == "clk" and 50.2 < clk["target_mhz"] < 50.3
+    assert clk["pass"] == (clk["fmax_mhz"] >= clk["target_mhz"])
+    lc = report["utilisation"]["ICESTORM_LC"]
+    assert lc["total"] == 7680 and 0 < lc["used"] <= 7680
+    md = timing_markdown(get_board("hx8k"), report)
+    assert ("| PASS |" if clk["pass"] else "| FAIL |") in md and "ICESTORM_LC" in md
+    assert "nextpnr-ice40" in md
+
+
+def test_parse_nextpnr_report_rejects_other_json():
+    with pytest.raises(ValueError, match=r"not a nextpnr report: expected the keys 'fmax' "
+                                         r"and 'utilization', got \['clocks'\]"):
+        parse_nextpnr_report({"clocks": []})

@@ -6,13 +6,13 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from amaranth.build import Resource, Subsignal, Pins, Attrs
-from amaranth.hdl import Module, Signal, Elaboratable
+from amaranth.hdl import ClockDomain, ClockSignal, Elaboratable, Module, ResetSignal, Signal
 from amaranth.lib import io
 
 from ..spec.soc import SoPCConfig, system
 from ..uart_bridge import BridgedSoPC
 
-__all__ = ["Board", "BoardTop", "BOARDS", "get_board", "pinout", "signal_resources"]
+__all__ = ["Board", "BoardTop", "BOARDS", "get_board", "pinout", "signal_resources", "pll_domain"]
 
 #: Default UART rate: exact at 12 MHz (divider 12) and 50 MHz (divider 50).
 DEFAULT_BAUD = 1_000_000
@@ -44,6 +44,10 @@ class Board:
     qep_channels : int
         Encoder channels of the SoPC on this board (3 for the robot; fewer where
         the FPGA is too small).
+    pll : callable or None
+        ``pll(m, platform)`` makes the ``sync`` domain at ``clock_hz`` from the
+        board's oscillator (a PLL, held in reset until it locks); ``None``: the
+        SoPC runs on the oscillator itself (then ``clock_hz`` is its frequency).
     notes : str
     """
     name: str
@@ -55,6 +59,7 @@ class Board:
     led: tuple = ("led", 0)
     heartbeat_led: tuple | None = ("led", 1)
     qep_channels: int = 3
+    pll: Callable | None = None
     notes: str = ""
 
     def config(self, **kwargs):
@@ -79,6 +84,18 @@ class Board:
 
 
 _DIR = {"in": "i", "out": "o"}
+
+
+def pll_domain(m, platform, clock, make):
+    """The ``sync`` domain from a PLL on the board's oscillator ``clock`` (its
+    resource name), held in reset until the PLL locks: ``make(ref, out, lock)``
+    returns the PLL instance with reference clock ``ref``, output ``out`` (the
+    domain's clock) and ``lock``."""
+    m.submodules[f"{clock}_buf"] = buf = io.Buffer("i", platform.request(clock, 0, dir="-"))
+    lock = Signal()
+    m.domains.sync = ClockDomain("sync")
+    m.submodules.pll = make(buf.i, ClockSignal("sync"), lock)
+    m.d.comb += ResetSignal("sync").eq(~lock)
 
 
 def signal_resources(system, pins, *, conn, attrs, in_attrs=None, uart=None, uart_conn=None):
@@ -142,6 +159,8 @@ class BoardTop(Elaboratable):
 
     def elaborate(self, platform):
         m = Module()
+        if self.board.pll is not None:
+            self.board.pll(m, platform)
         m.submodules.soc = soc = self.soc
 
         def buf(name, direction, port):
@@ -174,8 +193,9 @@ class BoardTop(Elaboratable):
 
 
 def _registry():
-    from . import icebreaker, de0nano, de10_lite
-    return {b.name: b for b in (icebreaker.BOARD, de0nano.BOARD, de10_lite.BOARD)}
+    from . import icebreaker, hx8k, ulx3s, de0nano, de10_lite
+    return {b.name: b for b in (icebreaker.BOARD, hx8k.BOARD, ulx3s.BOARD, de0nano.BOARD,
+                                de10_lite.BOARD)}
 
 
 class _Lazy(dict):
@@ -230,8 +250,12 @@ def pinout(board: Board):
     wanted = [board.uart, *((slot, 0) for slot in board.pin_slots()), board.led]
     for name, number in wanted:
         res = plat.lookup(name, number)
+        # the UART's rx and tx only (a board's UART resource may list more
+        # pins, such as the ULX3S's rts and dtr, which the top leaves alone)
         leaves = [(f"{name}.{sub.name}", sub.ios[0]) for sub in res.ios
-                  if isinstance(sub, Subsignal)] or [(name, res.ios[0])]
+                  if isinstance(sub, Subsignal)
+                  and ((name, number) != board.uart or sub.name in ("rx", "tx"))] \
+            or [(name, res.ios[0])]
         for label, pins in leaves:
             for bit, pin in enumerate(pins.names):
                 if ":" in pin:
