@@ -45,6 +45,8 @@ low-then-high is coherent.
 
 from __future__ import annotations
 
+import operator
+from functools import reduce
 from typing import Callable, NamedTuple
 
 from amaranth.hdl import Module, Signal, Const, Cat, Mux
@@ -296,23 +298,12 @@ class RegisterBank(wiring.Component):
                         m.d.sync += shadows[sreg.name].eq(live)
         m.d.comb += hit_any.eq(Cat(hit_list).any())
         mux = Signal(DATA_WIDTH)
-        m.d.comb += mux.eq(_or_tree(selected))
+        m.d.comb += mux.eq(reduce(operator.or_, selected, Const(0, DATA_WIDTH)))
         with m.If(first):
             with m.If(bus.read):
                 m.d.sync += readdata.eq(mux)
             m.d.sync += error.eq(~hit_any)
         return m
-
-
-def _or_tree(values):
-    """The OR of ``values`` as a balanced tree (0 for none)."""
-    values = list(values)
-    if not values:
-        return Const(0, DATA_WIDTH)
-    while len(values) > 1:
-        values = [values[i] | values[i + 1] if i + 1 < len(values) else values[i]
-                  for i in range(0, len(values), 2)]
-    return values[0]
 
 
 class EventManager:
