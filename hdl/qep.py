@@ -228,7 +228,10 @@ class QEPChannel(wiring.Component):
         ut_pos = Signal(len(self.ut_pos), name="ut_pos")
         ut_delta = Signal(len(self.ut_delta), name="ut_delta")
         acc_inc = Signal(len(self.ut_delta), name="acc_inc")
-        m.d.comb += acc_inc.eq(acc + inc)
+        # acc + 1 and acc - 1 formed in parallel with the decoder's late count
+        # and up, then selected (acc + inc after them was the HX8K's critical path)
+        w_acc = len(acc)
+        m.d.comb += acc_inc.eq(Mux(count, Mux(up, (acc + 1)[:w_acc], (acc - 1)[:w_acc]), acc))
         with m.If(self.ut_period == 0):
             m.d.sync += [ut_cnt.eq(0), acc.eq(acc_inc)]
         with m.Elif(ut_cnt + 1 >= self.ut_period):
