@@ -161,7 +161,7 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None):
     # --timing-allow-fail: a design that misses its clock still gets its report
     # (and a bitstream, flagged as failing): the figures are what a user needs
     plat.build(top, name=NAME, build_dir=str(folder), do_program=False,
-               nextpnr_opts=f"--report {REPORT} --timing-allow-fail")
+               nextpnr_opts=f"--report {REPORT} --timing-allow-fail {board.nextpnr_opts}".strip())
     wall = time.monotonic() - start
     report = parse_nextpnr_report(json.loads((folder / REPORT).read_text()))
     report.update(board=board.name, clock_hz=board.clock_hz, baud=top.soc.baud,

@@ -44,5 +44,7 @@ def pll(m, platform):
 BOARD = Board(
     name="hx8k", family="ice40", platform=ICE40HX8KBEVNPlatform, clock_hz=CLOCK_HZ,
     resources=resources, uart=("uart", 0), led=("led", 0), heartbeat_led=("led", 1),
-    pll=pll,
+    # timing-driven placement: with it (and the QEP's parallel acc +- 1) 51.8 MHz
+    # post-route; 48.5 MHz with neither
+    pll=pll, nextpnr_opts="--opt-timing",
     notes="FT2232H channel B UART; J2 three encoders, J3 the DAC; 50.25 MHz from the PLL")

@@ -44,6 +44,8 @@ class Board:
     qep_channels : int
         Encoder channels of the SoPC on this board (3 for the robot; fewer where
         the FPGA is too small).
+    nextpnr_opts : str
+        Extra nextpnr options of this board's build (e.g. ``--opt-timing``).
     pll : callable or None
         ``pll(m, platform)`` makes the ``sync`` domain at ``clock_hz`` from the
         board's oscillator (a PLL, held in reset until it locks); ``None``: the
@@ -60,6 +62,7 @@ class Board:
     heartbeat_led: tuple | None = ("led", 1)
     qep_channels: int = 3
     pll: Callable | None = None
+    nextpnr_opts: str = ""
     notes: str = ""
 
     def config(self, **kwargs):
