@@ -29,6 +29,7 @@ plots), ``<out>/report.json`` and one run folder per run.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import sys
@@ -58,15 +59,35 @@ MODES = ("cosim", "ideal", "continuous", "matched")
 
 
 # -- the runs ------------------------------------------------------------------------------
+#: the fields of a job that make an earlier run the same run (its folder aside)
+_IDENTITY = ("scenario", "controller", "kind", "backend", "duration", "cases", "switch")
+#: where a job records its identity, in its run folder
+JOB_FILE = "paper_job.json"
+
+
+def _identity(spec: dict) -> dict:
+    """What makes an earlier run this job: the job's fields (mode, backend,
+    cases, duration, ...), the scenario's text (hash) and the code (package
+    version and git commit)."""
+    from .cli import version
+    from .runner import _git
+    text = load_scenario(spec["scenario"]).raw["_text"]
+    return {**{k: spec.get(k) for k in _IDENTITY},
+            "scenario_sha256": hashlib.sha256(text.encode()).hexdigest(),
+            "omnisopc": version(), "git_commit": _git("rev-parse", "HEAD")}
+
+
 def _reuse(spec: dict):
-    """The metrics of a complete earlier run of this job (same duration) in
-    its run folder, or None."""
-    f = Path(spec["out"]) / "metrics.json"
+    """The metrics of a complete earlier run of this very job in its run folder
+    (the same identity, :func:`_identity`, and duration), or None."""
+    folder = Path(spec["out"])
     try:
-        m = json.loads(f.read_text(encoding="utf-8"))
+        m = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+        ident = json.loads((folder / JOB_FILE).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if m.get("complete") is not True or m.get("duration") != spec["duration"]:
+    if m.get("complete") is not True or m.get("duration") != spec["duration"] \
+            or ident != _identity(spec):
         return None
     m["job_wall_s"] = 0.0
     m["reused"] = True
@@ -83,6 +104,7 @@ def _job(spec: dict) -> dict:
     from .compare import matched_gains
     from .ideal import run_ideal
     from .run import run_cosim
+    from .runner import write_json
     from .sampled import run_sampled
     sc = load_scenario(spec["scenario"])
     ctrl, kind, out = spec["controller"], spec["kind"], Path(spec["out"])
@@ -107,6 +129,8 @@ def _job(spec: dict) -> dict:
         raise ValueError(f"paper job kind {kind!r}, expected one of {list(MODES)}")
     m = dict(m)
     m["job_wall_s"] = time.perf_counter() - t0
+    # the run ended (a failure raises): record what it was, for --resume
+    write_json(out / JOB_FILE, _identity(spec))
     return m
 
 
@@ -396,7 +420,9 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
     ``duration`` caps every mode (None = each scenario's whole duration),
     ``cosim_duration`` the co-simulation alone; ``jobs`` None = one worker per
     core (1 runs in this process). ``resume`` reuses the complete runs already
-    in ``out`` (an interrupted report goes on where it stopped);
+    in ``out`` that are the same job (mode, backend, cases, duration, scenario
+    text and code: :func:`_identity`; an interrupted report goes on where it
+    stopped);
     ``report_only`` runs nothing and writes the report from them (missing runs
     are left out)."""
     out = Path(out)
@@ -500,7 +526,9 @@ def add_parser(subparsers):
     p.add_argument("--cosim-controllers", nargs="+", default=None, choices=CONTROLLER_NAMES,
                    help="co-simulate only these (the others run ideal and sampled only)")
     p.add_argument("--resume", action="store_true",
-                   help="reuse the complete runs already in --out (go on after an interruption)")
+                   help="reuse the complete runs already in --out that are the same job (mode, "
+                        "backend, cases, duration, scenario text, code): go on after an "
+                        "interruption")
     p.add_argument("--report-only", action="store_true",
                    help="run nothing: write the report from the runs already in --out")
     p.add_argument("--no-ablations", action="store_true",

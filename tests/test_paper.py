@@ -99,6 +99,31 @@ def test_short_paper_run_writes_the_report(tmp_path):
     assert log == [f"paper: report from 2 of 3 runs in {out}"]
 
 
+def test_resume_reuses_only_the_same_job(tmp_path, monkeypatch):
+    """A run is reused only for the same job: the same mode, backend, cases,
+    duration, scenario text and code. (Before, a complete run of the right
+    duration was reused for any request: a one-goal run on the model backend
+    for all eight goals on pysim, then labelled pysim.)"""
+    spec = {"scenario": "rose4", "controller": "polar", "kind": "ideal", "duration": 0.02,
+            "out": str(tmp_path / "run"), "resume": True}
+    m = paper._job(spec)
+    assert m["complete"] is True and not m.get("reused")
+    assert paper._reuse(spec)["reused"] is True
+    for change in ({"kind": "continuous"}, {"backend": "pysim"}, {"cases": [0]},
+                   {"controller": "improved"}, {"scenario": "rose"}):
+        assert paper._reuse({**spec, **change}) is None, change
+    # another scenario text under the same name, or other code: not the same run
+    ident = json.loads((tmp_path / "run" / paper.JOB_FILE).read_text())
+    monkeypatch.setattr(paper, "_identity", lambda s: {**ident, "git_commit": "0" * 40})
+    assert paper._reuse(spec) is None
+    monkeypatch.setattr(paper, "_identity", lambda s: {**ident, "scenario_sha256": "x"})
+    assert paper._reuse(spec) is None
+    # a run folder without the job record (an older run) is not trusted
+    monkeypatch.undo()
+    (tmp_path / "run" / paper.JOB_FILE).unlink()
+    assert paper._reuse(spec) is None
+
+
 def test_bad_arguments_are_refused(capsys, tmp_path):
     out = tmp_path / "never"
     with pytest.raises(ScenarioError, match=r"paper scenario 'moon', expected one of"):
