@@ -184,9 +184,16 @@ def _key(spec):
     return spec["scenario"], spec["controller"], kind
 
 
-def _run_all(specs, jobs, log):
-    """Run the jobs, ``jobs`` at a time; returns {(scenario, controller, kind): metrics}."""
+def _run_all(specs, jobs, log, failed=None):
+    """Run the jobs, ``jobs`` at a time; returns {(scenario, controller, kind): metrics}.
+    A job that raises does not stop the others: its label and error go into
+    ``failed`` (a dict) and the report lists it."""
     results = {}
+    failed = {} if failed is None else failed
+
+    def fail(spec, e):
+        failed[_label(spec)] = f"{type(e).__name__}: {e}"
+        log(f"paper: FAILED {_label(spec)}: {type(e).__name__}: {e}")
     t0 = time.perf_counter()
     n = len(specs)
 
@@ -201,7 +208,12 @@ def _run_all(specs, jobs, log):
     if jobs <= 1:
         for i, spec in enumerate(specs):
             log(f"paper: start {_label(spec)}")
-            done(i, spec, _job(spec))
+            try:
+                m = _job(spec)
+            except Exception as e:          # noqa: BLE001 - one failed run, not the report
+                fail(spec, e)
+                continue
+            done(i, spec, m)
         return results
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -211,7 +223,12 @@ def _run_all(specs, jobs, log):
         try:
             for f in as_completed(futs):
                 i, spec = futs[f]
-                done(i, spec, f.result())
+                try:
+                    m = f.result()
+                except Exception as e:      # noqa: BLE001 - one failed run, not the report
+                    fail(spec, e)
+                    continue
+                done(i, spec, m)
         except BaseException:
             for f in futs:
                 f.cancel()
@@ -344,7 +361,9 @@ def _ablations(results, scenarios):
     return lines
 
 
-def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs, wall, full):
+def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs, wall, full,
+            failed=None):
+    failed = failed or {}
     tlines, met = _targets(results, scenarios, full)
     md = [
         "# omnisopc: the paper's results, ideal and co-simulated", "",
@@ -363,6 +382,9 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
         "`adaptive` is the paper's law as printed (eq. 13, laws 17–19, corrected W); "
         "`improved` the redesign (docs/controller.md); `polar` = [14], `cartesian` = [7].", "",
         f"Wall time: {wall:.0f} s on {jobs} worker(s).", "",
+        *((["## Failed runs", "", "These runs raised; their rows are missing below.", "",
+            *(f"- {label}: `{err}`" for label, err in sorted(failed.items())), ""])
+          if failed else []),
         "## Targets (issue 10)", "", *tlines, "", met, "",
         "## Equal voltage limits", "",
         "Settled = t ≥ `metrics.steady_from` (20 s; 10 s for `point`, pooled over the goals). "
@@ -407,6 +429,8 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
     report = out / "report.md"
     report.write_text("\n".join(md) + "\n", encoding="utf-8")
     data = {f"{s}/{c}/{k}": m for (s, c, k), m in sorted(results.items())}
+    if failed:
+        data["failed"] = dict(sorted(failed.items()))
     (out / "report.json").write_text(json.dumps(data, indent=1, default=str) + "\n")
     return report
 
@@ -424,7 +448,9 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
     text and code: :func:`_identity`; an interrupted report goes on where it
     stopped);
     ``report_only`` runs nothing and writes the report from them (missing runs
-    are left out)."""
+    are left out). A run that raises does not stop the others: the report's
+    "Failed runs" and report.json's ``"failed"`` name it with its error (and
+    ``omnisopc paper`` exits 1)."""
     out = Path(out)
     scenarios = list(scenarios or PAPER_SCENARIOS)
     controllers = list(controllers or CONTROLLER_NAMES)
@@ -447,6 +473,7 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
         window = [d for d in (duration, cosim_duration) if d is not None]
         full[name] = not window or min(window) > load_scenario(name).steady_from
     t0 = time.perf_counter()
+    failed = {}             # label -> error of the runs that raised
     if report_only:
         results = {}
         for spec in specs:
@@ -458,10 +485,10 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
         for spec in specs:
             spec["resume"] = resume
         log(f"paper: {len(specs)} runs on {jobs} worker(s) into {out}")
-        results = _run_all(specs, jobs, log if progress else (lambda s: None))
+        results = _run_all(specs, jobs, log if progress else (lambda s: None), failed)
     window = min([d for d in (duration, cosim_duration) if d is not None], default=None)
     return _report(out, results, scenarios, controllers, backend, window, jobs,
-                   time.perf_counter() - t0, full)
+                   time.perf_counter() - t0, full, failed)
 
 
 def _duration(text):
@@ -500,6 +527,11 @@ def _cmd(args):
         print(f"omnisopc paper: {e}", file=sys.stderr)
         return 2
     print(path)
+    failed = json.loads((Path(args.out) / "report.json").read_text()).get("failed")
+    if failed:
+        print(f"omnisopc paper: {len(failed)} run(s) failed (listed in {path}): "
+              + "; ".join(f"{k}: {v}" for k, v in failed.items()), file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,6 +1,7 @@
 """``omnisopc paper``: the job plan, the report's targets and verdict logic, and
 one short real run through every mode."""
 
+import argparse
 import json
 
 import pytest
@@ -122,6 +123,35 @@ def test_resume_reuses_only_the_same_job(tmp_path, monkeypatch):
     monkeypatch.undo()
     (tmp_path / "run" / paper.JOB_FILE).unlink()
     assert paper._reuse(spec) is None
+
+
+def test_a_failed_run_does_not_stop_the_others(tmp_path, monkeypatch):
+    """One run that raises is a line in the report (and in report.json's
+    "failed"), the other runs complete, and the command exits 1."""
+    real = paper._job
+
+    def job(spec):
+        if spec["kind"] == "matched":
+            raise RuntimeError("plant diverged")
+        return real(spec)
+    monkeypatch.setattr(paper, "_job", job)
+    out = tmp_path / "paper"
+    log = []
+    report = paper.run_paper(out=out, scenarios=["rose4"], controllers=["polar"],
+                             duration=0.02, jobs=1, ablations=False, log=log.append)
+    text = report.read_text()
+    assert "## Failed runs" in text
+    assert "- rose4-polar matched (0.02 s): `RuntimeError: plant diverged`" in text
+    data = json.loads((out / "report.json").read_text())
+    assert data["failed"] == {"rose4-polar matched (0.02 s)": "RuntimeError: plant diverged"}
+    assert data["rose4/polar/cosim"]["complete"] is True
+    assert data["rose4/polar/ideal"]["complete"] is True
+    assert any(line.startswith("paper: FAILED rose4-polar matched") for line in log)
+    # the command says so and exits 1
+    args = paper.add_parser(argparse.ArgumentParser().add_subparsers()).parse_args(
+        ["--out", str(out), "--scenarios", "rose4", "--controllers", "polar", "--jobs", "1",
+         "--duration", "0.02", "--no-ablations", "--quiet"])
+    assert paper._cmd(args) == 1
 
 
 def test_bad_arguments_are_refused(capsys, tmp_path):
