@@ -29,7 +29,6 @@ plots), ``<out>/report.json`` and one run folder per run.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -67,14 +66,13 @@ JOB_FILE = "paper_job.json"
 
 def _identity(spec: dict) -> dict:
     """What makes an earlier run this job: the job's fields (mode, backend,
-    cases, duration, ...), the scenario's text (hash) and the code (package
-    version and git commit)."""
-    from .cli import version
-    from .runner import _git
-    text = load_scenario(spec["scenario"]).raw["_text"]
+    cases, duration, ...), and of the run's provenance
+    (:func:`cosim.runner.provenance`) the scenario's text (hash) and the code
+    (package version and git commit)."""
+    from .runner import provenance
+    prov = provenance(load_scenario(spec["scenario"]).raw["_text"], {})
     return {**{k: spec.get(k) for k in _IDENTITY},
-            "scenario_sha256": hashlib.sha256(text.encode()).hexdigest(),
-            "omnisopc": version(), "git_commit": _git("rev-parse", "HEAD")}
+            **{k: prov[k] for k in ("scenario_sha256", "omnisopc", "git_commit")}}
 
 
 def _reuse(spec: dict):
@@ -192,8 +190,8 @@ def _run_all(specs, jobs, log, failed=None):
     failed = {} if failed is None else failed
 
     def fail(spec, e):
-        failed[_label(spec)] = f"{type(e).__name__}: {e}"
-        log(f"paper: FAILED {_label(spec)}: {type(e).__name__}: {e}")
+        failed[_label(spec)] = error = f"{type(e).__name__}: {e}"
+        log(f"paper: FAILED {_label(spec)}: {error}")
     t0 = time.perf_counter()
     n = len(specs)
 
