@@ -10,7 +10,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# numpy's OpenBLAS starts a thread per core at its first call (the controllers'
+# set-up does a few eigenvalue problems) and those threads then spin for ~0.1 s
+# after every call, on the core the run's worker processes (ideal mode,
+# figures) need. The arrays here are tiny: one thread, unless the user says
+# otherwise. Before anything imports numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 #: subcommand name -> module that implements it
 SUBCOMMANDS: dict[str, str] = {

@@ -32,7 +32,8 @@ import numpy as np
 
 from .metrics import errors
 
-__all__ = ["plot_run", "plot_compare", "plot_overlay", "envelope", "thin_path"]
+__all__ = ["plot_run", "plot_compare", "plot_overlay", "envelope", "thin_path", "warm_up",
+           "RUN_FIGURES"]
 
 _COLORS = {"adaptive": "C0", "polar": "C1", "cartesian": "C2", "improved": "C3"}
 _DPI = 100
@@ -156,9 +157,24 @@ def _path(ax, tels, color="C0", label="actual", ref=True, cell=None):
     ax.grid(True, alpha=0.3)
 
 
-def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[Path]:
+#: the figures of :func:`plot_run`, by name (``<name>.png``), in the order drawn
+RUN_FIGURES = ("path", "errors", "estimates", "voltages")
+
+
+def warm_up() -> None:
+    """Import matplotlib and load the font of the labels (what the first figure
+    of a process otherwise pays for), so that a worker that will draw later can
+    do it while the run goes on."""
+    import io
+    fig, axs = _figure(1, 1)
+    axs[0, 0].set_title("warm-up", **_TITLE)
+    fig.savefig(io.BytesIO(), format="png", dpi=10)
+
+
+def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float,
+             figures=RUN_FIGURES) -> list[Path]:
     """Write ``path.png``, ``errors.png``, ``estimates.png`` (adaptive laws only),
-    ``voltages.png``.
+    ``voltages.png``, or those of them named in ``figures``.
 
     Parameters
     ----------
@@ -167,16 +183,33 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
     title : str
     u_max : float
         Voltage limit drawn on the voltage plot, V.
+    figures : names from :data:`RUN_FIGURES`
     """
+    bad = [f for f in figures if f not in RUN_FIGURES]
+    if bad:
+        raise ValueError(f"figures {bad!r}, expected names from {RUN_FIGURES!r}")
     out_dir = Path(out_dir)
+    draw = {"path": _run_path, "errors": _run_errors, "estimates": _run_estimates,
+            "voltages": _run_voltages}
     files = []
+    for name in RUN_FIGURES:
+        if name in figures:
+            f = draw[name](tels, out_dir, title, u_max)
+            if f is not None:
+                files.append(f)
+    return files
+
+
+def _run_path(tels, out_dir, title, u_max):
     fig, axs = _figure(6, 6, left=0.13, right=0.96, bottom=0.09, top=0.93)
     ax = axs[0, 0]
     _path(ax, tels)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{title}: path", **_TITLE)
-    files.append(_save(fig, out_dir / "path.png"))
+    return _save(fig, out_dir / "path.png")
 
+
+def _run_errors(tels, out_dir, title, u_max):
     fig, axs = _figure(8, 6, 2, 1, sharex=True, top=0.93)
     for tl in tels:
         pe, he = errors(tl)
@@ -188,22 +221,27 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
     for a in axs[:, 0]:
         a.grid(True, alpha=0.3)
     axs[0, 0].set_title(f"{title}: tracking errors", **_TITLE)
-    files.append(_save(fig, out_dir / "errors.png"))
+    return _save(fig, out_dir / "errors.png")
 
+
+def _run_estimates(tels, out_dir, title, u_max):
     est = np.asarray(tels[-1]["est"])
-    if np.any(np.isfinite(est)):
-        fig, axs = _figure(8, 7, 3, 1, sharex=True, left=0.11, top=0.94, bottom=0.07)
-        for tl in tels:
-            e = np.asarray(tl["est"])
-            for k in range(3):
-                _line(axs[k, 0], tl["t"], e[:, k], lw=1)
-        for k, lab in enumerate(("m_hat (kg)", "J_hat (kg m²)", "c_hat (N)")):
-            axs[k, 0].set_ylabel(lab)
-            axs[k, 0].grid(True, alpha=0.3)
-        axs[0, 0].set_title(f"{title}: estimates", **_TITLE)
-        axs[2, 0].set_xlabel("t (s)")
-        files.append(_save(fig, out_dir / "estimates.png"))
+    if not np.any(np.isfinite(est)):
+        return None                        # not an adaptive law
+    fig, axs = _figure(8, 7, 3, 1, sharex=True, left=0.11, top=0.94, bottom=0.07)
+    for tl in tels:
+        e = np.asarray(tl["est"])
+        for k in range(3):
+            _line(axs[k, 0], tl["t"], e[:, k], lw=1)
+    for k, lab in enumerate(("m_hat (kg)", "J_hat (kg m²)", "c_hat (N)")):
+        axs[k, 0].set_ylabel(lab)
+        axs[k, 0].grid(True, alpha=0.3)
+    axs[0, 0].set_title(f"{title}: estimates", **_TITLE)
+    axs[2, 0].set_xlabel("t (s)")
+    return _save(fig, out_dir / "estimates.png")
 
+
+def _run_voltages(tels, out_dir, title, u_max):
     fig, axs = _figure(8, 7, 3, 1, sharex=True, top=0.94, bottom=0.07)
     for tl in tels:
         U = np.asarray(tl["U"])
@@ -216,8 +254,7 @@ def plot_run(tels: list[dict], out_dir: Path, title: str, u_max: float) -> list[
         axs[k, 0].grid(True, alpha=0.3)
     axs[0, 0].set_title(f"{title}: wheel voltages", **_TITLE)
     axs[2, 0].set_xlabel("t (s)")
-    files.append(_save(fig, out_dir / "voltages.png"))
-    return files
+    return _save(fig, out_dir / "voltages.png")
 
 
 def plot_overlay(tels: list[dict], ideal_tels: list[dict] | None, path: Path,

@@ -51,7 +51,7 @@ from .backend import make_backend, BACKENDS
 from .encoder import EncoderParams
 from .engine import fill_waves, hardware_side
 from .metrics import run_metrics
-from .runner import Progress, RunFolder, describe_error
+from .runner import Progress, RunFolder, describe_error, gc_paused
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult"]
@@ -126,19 +126,22 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                  "ref_pose": np.full((n, 3), np.nan), "n": 0}
         if sink is not None:
             sink += [truth, app]
+        # the reference pose as reference.at(t).pose has it, without the arrays
+        ref_at = case.reference.at_scalar
         wall0 = time.perf_counter()
-        app.main()
-        start = side.now()
-        for k in range(n):
-            target = start + (k + 1) * period
-            kernel.run_until(target)
-            t = side.now() / clock
-            truth["t"][k] = t
-            truth["x"][k] = side.state_now()
-            truth["ref_pose"][k] = case.reference.at(t).pose
-            truth["n"] = k + 1
-            if progress:
-                progress(t)
+        with gc_paused():
+            app.main()
+            start = side.now()
+            for k in range(n):
+                target = start + (k + 1) * period
+                kernel.run_until(target)
+                t = side.now() / clock
+                truth["t"][k] = t
+                truth["x"][k] = side.state_now()
+                truth["ref_pose"][k] = ref_at(t)[3]
+                truth["n"] = k + 1
+                if progress:
+                    progress(t)
         wall = time.perf_counter() - wall0
         tel = _assemble(truth, app.telemetry())
         report = app.report()
@@ -219,8 +222,9 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                "case_indices": None if cases is None else [int(i) for i in cases],
                "waves": list(waves) if waves else None, "ideal_overlay": bool(ideal and plots)}
     folder = RunFolder(out_dir, head, sc.raw.get("_text", ""), options)
-    # the ideal-mode runs of the overlay plot go on in a worker meanwhile
-    overlay = _IdealOverlay(sc, selected, controller, duration) if plots and ideal else None
+    # the figure workers start now: the ideal-mode runs of the overlay and
+    # matplotlib's import go on beside the co-simulation
+    figures = _Figures(sc, selected, controller, duration, ideal) if plots else None
     tels, reports = [], []
     error = None
     try:
@@ -253,8 +257,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                 rec.write(out_dir / "waves.vcd")
     except BaseException as e:
         error = describe_error(e)
-        if overlay is not None:
-            overlay.cancel()
+        if figures is not None:
+            figures.cancel()
         raise
     finally:
         m, done = run_metrics(tels, labels, hw.u_max, sc.steady_from)
@@ -267,15 +271,13 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             m["qep_phase_errors"] = [r["phase_errors"] for r in reports]
             m["real_time_factor"] = [r["engine"]["real_time_factor"] for r in reports]
         m = folder.finish(m, tels, labels, error)
-    if plots and done:
-        ideal_tels = overlay.result() if overlay is not None else None
-        from .plots import plot_overlay, plot_run
-        plot_run(done, out_dir, f"{sc.name} / {controller} / {backend} (co-simulated)",
-                 hw.u_max)
-        plot_overlay(done, ideal_tels, out_dir / "cosim_vs_ideal.png",
-                     f"{sc.name} / {controller}: co-simulated on {backend} vs ideal mode")
-    elif overlay is not None:
-        overlay.cancel()
+    if figures is not None and done:
+        figures.draw(done, out_dir,
+                     (f"{sc.name} / {controller} / {backend} (co-simulated)",
+                      f"{sc.name} / {controller}: co-simulated on {backend} vs ideal mode"),
+                     hw.u_max)
+    elif figures is not None:
+        figures.cancel()
     return CoSimResult(out_dir, m, tels)
 
 
@@ -284,62 +286,107 @@ def _ideal_runs(sc, cases, controller, duration):
     return [run_case(sc, c, controller, duration) for c in cases]
 
 
-def _ideal_child(conn, args):
+def _draw(names, done, ideal_tels, out_dir, titles, u_max) -> list[Path]:
+    """The figures ``names`` (:data:`cosim.plots.RUN_FIGURES` and ``"overlay"``)."""
+    from .plots import plot_overlay, plot_run
+    files = plot_run(done, out_dir, titles[0], u_max,
+                     figures=[n for n in names if n != "overlay"])
+    if "overlay" in names:
+        files.append(plot_overlay(done, ideal_tels, out_dir / "cosim_vs_ideal.png", titles[1]))
+    return files
+
+
+def _figure_child(conn, names, ideal_args):
+    """A figure worker: the ideal-mode runs (if it has the overlay), matplotlib
+    imported and warmed up, then the figures of the job the parent sends."""
+    import os
+    os.nice(5)                             # the co-simulation beside it goes first
     try:
-        conn.send((True, _ideal_runs(*args)))
+        ideal_tels = _ideal_runs(*ideal_args) if ideal_args else None
+        from .plots import warm_up
+        warm_up()
+        job = conn.recv()
+        if job is not None:                # None: cancelled
+            conn.send((True, _draw(names, job[0], ideal_tels, *job[1:])))
+    except EOFError:
+        pass                               # the parent went away
     except BaseException as e:  # noqa: BLE001 - reported to the parent
         conn.send((False, describe_error(e)))
     finally:
         conn.close()
 
 
-class _IdealOverlay:
-    """The ideal-mode runs the overlay plot needs, computed in a forked worker
-    while the co-simulation runs (they cost about as much as it does), or in
-    this process when there is one CPU, no ``fork``, or this process is itself
-    a daemon worker (which may not have children). The results are those of
-    :func:`cosim.ideal.run_case` either way."""
+class _Figures:
+    """The run's PNGs, drawn by two forked workers started before the
+    co-simulation: while it runs, one computes the ideal-mode runs the overlay
+    needs, and both import matplotlib; after it, each draws half of the
+    figures. Without ``fork``, with one CPU, or in a daemon worker (which may
+    not have children) everything is done here, after the run. The figures are
+    the same either way."""
 
-    def __init__(self, sc, cases, controller, duration):
+    #: the figures of each worker (the overlay's worker computes the ideal runs)
+    SPLIT = (("overlay", "path", "errors"), ("estimates", "voltages"))
+
+    def __init__(self, sc, cases, controller, duration, ideal: bool):
         import multiprocessing as mp
         import os
-        self.args = (sc, list(cases), controller, duration)
-        self.proc = self.conn = None
+        self.ideal_args = (sc, list(cases), controller, duration) if ideal else None
+        self.workers = []                  # (names, process, connection)
         cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
             (os.cpu_count() or 1)
         if cpus < 2 or "fork" not in mp.get_all_start_methods() or \
                 mp.current_process().daemon:
             return
         ctx = mp.get_context("fork")
-        self.conn, child = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_ideal_child, args=(child, self.args), daemon=True,
-                                name="omnisopc-ideal-overlay")
-        self.proc.start()
-        child.close()
+        for names in self.SPLIT:
+            conn, child = ctx.Pipe()
+            proc = ctx.Process(target=_figure_child,
+                               args=(child, names,
+                                     self.ideal_args if "overlay" in names else None),
+                               daemon=True, name="omnisopc-figures")
+            proc.start()
+            child.close()
+            self.workers.append((names, proc, conn))
 
-    def result(self) -> list:
-        if self.proc is None:
-            return _ideal_runs(*self.args)
-        try:
-            ok, value = self.conn.recv()
-        except EOFError:
-            ok, value = False, f"the worker ended with exit code {self.proc.exitcode}"
-        finally:
-            self.conn.close()
-            self.proc.join()
-            self.proc = None
-        if not ok:
-            print(f"omnisopc run: the ideal-mode worker failed ({value}); running the ideal "
-                  f"mode here", file=sys.stderr)
-            return _ideal_runs(*self.args)
-        return value
+    def draw(self, done, out_dir, titles, u_max) -> list[Path]:
+        """Draw every figure of ``done`` (the telemetry of the cases) into ``out_dir``;
+        ``titles``: of the run's figures and of the overlay."""
+        if not self.workers:
+            ideal_tels = _ideal_runs(*self.ideal_args) if self.ideal_args else None
+            return _draw(sum(self.SPLIT, ()), done, ideal_tels, out_dir, titles, u_max)
+        workers, self.workers = self.workers, []
+        for _, proc, conn in workers:
+            try:
+                conn.send((done, out_dir, titles, u_max))
+            except OSError:
+                pass                       # it ended already: its answer says why
+        files, failed = [], []
+        for names, proc, conn in workers:
+            try:
+                ok, value = conn.recv()
+            except EOFError:
+                ok, value = False, f"it ended with exit code {proc.exitcode}"
+            finally:
+                conn.close()
+                proc.join()
+            if ok:
+                files += value
+            else:
+                failed.append((names, value))
+        for names, why in failed:          # drawn here instead, the same figures
+            print(f"omnisopc run: the figure worker failed ({why}); drawing "
+                  f"{', '.join(names)} here", file=sys.stderr)
+            ideal = "overlay" in names and self.ideal_args
+            files += _draw(names, done, _ideal_runs(*self.ideal_args) if ideal else None,
+                           out_dir, titles, u_max)
+        return files
 
     def cancel(self):
-        if self.proc is not None:
-            self.proc.terminate()
-            self.proc.join()
-            self.conn.close()
-            self.proc = None
+        workers, self.workers = self.workers, []
+        for _, proc, conn in workers:
+            proc.terminate()
+            proc.join()
+            conn.close()
 
 
 def _parse_waves(text):

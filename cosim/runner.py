@@ -18,12 +18,14 @@ no key list of its own (:func:`load_telemetry`).
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import math
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -126,15 +128,40 @@ def _clean(obj):
 
 def save_telemetry(path: Path, tels: list, labels: list):
     """One npz for the cases of a run: every array stacked over the cases (cut to the
-    shortest), ``labels``, and ``signals`` (the units and columns of each key)."""
+    shortest), ``labels``, and ``signals`` (the units and columns of each key).
+
+    Stored without compression: telemetry is float64 noise to zlib (a 40 s run
+    is 16 MB as it is, 10.5 MB compressed), and compressing it took a second
+    of every such run."""
     path = Path(path)
     n = min(len(t["t"]) for t in tels)
     keys = sorted(set.intersection(*(set(t) for t in tels)) - {"labels"})
     arrays = {k: np.stack([np.asarray(t[k])[:n] for t in tels]) for k in keys}
     tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, labels=np.array(labels),
-                        signals=np.array(json.dumps(signal_table(keys))), **arrays)
+    np.savez(tmp, labels=np.array(labels), signals=np.array(json.dumps(signal_table(keys))),
+             **arrays)
     tmp.replace(path)
+
+
+@contextmanager
+def gc_paused():
+    """A simulation loop without the cyclic garbage collector.
+
+    The loops allocate a few objects per control period that live on (the
+    telemetry records), which start a collection every few hundred periods
+    that walks every object of the process and frees nothing: the loops make
+    no cyclic garbage of their own (their objects are freed by reference
+    counting). What exists before the loop is frozen (never walked again) and
+    the collector is off until the loop ends, then back as it was."""
+    was = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+        gc.unfreeze()
 
 
 def load_telemetry(path):

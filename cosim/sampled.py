@@ -62,7 +62,7 @@ from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_
 from . import plant as pl
 from .ideal import _alloc, _record
 from .metrics import run_metrics
-from .runner import Progress, RunFolder, describe_error, write_json
+from .runner import Progress, RunFolder, describe_error, gc_paused, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["DEFAULT_LATENCY", "SampledLoop", "run_case_sampled", "run_sampled", "validate"]
@@ -200,17 +200,19 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
     done = [0]
     if sink is not None:
         sink += [tel, done]
-    for k in range(n):
-        t, x, meas, out, Ua = loop.step()
-        _record(tel, k, t, x, out)
-        tel["ref_pose"][k] = case.reference.at(t).pose
-        tel["odo_pose"][k] = meas.pose
-        tel["odo_rate"][k] = meas.pose_rate
-        tel["wheel_speed_est"][k] = meas.wheel_speed
-        tel["U_applied"][k] = Ua
-        done[0] = k + 1
-        if progress and k % 100 == 0:
-            progress(t, duration)
+    ref_at = case.reference.at_scalar      # reference.at(t).pose without the arrays
+    with gc_paused():
+        for k in range(n):
+            t, x, meas, out, Ua = loop.step()
+            _record(tel, k, t, x, out)
+            tel["ref_pose"][k] = ref_at(t)[3]
+            tel["odo_pose"][k] = meas.pose
+            tel["odo_rate"][k] = meas.pose_rate
+            tel["wheel_speed_est"][k] = meas.wheel_speed
+            tel["U_applied"][k] = Ua
+            done[0] = k + 1
+            if progress and k % 100 == 0:
+                progress(t, duration)
     return tel
 
 

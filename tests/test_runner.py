@@ -2,6 +2,7 @@
 labelled telemetry, failed runs, progress; the sampled mode's measurement
 chain against the firmware's; cheap plots and imports."""
 
+import gc
 import hashlib
 import io
 import json
@@ -15,7 +16,7 @@ import pytest
 
 from cosim import ideal, run, sampled
 from cosim.cli import main, version
-from cosim.plots import envelope, thin_path
+from cosim.plots import RUN_FIGURES, envelope, plot_run, thin_path
 from cosim.runner import SIGNALS, Progress, load_telemetry, signal_table
 from cosim.scenario import load_scenario
 from firmware.control import make_controller
@@ -219,6 +220,56 @@ def test_model_backend_runs_without_amaranth_and_modules_import_no_matplotlib():
                          text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("mode", ["cosim", "sampled"])
+def test_simulation_loops_make_no_cyclic_garbage(mode):
+    # cosim.runner.gc_paused turns the collector off in the loops: safe only
+    # because they leave nothing for it (a collection in the loop frees nothing)
+    sc = load_scenario("limacon")
+    found = []
+
+    def probe(t, *_):
+        found.append((gc.isenabled(), gc.collect()))
+
+    if mode == "cosim":
+        run.run_case_cosim(sc, sc.cases[0], "improved", 0.05, progress=probe)
+    else:
+        sampled.run_case_sampled(sc, sc.cases[0], "improved", 0.5, progress=probe)
+    assert len(found) >= 5
+    assert found[2:] == [(False, 0)] * len(found[2:])
+    assert gc.isenabled()
+
+
+def _cosim_figures(out):
+    return run.run_cosim("limacon", "adaptive", duration=0.04, clock_hz=CLOCK, control_hz=RATE,
+                         out=out, ideal=True, plots=True, progress=False)
+
+
+FIGURES = {f"{n}.png" for n in RUN_FIGURES} | {"cosim_vs_ideal.png"}
+
+
+def test_the_figure_workers_draw_every_figure(tmp_path):
+    _cosim_figures(tmp_path / "a")
+    assert {p.name for p in (tmp_path / "a").glob("*.png")} == FIGURES
+
+
+def test_a_failed_figure_worker_leaves_its_figures_to_the_run(tmp_path, monkeypatch, capsys):
+    def broken(conn, names, ideal_args):
+        conn.send((False, "RuntimeError: worker fault injected by the test"))
+        conn.close()
+
+    monkeypatch.setattr(run, "_figure_child", broken)
+    _cosim_figures(tmp_path / "b")
+    assert {p.name for p in (tmp_path / "b").glob("*.png")} == FIGURES
+    err = capsys.readouterr().err
+    assert "the figure worker failed (RuntimeError: worker fault injected" in err
+    assert "drawing overlay, path, errors here" in err
+
+
+def test_plot_run_names_a_figure_it_does_not_have(tmp_path):
+    with pytest.raises(ValueError, match=r"figures \['paths'\], expected names from"):
+        plot_run([], tmp_path, "t", 1.0, figures=["paths"])
 
 
 def test_envelope_keeps_every_peak_in_time_order():

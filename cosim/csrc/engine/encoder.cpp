@@ -80,38 +80,61 @@ int extrema(double m0, double c2, double c3, double out[2]) {
     return n;
 }
 
-// _root: tau in [ta, tb] where the monotone cubic reaches lv (between ya and
-// yb): Newton from the chord guess, kept in a shrinking bracket, bisection
-// when Newton leaves it.
-double root(int64_t level_, double ta, double tb, double ya, double yb, double y0, double m0,
-            double c2, double c3) {
-    const double lv = static_cast<double>(level_);  // exact: |lv| <= 2**52
-    double lo, hi;
-    if (yb > ya) {
-        lo = ta;
-        hi = tb;
-    } else {
-        lo = tb;  // keep p(lo) <= lv <= p(hi) in value order
-        hi = ta;
-    }
+// _root: tau in [ta, tb] where the monotone cubic reaches the level (between
+// ya and yb): Newton from the chord guess, kept in a shrinking bracket,
+// bisection when Newton leaves it. For W levels at once: each lane does the
+// operations of the one-level solver in its order (the same result, bit for
+// bit), and the lanes' iterations are independent chains the CPU overlaps
+// instead of one waiting on the division of the last.
+template <int W>
+void roots(const int64_t* levels, double* out, double ta, double tb, double ya, double yb,
+           double y0, double m0, double c2, double c3) {
+    double t[W], lo[W], hi[W], lv[W];
+    bool live[W];
     const double dy = yb - ya;
-    double t = ta + (lv - ya) / dy * (tb - ta);
-    for (int it = 0; it < 60; ++it) {
-        const double f = y0 + t * (m0 + t * (c2 + t * c3)) - lv;
-        // if f > 0: hi = t / elif f < 0: lo = t / else: return t (f == 0 or NaN);
-        // the sign of f is a coin toss: selects, not branches
-        const bool above = f > 0.0, below = f < 0.0;
-        if (!(above || below)) return t;
-        hi = above ? t : hi;
-        lo = below ? t : lo;
-        const double df = m0 + t * (2.0 * c2 + t * 3.0 * c3);
-        double tn = df != 0.0 ? t - f / df : 0.5 * (lo + hi);
-        if (!((lo < tn && tn < hi) || (hi < tn && tn < lo))) tn = 0.5 * (lo + hi);
-        if (std::fabs(tn - t) < TAU_TOL || std::fabs(hi - lo) < TAU_TOL) return tn;
-        t = tn;
+    for (int i = 0; i < W; ++i) {
+        lv[i] = static_cast<double>(levels[i]);  // exact: |lv| <= 2**52
+        lo[i] = yb > ya ? ta : tb;               // keep p(lo) <= lv <= p(hi) in value order
+        hi[i] = yb > ya ? tb : ta;
+        t[i] = ta + (lv[i] - ya) / dy * (tb - ta);
+        live[i] = true;
     }
-    return t;
+    int left = W;
+    for (int it = 0; it < 60 && left; ++it) {
+        for (int i = 0; i < W; ++i) {
+            if (!live[i]) continue;
+            const double ti = t[i];
+            const double f = y0 + ti * (m0 + ti * (c2 + ti * c3)) - lv[i];
+            // if f > 0: hi = t / elif f < 0: lo = t / else: return t (f == 0 or NaN);
+            // the sign of f is a coin toss: selects, not branches
+            const bool above = f > 0.0, below = f < 0.0;
+            if (!(above || below)) {
+                out[i] = ti;
+                live[i] = false;
+                --left;
+                continue;
+            }
+            const double h = above ? ti : hi[i], l = below ? ti : lo[i];
+            hi[i] = h;
+            lo[i] = l;
+            const double df = m0 + ti * (2.0 * c2 + ti * 3.0 * c3);
+            double tn = df != 0.0 ? ti - f / df : 0.5 * (l + h);
+            if (!((l < tn && tn < h) || (h < tn && tn < l))) tn = 0.5 * (l + h);
+            if (std::fabs(tn - ti) < TAU_TOL || std::fabs(h - l) < TAU_TOL) {
+                out[i] = tn;
+                live[i] = false;
+                --left;
+                continue;
+            }
+            t[i] = tn;
+        }
+    }
+    for (int i = 0; i < W; ++i)
+        if (live[i]) out[i] = t[i];
 }
+
+//! levels solved together in the crossing loop
+constexpr int ROOT_LANES = 4;
 
 // The crossings of one channel in time order, merged per cycle as they come:
 // the cycle offsets are clamped into 1..N and kept non-decreasing, so equal
@@ -313,12 +336,22 @@ void EncoderBank::crossings(int c, int64_t c0, int64_t N, int64_t s, double y0, 
         }
         const int64_t fa = level(std::floor(ya));
         const int64_t fb = level(std::floor(yb));
-        if (fb > fa) {
-            for (int64_t lv = fa + 1; lv <= fb; ++lv)
-                g.add(root(lv, ta, tb, ya, yb, y0, m0, c2, c3), s + lv);
-        } else if (fb < fa) {
-            for (int64_t lv = fa; lv > fb; --lv)
-                g.add(root(lv, ta, tb, ya, yb, y0, m0, c2, c3), s + lv - 1);
+        // the levels crossed, in time order, and the state each crossing enters
+        const int64_t step = fb > fa ? 1 : -1;
+        const int64_t first = fb > fa ? fa + 1 : fa, after = fb > fa ? fb + 1 : fb;
+        const int64_t into = fb > fa ? 0 : -1;
+        int64_t lv = first;
+        for (; (after - lv) * step >= ROOT_LANES; lv += step * ROOT_LANES) {
+            int64_t lvs[ROOT_LANES];
+            double taus[ROOT_LANES];
+            for (int i = 0; i < ROOT_LANES; ++i) lvs[i] = lv + step * i;
+            roots<ROOT_LANES>(lvs, taus, ta, tb, ya, yb, y0, m0, c2, c3);
+            for (int i = 0; i < ROOT_LANES; ++i) g.add(taus[i], s + lvs[i] + into);
+        }
+        for (; lv != after; lv += step) {
+            double tau;
+            roots<1>(&lv, &tau, ta, tb, ya, yb, y0, m0, c2, c3);
+            g.add(tau, s + lv + into);
         }
         ta = tb;
         ya = yb;
