@@ -33,6 +33,7 @@ SUBCOMMANDS: dict[str, str] = {
     "sampled": "cosim.sampled",
     "bench": "cosim.bench",
     "verify": "cosim.verify",
+    "sweep": "cosim.sweep",
 }
 
 

@@ -26,14 +26,15 @@ time axes, and matplotlib is imported only when a figure is drawn (the
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from .metrics import errors
 
-__all__ = ["plot_run", "plot_compare", "plot_overlay", "envelope", "thin_path", "warm_up",
-           "RUN_FIGURES"]
+__all__ = ["plot_run", "plot_compare", "plot_overlay", "plot_sweep", "envelope", "thin_path",
+           "warm_up", "RUN_FIGURES"]
 
 _COLORS = {"adaptive": "C0", "polar": "C1", "cartesian": "C2", "improved": "C3"}
 _DPI = 100
@@ -351,3 +352,58 @@ def plot_compare(runs: dict[str, list[dict]], out_path: Path, title: str, u_max:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8, loc="upper right")
     return _save(fig, out_path)
+
+
+def _number(v):
+    return v if isinstance(v, (int, float)) and not isinstance(v, bool) and \
+        math.isfinite(v) else None
+
+
+def plot_sweep(rows: list[dict], keys: list[str], out_dir: Path, metric: str) -> list[Path]:
+    """The figures of a sweep (:mod:`cosim.sweep`) from its rows: ``errors.png``,
+    the distribution of ``metric`` (m) per controller, every run a dot over a
+    box of its quartiles; ``sensitivity.png``, ``metric`` against each numeric
+    swept key in ``keys``, one colour per controller. Failed runs are left
+    out (the table has them)."""
+    out_dir = Path(out_dir)
+    ok = [r for r in rows if r.get("error") is None and _number(r.get(metric)) is not None]
+    ctrls = sorted({r["controller"] for r in ok})
+    files = []
+    if not ctrls:
+        return files
+    fig, axs = _figure(max(4, 1.6 * len(ctrls) + 2), 4.5, left=0.16, bottom=0.14, top=0.9)
+    ax = axs[0, 0]
+    data = [[r[metric] * 1e3 for r in ok if r["controller"] == c] for c in ctrls]
+    ax.boxplot(data, showfliers=False, widths=0.5, medianprops={"color": "k"})
+    rng = np.random.default_rng(0)                # jitter only, the same every time
+    for i, (c, d) in enumerate(zip(ctrls, data), start=1):
+        ax.plot(i + rng.uniform(-0.12, 0.12, len(d)), d, "o", ms=3, alpha=0.6,
+                color=_COLORS.get(c, "C0"))
+    ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
+    if min(min(d) for d in data) > 0 and max(max(d) for d in data) > 20 * min(min(d) for d in data):
+        _log_axis(ax)
+    ax.set_ylabel(f"{metric} (mm)")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{rows[0]['scenario']} ({rows[0]['mode']}): {len(ok)} runs", **_TITLE)
+    files.append(_save(fig, out_dir / "errors.png"))
+
+    num = [k for k in keys if any(_number(r.get(f"param:{k}")) is not None for r in ok)]
+    if num:
+        rows_, cols_ = -(-len(num) // 3), min(len(num), 3)
+        fig, axs = _figure(4.5 * cols_, 3.8 * rows_, rows_, cols_, left=0.1, bottom=0.14,
+                           top=0.94, hspace=0.4, wspace=0.35)
+        for ax, k in zip(axs.flat, num):
+            for c in ctrls:
+                pts = [(r[f"param:{k}"], r[metric] * 1e3) for r in ok
+                       if r["controller"] == c and _number(r.get(f"param:{k}")) is not None]
+                if pts:
+                    ax.plot(*zip(*sorted(pts)), "o", ms=3, alpha=0.7,
+                            color=_COLORS.get(c, None), label=c)
+            ax.set_xlabel(k)
+            ax.set_ylabel(f"{metric} (mm)")
+            ax.grid(True, alpha=0.3)
+        for ax in list(axs.flat)[len(num):]:
+            ax.set_visible(False)
+        axs.flat[0].legend(fontsize=8, loc="best")
+        files.append(_save(fig, out_dir / "sensitivity.png"))
+    return files

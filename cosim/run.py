@@ -51,7 +51,7 @@ from .backend import make_backend, BACKENDS
 from .encoder import EncoderParams
 from .engine import fill_waves, hardware_side
 from .metrics import run_metrics
-from .runner import Progress, RunFolder, describe_error, gc_paused
+from .runner import Progress, RunFolder, describe_error, gc_paused, positive_int
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult"]
@@ -400,19 +400,6 @@ def _parse_waves(text):
     return a, b
 
 
-def _positive_int(name):
-    def conv(text):
-        try:
-            v = int(float(text))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer") \
-                from None
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer")
-        return v
-    return conv
-
-
 def _cmd(args) -> int:
     try:
         res = run_cosim(args.scenario, args.controller, backend=args.backend,
@@ -443,9 +430,9 @@ def add_parser(subparsers):
                    help="controller (default: the scenario's)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model",
                    help="hardware backend (default: model)")
-    p.add_argument("--clock-hz", type=_positive_int("--clock-hz"), default=None,
+    p.add_argument("--clock-hz", type=positive_int("--clock-hz"), default=None,
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
-    p.add_argument("--control-hz", type=_positive_int("--control-hz"), default=None,
+    p.add_argument("--control-hz", type=positive_int("--control-hz"), default=None,
                    help="control/OS tick rate, Hz (default: the scenario's)")
     p.add_argument("--duration", type=float, default=None, help="simulated time, s")
     p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")

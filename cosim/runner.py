@@ -296,6 +296,22 @@ class RunFolder:
         return m
 
 
+def positive_int(name: str):
+    """An argparse ``type`` for option ``name``: an integer >= 1 (``50e6`` too)."""
+    import argparse
+
+    def conv(text):
+        try:
+            v = int(float(text))
+        except (ValueError, OverflowError):
+            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer") \
+                from None
+        if v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer")
+        return v
+    return conv
+
+
 def describe_error(e: BaseException) -> str:
     """How ``metrics.json`` records the exception that ended a run."""
     return f"{type(e).__name__}: {e}"
