@@ -34,6 +34,7 @@ SUBCOMMANDS: dict[str, str] = {
     "bench": "cosim.bench",
     "verify": "cosim.verify",
     "sweep": "cosim.sweep",
+    "tune": "cosim.tune",
 }
 
 

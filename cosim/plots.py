@@ -33,7 +33,7 @@ import numpy as np
 
 from .metrics import errors
 
-__all__ = ["plot_run", "plot_compare", "plot_overlay", "plot_sweep", "envelope", "thin_path",
+__all__ = ["plot_run", "plot_compare", "plot_overlay", "plot_sweep", "plot_tune", "envelope", "thin_path",
            "warm_up", "RUN_FIGURES"]
 
 _COLORS = {"adaptive": "C0", "polar": "C1", "cartesian": "C2", "improved": "C3"}
@@ -407,3 +407,29 @@ def plot_sweep(rows: list[dict], keys: list[str], out_dir: Path, metric: str) ->
         axs.flat[0].legend(fontsize=8, loc="best")
         files.append(_save(fig, out_dir / "sensitivity.png"))
     return files
+
+
+def plot_tune(costs_mm: list[float], best: int, path: Path, title: str) -> Path:
+    """``cost.png`` of :mod:`cosim.tune`: the cost of every point in the order
+    evaluated (point 0 the shipped values), the chosen one marked; failed points
+    (infinite cost) at the top edge."""
+    fig, axs = _figure(7, 4, left=0.12, bottom=0.13, top=0.9)
+    ax = axs[0, 0]
+    fin = [c for c in costs_mm if math.isfinite(c)]
+    top = max(fin) * 1.5 if fin else 1.0
+    xs = range(len(costs_mm))
+    ys = [c if math.isfinite(c) else top for c in costs_mm]
+    ax.plot(xs, ys, "o", ms=4, color="C0", label="point")
+    bad = [i for i, c in enumerate(costs_mm) if not math.isfinite(c)]
+    if bad:
+        ax.plot(bad, [top] * len(bad), "x", color="r", label="failed")
+    ax.plot([0], [ys[0]], "s", ms=7, mfc="none", color="k", label="shipped values")
+    ax.plot([best], [ys[best]], "*", ms=12, color="C3", label="chosen")
+    if fin and min(fin) > 0 and top > 20 * min(fin):
+        _log_axis(ax)
+    ax.set_xlabel("evaluation")
+    ax.set_ylabel("cost J (mm)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title, **_TITLE)
+    return _save(fig, path)

@@ -79,7 +79,7 @@ from .runner import positive_int
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario, parse_scenario
 
 __all__ = ["SweepError", "MODES", "parse_values", "parse_distribution", "plan", "run_point",
-           "run_sweep", "make_executor", "add_parser"]
+           "execute", "run_sweep", "make_executor", "scenario_with", "add_parser"]
 
 #: the modes a sweep runs in
 MODES = ("ideal", "sampled", "cosim")
@@ -244,10 +244,11 @@ def run_key(task: dict) -> str:
 
 
 def plan(scenario, *, mode="sampled", controllers=None, grid=(), random=(), samples=1,
-         seed=0, duration=None, backend="model", cases=None) -> list[dict]:
+         seed=0, duration=None, backend="model", cases=None, points=None) -> list[dict]:
     """The runs of a sweep as tasks for :func:`run_point` (every point's scenario
     checked first). ``grid``: ``(key, values)`` pairs; ``random``: ``(key,
-    distribution)`` pairs (:func:`parse_distribution`)."""
+    distribution)`` pairs (:func:`parse_distribution`); or ``points``: the
+    override dicts themselves (point i is the i-th)."""
     import numpy as np
     sc = scenario if not isinstance(scenario, (str, Path)) else load_scenario(scenario)
     text = sc.raw.get("_text")
@@ -269,34 +270,41 @@ def plan(scenario, *, mode="sampled", controllers=None, grid=(), random=(), samp
     if dup:
         raise SweepError(f"keys {dup!r} are swept twice")
     doc = tomllib.loads(text)
-    draws = 1 if not random else samples
+    if points is not None:
+        if grid or random:
+            raise SweepError("a sweep of given points takes no grid or random keys")
+        todo = [(i, 0, dict(p)) for i, p in enumerate(points)]
+    else:
+        todo = []
+        for gi, values in enumerate(itertools.product(*[v for _, v in grid])):
+            for di in range(1 if not random else samples):
+                # draw di of the sweep: the same values for every grid point and machine
+                rng = np.random.default_rng([int(seed), di])
+                over = dict(zip([k for k, _ in grid], values))
+                for k, dist in random:
+                    over[k] = _draw(rng, dist, _get(doc, k))
+                todo.append((gi, di, over))
     code = _code()
     tasks, checked = [], {}
-    for gi, values in enumerate(itertools.product(*[v for _, v in grid])):
-        for di in range(draws):
-            # draw di of the sweep: the same values for every grid point and machine
-            rng = np.random.default_rng([int(seed), di])
-            over = dict(zip([k for k, _ in grid], values))
-            for k, dist in random:
-                over[k] = _draw(rng, dist, _get(doc, k))
-            sig = json.dumps(over, sort_keys=True, default=repr)
-            if sig not in checked:
-                try:
-                    checked[sig] = scenario_with(text, over, sc.source)
-                except ScenarioError as e:
-                    raise SweepError(f"point {over}: {e}") from None
-            psc = checked[sig]
-            idx = list(range(len(psc.cases))) if cases is None else list(cases)
-            if any(not 0 <= i < len(psc.cases) for i in idx):
-                raise SweepError(f"cases {idx!r}, expected indices below {len(psc.cases)}")
-            for ctrl in controllers:
-                t = {"scenario": sc.name, "source": sc.source, "text": text, "mode": mode,
-                     "backend": backend if mode == "cosim" else None, "controller": ctrl,
-                     "overrides": over, "duration": duration, "seed": int(seed),
-                     "cases": idx, "point": gi, "draw": di, "code": code,
-                     "steady_from": psc.steady_from}
-                t["key"] = run_key(t)
-                tasks.append(t)
+    for gi, di, over in todo:
+        sig = json.dumps(over, sort_keys=True, default=repr)
+        if sig not in checked:
+            try:
+                checked[sig] = scenario_with(text, over, sc.source)
+            except ScenarioError as e:
+                raise SweepError(f"point {over}: {e}") from None
+        psc = checked[sig]
+        idx = list(range(len(psc.cases))) if cases is None else list(cases)
+        if any(not 0 <= i < len(psc.cases) for i in idx):
+            raise SweepError(f"cases {idx!r}, expected indices below {len(psc.cases)}")
+        for ctrl in controllers:
+            t = {"scenario": sc.name, "source": sc.source, "text": text, "mode": mode,
+                 "backend": backend if mode == "cosim" else None, "controller": ctrl,
+                 "overrides": over, "duration": duration, "seed": int(seed),
+                 "cases": idx, "point": gi, "draw": di, "code": code,
+                 "steady_from": psc.steady_from}
+            t["key"] = run_key(t)
+            tasks.append(t)
     return tasks
 
 
@@ -392,7 +400,7 @@ def make_executor(*, scheduler=None, workers=None, executor=None):
         n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
             (os.cpu_count() or 1)
     cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+                           dashboard_address=":0", silence_logs=40)
     client = Client(cluster)
 
     def close():
@@ -469,23 +477,13 @@ class _Bar:
             self.bar.close()
 
 
-def run_sweep(scenario, *, out="build/sweep", mode="sampled", controllers=None, grid=(),
-              random=(), samples=1, seed=0, duration=None, backend="model", cases=None,
-              executor=None, scheduler=None, workers=None, resume=False, plots=True,
-              progress=True, metric=None) -> dict:
-    """Plan, run and gather a sweep (the module docs); returns ``sweep.json``'s
-    content with the rows under ``"rows"``. ``executor``: a
-    :class:`concurrent.futures.Executor` object or a ``MODULE:FACTORY`` name.
-    ``metric``: the column of the summary and the plots (default: the settled
-    RMS position error, or the whole run's when the runs end before the
-    scenario's settled window)."""
-    from .runner import describe_error, provenance, write_json
-    if metric is not None and metric not in METRIC_COLUMNS:
-        raise SweepError(f"metric {metric!r}, expected one of {list(METRIC_COLUMNS)}")
-    tasks = plan(scenario, mode=mode, controllers=controllers, grid=grid, random=random,
-                 samples=samples, seed=seed, duration=duration, backend=backend, cases=cases)
-    out = Path(out)
-    runs = out / "runs"
+def execute(tasks: list[dict], runs: Path, *, executor=None, scheduler=None, workers=None,
+            resume=False, progress=True, label="sweep") -> list[dict]:
+    """Run the tasks of :func:`plan` (those not reused from ``runs`` with
+    ``resume``) on the executor (:func:`make_executor`); returns their rows in
+    task order. Each row is written to ``runs/<key>.json`` as it completes."""
+    from .runner import describe_error, write_json
+    runs = Path(runs)
     runs.mkdir(parents=True, exist_ok=True)
     rows, todo = {}, []
     for t in tasks:
@@ -499,17 +497,17 @@ def run_sweep(scenario, *, out="build/sweep", mode="sampled", controllers=None, 
         if old is not None and old.get("key") == t["key"] and old.get("error") is None:
             old["reused"] = True
             rows[t["key"]] = old
-        else:
+        elif t["key"] not in rows:
+            rows[t["key"]] = None
             todo.append(t)
-    t0 = time.perf_counter()
-    failed = 0
     if todo:
         own = None
         if executor is None or isinstance(executor, str):
             ex, own = make_executor(scheduler=scheduler, workers=workers, executor=executor)
         else:
             ex = executor
-        bar = _Bar(len(todo), f"sweep {tasks[0]['scenario']} ({mode})", progress)
+        bar = _Bar(len(todo), label, progress)
+        failed = 0
         try:
             futures = {ex.submit(run_point, t): t for t in todo}
             for fut in as_completed(futures):
@@ -529,7 +527,29 @@ def run_sweep(scenario, *, out="build/sweep", mode="sampled", controllers=None, 
             bar.close()
             if own is not None:
                 own()
-    ordered = [rows[t["key"]] for t in tasks]
+    return [rows[t["key"]] for t in tasks]
+
+
+def run_sweep(scenario, *, out="build/sweep", mode="sampled", controllers=None, grid=(),
+              random=(), samples=1, seed=0, duration=None, backend="model", cases=None,
+              executor=None, scheduler=None, workers=None, resume=False, plots=True,
+              progress=True, metric=None) -> dict:
+    """Plan, run and gather a sweep (the module docs); returns ``sweep.json``'s
+    content with the rows under ``"rows"``. ``executor``: a
+    :class:`concurrent.futures.Executor` object or a ``MODULE:FACTORY`` name.
+    ``metric``: the column of the summary and the plots (default: the settled
+    RMS position error, or the whole run's when the runs end before the
+    scenario's settled window)."""
+    from .runner import provenance, write_json
+    if metric is not None and metric not in METRIC_COLUMNS:
+        raise SweepError(f"metric {metric!r}, expected one of {list(METRIC_COLUMNS)}")
+    tasks = plan(scenario, mode=mode, controllers=controllers, grid=grid, random=random,
+                 samples=samples, seed=seed, duration=duration, backend=backend, cases=cases)
+    out = Path(out)
+    t0 = time.perf_counter()
+    ordered = execute(tasks, out / "runs", executor=executor, scheduler=scheduler,
+                      workers=workers, resume=resume, progress=progress,
+                      label=f"sweep {tasks[0]['scenario']} ({mode})")
     files = write_table(ordered, out)
     sc0 = tasks[0]
     swept = [k for k, _ in grid] + [k for k, _ in random]
@@ -587,6 +607,17 @@ def _cmd(args) -> int:
     return 1 if res["failed"] else 0
 
 
+def add_engine_arguments(p) -> None:
+    """The options of the sweep engine (:func:`make_executor`), for every command
+    that runs on it."""
+    p.add_argument("--workers", type=positive_int("--workers"),
+                   help="local Dask cluster: worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="use the Dask cluster of this scheduler")
+    p.add_argument("--executor", metavar="MODULE:FACTORY",
+                   help="any concurrent.futures.Executor instead of Dask")
+
+
 def add_parser(subparsers):
     p = subparsers.add_parser("sweep", help="parameter sweeps on Dask (grid, random, "
                                             "Monte Carlo) in any mode",
@@ -606,12 +637,7 @@ def add_parser(subparsers):
     p.add_argument("--seed", type=int, default=0, help="seed of the draws and the encoders")
     p.add_argument("--duration", type=float, help="simulated time per run, s "
                                                   "(default: the scenario's)")
-    p.add_argument("--workers", type=positive_int("--workers"),
-                   help="local Dask cluster: worker processes (default: one per core)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                   help="use the Dask cluster of this scheduler")
-    p.add_argument("--executor", metavar="MODULE:FACTORY",
-                   help="any concurrent.futures.Executor instead of Dask")
+    add_engine_arguments(p)
     p.add_argument("--metric", help="the table's column to summarise and plot (default: "
                                     "steady_rms_pos_err, or whole_rms_pos_err for runs that "
                                     "end before the settled window)")

@@ -1,7 +1,9 @@
 """Reference co-simulation logs: record them, and compare a run against them bit for bit.
 
-A reference is the first ``REF_SECONDS`` of one shipped scenario (its first
-case) with one controller on the model backend: every bus transfer (start
+A reference is the first ``REF_SECONDS`` of one scenario (its first case)
+with one controller on the model backend, the scenario as it was shipped when
+R1 was recorded (``tests/data/reference/scenarios/``, so that retuning the
+shipped gains does not move the references): every bus transfer (start
 cycle, kind, address, data, response), every output event of the SoPC (DAC
 pins and the IRQ line, with their cycles), every DAC latch (cycle, channel,
 code) and every telemetry array. Each stream is stored as its length, the
@@ -39,6 +41,9 @@ import numpy as np
 from cosim.verify import streams_of
 
 REF_DIR = Path(__file__).parent / "data" / "reference"
+#: the scenario files the references were recorded with (the shipped ones of R1):
+#: retuning a shipped scenario (omnisopc tune --apply) does not move the references
+SCENARIO_DIR = REF_DIR / "scenarios"
 REF_SECONDS = 2.0
 CHUNK = 2000
 SCENARIOS = ("limacon", "rose", "point", "archimedes", "rose4")
@@ -55,7 +60,7 @@ def run_streams(name, *, backend="model", seconds=REF_SECONDS, **kw):
     from cosim.run import run_case_cosim
     from cosim.scenario import load_scenario
     scen, ctrl = name.split("-")
-    sc = load_scenario(scen)
+    sc = load_scenario(SCENARIO_DIR / f"{scen}.toml")
     tel, rep = run_case_cosim(sc, sc.cases[0], ctrl, seconds, backend=backend, trace=True,
                               **kw)
     return streams_of(tel, rep)
