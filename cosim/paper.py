@@ -360,7 +360,7 @@ def _ablations(results, scenarios):
 
 
 def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs, wall, full,
-            failed=None):
+            failed=None, robustness=None):
     failed = failed or {}
     tlines, met = _targets(results, scenarios, full)
     md = [
@@ -417,6 +417,9 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
                           f"in {w} of {t} scenarios.")
     md += ["", "### Per scenario, co-simulated", "", *_verdict(results, scenarios, "cosim"),
            "### Per scenario, matched bandwidth", "", *_verdict(results, scenarios, "matched")]
+    if robustness is not None:
+        from .robust import section
+        md += section(robustness, "robustness")
     for name in scenarios:
         md += [f"## {name}", "", PAPER_SCENARIOS[name], ""]
         for ctrl in controllers:
@@ -429,6 +432,8 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
     data = {f"{s}/{c}/{k}": m for (s, c, k), m in sorted(results.items())}
     if failed:
         data["failed"] = dict(sorted(failed.items()))
+    if robustness is not None:
+        data["robustness"] = {k: v for k, v in robustness.items() if k != "rows"}
     (out / "report.json").write_text(json.dumps(data, indent=1, default=str) + "\n")
     return report
 
@@ -436,7 +441,7 @@ def _report(out, results, scenarios, controllers, backend, cosim_duration, jobs,
 def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenarios=None,
               controllers=None, point_goals=None, jobs=None, duration=None, ablations=True,
               resume=False, report_only=False, cosim_controllers=None, progress=True,
-              log=print):
+              log=print, robustness=0, robustness_mode="ideal"):
     """Run everything and write the report; return its path.
 
     ``duration`` caps every mode (None = each scenario's whole duration),
@@ -448,7 +453,8 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
     ``report_only`` runs nothing and writes the report from them (missing runs
     are left out). A run that raises does not stop the others: the report's
     "Failed runs" and report.json's ``"failed"`` name it with its error (and
-    ``omnisopc paper`` exits 1)."""
+    ``omnisopc paper`` exits 1). ``robustness``: the draws of the Monte Carlo
+    study (:mod:`cosim.robust`, in ``robustness_mode``; 0: none)."""
     out = Path(out)
     scenarios = list(scenarios or PAPER_SCENARIOS)
     controllers = list(controllers or CONTROLLER_NAMES)
@@ -484,9 +490,35 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
             spec["resume"] = resume
         log(f"paper: {len(specs)} runs on {jobs} worker(s) into {out}")
         results = _run_all(specs, jobs, log if progress else (lambda s: None), failed)
+    rob = None
+    if robustness:
+        rob = _robustness(out / "robustness", controllers, robustness, robustness_mode,
+                          duration, jobs, resume or report_only, report_only, log)
     window = min([d for d in (duration, cosim_duration) if d is not None], default=None)
     return _report(out, results, scenarios, controllers, backend, window, jobs,
-                   time.perf_counter() - t0, full, failed)
+                   time.perf_counter() - t0, full, failed, rob)
+
+
+def _robustness(out, controllers, draws, mode, duration, jobs, resume, report_only, log):
+    """The Monte Carlo study (:mod:`cosim.robust`) on ``jobs`` worker processes;
+    with ``report_only``, its summary as the last run left it (or None)."""
+    from .robust import study
+    if report_only:
+        try:
+            return json.loads((Path(out) / "robustness.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    log(f"paper: robustness, {draws} draws x {len(controllers)} controllers ({mode} mode)")
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=jobs,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        res = study(out, controllers, draws=draws, mode=mode,
+                    duration=25.0 if duration is None else min(duration, 25.0),
+                    executor=pool, resume=resume, progress=False)
+    log(f"paper: robustness done in {time.perf_counter() - t0:.0f} s")
+    return res
 
 
 def _duration(text):
@@ -520,7 +552,8 @@ def _cmd(args):
                          duration=args.duration, ablations=not args.no_ablations,
                          resume=args.resume, report_only=args.report_only,
                          cosim_controllers=args.cosim_controllers,
-                         progress=not args.quiet, log=lambda s: print(s, file=sys.stderr))
+                         progress=not args.quiet, log=lambda s: print(s, file=sys.stderr),
+                         robustness=args.robustness, robustness_mode=args.robustness_mode)
     except ScenarioError as e:
         print(f"omnisopc paper: {e}", file=sys.stderr)
         return 2
@@ -553,6 +586,11 @@ def add_parser(subparsers):
                         "default: the whole scenario)")
     p.add_argument("--jobs", type=_jobs, default=None,
                    help="worker processes (default: one per core)")
+    p.add_argument("--robustness", type=int, default=200, metavar="DRAWS",
+                   help="Monte Carlo draws of the robustness study (cosim/robust.py; "
+                        "default 200, 0: none)")
+    p.add_argument("--robustness-mode", choices=("ideal", "sampled", "cosim"),
+                   default="ideal", help="the study's mode (default ideal)")
     p.add_argument("--cosim-controllers", nargs="+", default=None, choices=CONTROLLER_NAMES,
                    help="co-simulate only these (the others run ideal and sampled only)")
     p.add_argument("--resume", action="store_true",

@@ -29,6 +29,9 @@ values. Distributions:
 ``choice:A,B,...``         one of the TOML values, uniformly
 ``rel:LO:HI``              the scenario's own value times ``1 + U(LO, HI)``
                            (``rel:-0.2:0.2``: a +-20 % error)
+``step:MLO:MHI:TLO:THI``   for ``plant.payload``: the scenario's ``plant.m``
+                           until a time U(TLO, THI) s, then a mass
+                           U(MLO, MHI) kg (a payload step at a random time)
 =========================  ==================================================
 
 Every point's scenario is built and checked before anything runs: a bad
@@ -135,7 +138,7 @@ def parse_values(spec: str) -> tuple[str, list]:
     return key, [_toml_value(v, f"--grid {key}") for v in _split_top(rest)]
 
 
-_DISTS = {"uniform": 2, "loguniform": 2, "normal": 2, "int": 2, "rel": 2}
+_DISTS = {"uniform": 2, "loguniform": 2, "normal": 2, "int": 2, "rel": 2, "step": 4}
 
 
 def parse_distribution(spec: str) -> tuple[str, tuple]:
@@ -160,9 +163,18 @@ def parse_distribution(spec: str) -> tuple[str, tuple]:
         nums = [float(p) for p in parts]
     except ValueError:
         nums = None
-    if nums is None or len(nums) != _DISTS[kind] or not all(map(math.isfinite, nums)):
-        raise SweepError(f"--random {key}={rest}: expected {kind}:A:B with two finite "
-                         "numbers")
+    n = _DISTS[kind]
+    if nums is None or len(nums) != n or not all(map(math.isfinite, nums)):
+        form = "step:MLO:MHI:TLO:THI with four" if kind == "step" else f"{kind}:A:B with two"
+        raise SweepError(f"--random {key}={rest}: expected {form} finite numbers")
+    if kind == "step":
+        if key != "plant.payload":
+            raise SweepError(f"--random {key}={rest}: step is a payload step, for "
+                             "plant.payload only")
+        if not (0 < nums[0] < nums[1] and 0 <= nums[2] < nums[3]):
+            raise SweepError(f"--random {key}={rest}: expected 0 < MLO < MHI and "
+                             "0 <= TLO < THI")
+        return key, ("step", *nums)
     a, b = nums
     if kind in ("uniform", "loguniform", "int", "rel") and not a < b:
         raise SweepError(f"--random {key}={rest}: expected LO < HI")
@@ -175,10 +187,14 @@ def parse_distribution(spec: str) -> tuple[str, tuple]:
     return key, (kind, a, b)
 
 
-def _draw(rng, dist: tuple, base):
+def _draw(rng, dist: tuple, base, doc: dict):
     kind = dist[0]
     if kind == "choice":
         return dist[1 + int(rng.integers(len(dist) - 1))]
+    if kind == "step":
+        mlo, mhi, tlo, thi = dist[1:]
+        t, m = float(rng.uniform(tlo, thi)), float(rng.uniform(mlo, mhi))
+        return [{"t": 0.0, "m": float(doc["plant"]["m"])}, {"t": t, "m": m}]
     a, b = dist[1:]
     if kind == "uniform":
         return float(rng.uniform(a, b))
@@ -282,7 +298,7 @@ def plan(scenario, *, mode="sampled", controllers=None, grid=(), random=(), samp
                 rng = np.random.default_rng([int(seed), di])
                 over = dict(zip([k for k, _ in grid], values))
                 for k, dist in random:
-                    over[k] = _draw(rng, dist, _get(doc, k))
+                    over[k] = _draw(rng, dist, _get(doc, k), doc)
                 todo.append((gi, di, over))
     code = _code()
     tasks, checked = [], {}

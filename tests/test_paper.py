@@ -2,6 +2,7 @@
 one short real run through every mode."""
 
 import argparse
+import csv
 import json
 
 import pytest
@@ -169,3 +170,28 @@ def test_bad_arguments_are_refused(capsys, tmp_path):
     with pytest.raises(SystemExit):
         cli_main(["paper", "--duration", "-1"])
     assert "duration '-1', expected seconds > 0 or 'full'" in capsys.readouterr().err
+
+
+def test_the_report_has_the_robustness_study(tmp_path):
+    out = tmp_path / "paper"
+    log = []
+    report = paper.run_paper(out=out, scenarios=["rose4"], controllers=["improved", "polar"],
+                             duration=0.05, jobs=1, ablations=False, robustness=3,
+                             log=log.append, cosim_controllers=[])
+    text = report.read_text()
+    assert "## Robustness (Monte Carlo)" in text
+    assert "| improved | 3 | 0 |" in text and "| polar | 3 | 0 |" in text
+    data = json.loads((out / "report.json").read_text())["robustness"]
+    assert data["draws"] == 3 and set(data["controllers"]) == {"improved", "polar"}
+    # the same draws for both controllers
+    rows = list(csv.DictReader((out / "robustness" / "results.csv").open()))
+    by = {}
+    for r in rows:
+        by.setdefault(r["controller"], []).append(r["param:plant.friction_w"])
+    assert by["improved"] == by["polar"] and len(set(by["polar"])) == 3
+    assert any("robustness done" in line for line in log)
+    # --report-only takes the study as it was left
+    again = paper.run_paper(out=out, scenarios=["rose4"], controllers=["improved", "polar"],
+                            duration=0.05, jobs=1, ablations=False, robustness=3,
+                            report_only=True, log=log.append, cosim_controllers=[])
+    assert "## Robustness (Monte Carlo)" in again.read_text()

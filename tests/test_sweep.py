@@ -38,6 +38,8 @@ def test_values_and_distributions_parse_as_toml():
     ("plant.m=uniform:5:1", r"expected LO < HI"),
     ("plant.m=gauss:0:1", r"unknown distribution 'gauss'"),
     ("plant.m=loguniform:0:1", r"expected 0 < LO"),
+    ("plant.payload=step:20:60:5", r"expected step:MLO:MHI:TLO:THI with four finite"),
+    ("plant.m=step:20:60:5:15", r"for plant.payload only"),
 ])
 def test_bad_sweep_specs_name_the_value_and_what_was_expected(spec, msg):
     parse = parse_values if spec == "plant.m" else parse_distribution
@@ -68,6 +70,17 @@ def test_draws_depend_on_the_seed_and_index_only():
     assert all(0.8 * alpha <= t["overrides"]["controller.model.alpha"] <= 1.2 * alpha for t in a)
     assert [t["overrides"] for t in plan("archimedes", random=rand, samples=3, seed=8,
                                          duration=1.0)] != [t["overrides"] for t in a]
+
+
+def test_a_payload_step_at_a_random_time():
+    key, dist = parse_distribution("plant.payload=step:20:60:5:15")
+    tasks = plan("limacon", random=[(key, dist)], samples=4, duration=1.0)
+    m0 = load_scenario("limacon").plant.m
+    for t in tasks:
+        first, step = t["overrides"]["plant.payload"]
+        assert first == {"t": 0.0, "m": m0}
+        assert 5 <= step["t"] < 15 and 20 <= step["m"] < 60
+    assert len({t["overrides"]["plant.payload"][1]["m"] for t in tasks}) == 4
 
 
 def test_a_sweep_on_a_local_dask_cluster_of_two_workers(tmp_path):
