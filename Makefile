@@ -15,7 +15,7 @@ TEST_JOBS  ?= 2
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-fast verilog lint clean distclean cosim paper
+.PHONY: help setup test test-fast verilog lint clean distclean cosim paper tune
 
 # The main job: the Limacon of paper 5.1 with the adaptive law, co-simulated at
 # the true 50 MHz clock (override: make cosim SCENARIO=rose CONTROLLER=polar ...).
@@ -26,6 +26,9 @@ BACKEND    ?= model
 DURATION   ?=
 # co-simulated seconds per paper run (full: each scenario's whole duration) and workers
 PAPER_DURATION ?= full
+# Monte Carlo draws of the paper's robustness study, and the tuning budget (points)
+ROBUSTNESS ?= 200
+TUNE_BUDGET ?= 24
 JOBS       ?= $(shell nproc 2>/dev/null || echo 1)
 
 help:  ## list the targets
@@ -81,9 +84,16 @@ cosim: setup  ## the main job: closed-loop co-simulation (SCENARIO, CONTROLLER, 
 	$(BIN)/omnisopc run $(SCENARIO) --controller $(CONTROLLER) --backend $(BACKEND) \
 	  $(if $(DURATION),--duration $(DURATION),) --out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND)
 
-paper: setup  ## every paper result x every controller, co-simulated + ideal + ablations -> build/paper/report.md
+paper: setup  ## every paper result x every controller, co-simulated + ideal + ablations + robustness -> build/paper/report.md
 	$(BIN)/omnisopc paper --backend $(BACKEND) --cosim-duration $(PAPER_DURATION) \
-	  --jobs $(JOBS) --out $(BUILD)/paper
+	  --jobs $(JOBS) --robustness $(ROBUSTNESS) --out $(BUILD)/paper
+
+tune: setup  ## tune every controller the same way and write the choices into the shipped scenarios
+	@# polar first: cartesian is tuned on the wheel loop tuned with it
+	for c in adaptive improved polar cartesian; do \
+	  $(BIN)/omnisopc tune $$c --budget $(TUNE_BUDGET) --workers $(JOBS) --apply \
+	    --out $(BUILD)/tune || exit 1; \
+	done
 
 clean:  ## remove build outputs and run folders
 	rm -rf $(BUILD) runs sim_build .pytest_cache

@@ -63,8 +63,9 @@ def test_a_tuning_run_end_to_end(tmp_path):
                  out=tmp_path / "tune", executor=ThreadPoolExecutor(2), progress=False)
     assert res["failed_points"] == 0
     ref, ch = res["reference"], res["chosen"]
-    assert ref["values"] == {"controller.cartesian.kp": [1.0, 1.0, 1.0],
-                             "controller.cartesian.ki": [0.2, 0.2, 0.2]}
+    shipped = load_scenario(sc).raw["controller"]["cartesian"]
+    assert ref["values"] == {"controller.cartesian.kp": list(shipped["kp"]),
+                             "controller.cartesian.ki": list(shipped["ki"])}
     assert ch["cost_mm"] <= ref["cost_mm"]
     rows = (tmp_path / "tune" / "cartesian" / "evaluations.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].startswith("point,controller.cartesian.kp")
@@ -76,7 +77,7 @@ def test_a_tuning_run_end_to_end(tmp_path):
     T.apply(ch["values"], files=[sc])
     got = load_scenario(sc).raw["controller"]["cartesian"]
     assert list(got["kp"]) == ch["values"]["controller.cartesian.kp"]
-    assert "# tuned (omnisopc tune; was [1.0, 1.0, 1.0])" in sc.read_text()
+    assert f"# tuned (omnisopc tune; was {T._fmt_toml(list(shipped['kp']))})" in sc.read_text()
 
 
 def test_apply_writes_nothing_unless_every_file_takes_it(tmp_path):
