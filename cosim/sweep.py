@@ -70,6 +70,7 @@ import hashlib
 import importlib
 import itertools
 import json
+import logging
 import math
 import os
 import sys
@@ -415,8 +416,10 @@ def make_executor(*, scheduler=None, workers=None, executor=None):
     if n is None:
         n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
             (os.cpu_count() or 1)
+    # its log: only what stops it (a worker that loses its scheduler while the
+    # cluster closes logs tracebacks at ERROR; the runs' own errors are rows)
     cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=40)
+                           dashboard_address=":0", silence_logs=logging.CRITICAL)
     client = Client(cluster)
 
     def close():

@@ -19,6 +19,9 @@ compares laws, not the care their gains got:
   the rail costs 0.1 mm); the cost of a controller is the mean of ``J`` over
   the tuning set; a run that fails (or has no settled samples) costs
   infinity;
+* **the same gate**: the best point replaces the shipped values only if its
+  mean cost on the validation set is lower too (a choice that wins on the
+  tuning set and loses elsewhere is fitted to the tuning set);
 * **the same drive limit**: each scenario's ``hardware.drive.u_max``;
 * **the same budget**: ``--budget`` evaluations (default 24), the first the
   shipped values (the reference point), the others a Latin hypercube (seeded)
@@ -53,7 +56,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario
-from .sweep import SweepError, add_engine_arguments, execute, plan
+from .sweep import SweepError, add_engine_arguments, execute, make_executor, plan
 
 __all__ = ["SPACES", "TUNING_SET", "VALIDATION_SET", "Choice", "cost", "tune", "add_parser"]
 
@@ -127,8 +130,8 @@ def _points(space, budget: int, seed: int) -> list[dict]:
     return pts
 
 
-def _evaluate(controller, points, scenarios, *, duration, out, executor, scheduler, workers,
-              resume, progress, label):
+def _evaluate(controller, points, scenarios, *, duration, out, executor, resume, progress,
+              label):
     """Cost of each point over ``scenarios``: ``(mean costs, per-scenario costs, rows)``."""
     tasks, meta = [], {}
     for name in scenarios:
@@ -136,8 +139,8 @@ def _evaluate(controller, points, scenarios, *, duration, out, executor, schedul
         meta[sc.name] = (sc.plant.L, sc.hardware.u_max)
         tasks += plan(sc, mode="sampled", controllers=[controller], points=points,
                       duration=duration)
-    rows = execute(tasks, out / "runs", executor=executor, scheduler=scheduler,
-                   workers=workers, resume=resume, progress=progress, label=label)
+    rows = execute(tasks, out / "runs", executor=executor, resume=resume, progress=progress,
+                   label=label)
     per = [{} for _ in points]
     for t, r in zip(tasks, rows):
         per[t["point"]][t["scenario"]] = cost(r, *meta[t["scenario"]])
@@ -211,8 +214,19 @@ def tune(controller: str, *, budget=24, seed=0, out="build/tune", duration=None,
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     points = _points(space, budget, seed)
-    kw = dict(duration=duration, out=out, executor=executor, scheduler=scheduler,
-              workers=workers, resume=resume, progress=progress)
+    own = None
+    if executor is None or isinstance(executor, str):     # one engine for every run
+        executor, own = make_executor(scheduler=scheduler, workers=workers, executor=executor)
+    try:
+        return _tune(controller, space, points, out, t0, budget, seed, tuning, validation,
+                     plots, dict(duration=duration, out=out, executor=executor, resume=resume,
+                                 progress=progress))
+    finally:
+        if own is not None:
+            own()
+
+
+def _tune(controller, space, points, out, t0, budget, seed, tuning, validation, plots, kw):
     mean, per, names = _evaluate(controller, points, tuning, label=f"tune {controller}", **kw)
     best = min(range(len(points)), key=lambda i: (mean[i], i))
     ref_sc = load_scenario(tuning[0]).raw
@@ -226,34 +240,38 @@ def tune(controller: str, *, budget=24, seed=0, out="build/tune", duration=None,
             vals = {**shipped, **p}
             w.writerow([i] + [json.dumps(vals[c.key]) for c in space] +
                        [f"{per[i][s] * 1e3:.6g}" for s in names] + [f"{mean[i] * 1e3:.6g}"])
-    val = {}
+    val, accepted = {}, best != 0
     if validation:
         _, vper, vnames = _evaluate(controller, [{}, points[best]] if best else [{}],
                                     validation, label=f"validate {controller}", **kw)
         for s in vnames:
-            val[s] = {"reference_mm": vper[0][s] * 1e3,
-                      "tuned_mm": vper[-1][s] * 1e3}
+            val[s] = {"reference_mm": _mm(vper[0][s]), "tuned_mm": _mm(vper[-1][s])}
+        # the validation is the gate: a choice that does worse than the shipped
+        # values on the scenarios it was not tuned on is not taken
+        ref_v, new_v = (sum(vper[i].values()) / len(vper[i]) for i in (0, -1))
+        accepted = accepted and new_v < ref_v
     res = {"controller": controller, "budget": budget, "seed": seed,
            "tuning_set": list(tuning), "validation_set": list(validation),
            "cost": {"rho_u_m_s": RHO_U, "rho_rail_m": RHO_RAIL},
            "space": [{"key": c.key, "lo": c.lo, "hi": c.hi, "log": c.log, "vector": c.vector}
                      for c in space],
-           "reference": {"values": shipped, "cost_mm": mean[0] * 1e3,
-                         "per_scenario_mm": {s: v * 1e3 for s, v in per[0].items()}},
-           "chosen": {"point": best, "values": chosen, "cost_mm": mean[best] * 1e3,
-                      "per_scenario_mm": {s: v * 1e3 for s, v in per[best].items()}},
+           "reference": {"values": shipped, "cost_mm": _mm(mean[0]),
+                         "per_scenario_mm": {s: _mm(v) for s, v in per[0].items()}},
+           "chosen": {"point": best, "values": chosen, "cost_mm": _mm(mean[best]),
+                      "per_scenario_mm": {s: _mm(v) for s, v in per[best].items()}},
+           "accepted": accepted, "values": chosen if accepted else shipped,
            "failed_points": sum(1 for m in mean if not math.isfinite(m)),
            "validation_mm": val, "wall_s": time.perf_counter() - t0}
-    (out / "tune.json").write_text(json.dumps(res, indent=1, default=_json_inf) + "\n",
-                                   encoding="utf-8")
+    (out / "tune.json").write_text(json.dumps(res, indent=1) + "\n", encoding="utf-8")
     if plots:
         from .plots import plot_tune
         plot_tune([m * 1e3 for m in mean], best, out / "cost.png", f"tune {controller}")
     return res
 
 
-def _json_inf(o):
-    return None
+def _mm(v: float):
+    """A cost in mm for the JSON (None: infinite, a failed point)."""
+    return v * 1e3 if math.isfinite(v) else None
 
 
 def _lookup(raw: dict, key: str):
@@ -273,18 +291,25 @@ def _cmd(args) -> int:
         print(f"omnisopc tune: {e}", file=sys.stderr)
         return 2
     ref, ch = res["reference"], res["chosen"]
+
+    def mm(v):
+        return "inf" if v is None else f"{v:.4g}"
     print(f"{args.out}/{args.controller}: {res['budget']} points "
           f"({res['failed_points']} failed) in {res['wall_s']:.0f} s")
-    print(f"  reference (shipped): J = {ref['cost_mm']:.4g} mm  {ref['values']}")
-    print(f"  chosen (point {ch['point']}): J = {ch['cost_mm']:.4g} mm  {ch['values']}")
+    print(f"  reference (shipped): J = {mm(ref['cost_mm'])} mm  {ref['values']}")
+    print(f"  chosen (point {ch['point']}): J = {mm(ch['cost_mm'])} mm  {ch['values']}")
     for s, v in res["validation_mm"].items():
-        print(f"  validation {s}: J {v['reference_mm']:.4g} -> {v['tuned_mm']:.4g} mm")
-    if args.apply:
-        if ch["point"] == 0:
-            print("  --apply: the shipped values are the best found; nothing written")
-        else:
-            for p in apply(ch["values"]):
-                print(f"  wrote {p.name}")
+        print(f"  validation {s}: J {mm(v['reference_mm'])} -> {mm(v['tuned_mm'])} mm")
+    if ch["point"] == 0:
+        verdict = "the shipped values are the best found"
+    elif not res["accepted"]:
+        verdict = "the choice does worse on the validation scenarios: the shipped values stay"
+    else:
+        verdict = "the choice replaces the shipped values"
+    print(f"  {verdict}")
+    if args.apply and res["accepted"]:
+        for p in apply(res["values"]):
+            print(f"  wrote {p.name}")
     return 0
 
 

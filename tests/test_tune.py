@@ -73,6 +73,9 @@ def test_a_tuning_run_end_to_end(tmp_path):
     assert v["reference_mm"] == pytest.approx(ref["cost_mm"], rel=1e-12)
     assert v["tuned_mm"] == pytest.approx(ch["cost_mm"], rel=1e-12)
     assert (tmp_path / "tune" / "cartesian" / "cost.png").is_file()
+    # validated on the scenario it was tuned on: taken if it is not the reference
+    assert res["accepted"] == (ch["point"] != 0)
+    assert res["values"] == (ch["values"] if res["accepted"] else ref["values"])
     # the chosen values into a copy of the scenario: it loads with them
     T.apply(ch["values"], files=[sc])
     got = load_scenario(sc).raw["controller"]["cartesian"]
