@@ -324,8 +324,9 @@ class _Figures:
     not have children) everything is done here, after the run. The figures are
     the same either way."""
 
-    #: the figures of each worker (the overlay's worker computes the ideal runs)
-    SPLIT = (("overlay", "path", "errors"), ("estimates", "voltages"))
+    #: the figures of each worker (the overlay's worker computes the ideal runs),
+    #: about the same drawing time each (the overlay is the costliest figure)
+    SPLIT = (("overlay", "errors"), ("path", "estimates", "voltages"))
 
     def __init__(self, sc, cases, controller, duration, ideal: bool):
         import multiprocessing as mp

@@ -95,12 +95,14 @@ def test_compare_writes_table_with_same_limit(tmp_path):
 
 
 def test_bandwidths_match_hand_values():
-    bw = bandwidths(load_scenario("limacon"))
+    sc = load_scenario("limacon")
+    bw = bandwidths(sc)
     # translation channel: s^2 + (1 + 30/35) s + (30/35 + 1): |poles| = sqrt(65/35)
     assert bw["adaptive"]["closed_loop"][0] == pytest.approx(1.0, rel=0.1)
     assert bw["adaptive"]["closed_loop"][1] == pytest.approx(
         max(abs(np.roots([1, 1 + 30 / 0.93, 30 / 0.93 + 1]))))
-    assert bw["polar"]["outer"] == (1.0, 1.0)
+    k = sc.raw["controller"]["polar"]["k"]            # the outer pole of each axis: k_i
+    assert bw["polar"]["outer"] == (min(k), max(k))
 
 
 def test_cli_ideal(tmp_path, capsys):

@@ -264,7 +264,7 @@ def test_a_failed_figure_worker_leaves_its_figures_to_the_run(tmp_path, monkeypa
     assert {p.name for p in (tmp_path / "b").glob("*.png")} == FIGURES
     err = capsys.readouterr().err
     assert "the figure worker failed (RuntimeError: worker fault injected" in err
-    assert "drawing overlay, path, errors here" in err
+    assert "drawing overlay, errors here" in err and "drawing path, estimates, voltages" in err
 
 
 def test_plot_run_names_a_figure_it_does_not_have(tmp_path):
