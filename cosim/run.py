@@ -330,12 +330,10 @@ class _Figures:
 
     def __init__(self, sc, cases, controller, duration, ideal: bool):
         import multiprocessing as mp
-        import os
+        from .runner import available_cpus
         self.ideal_args = (sc, list(cases), controller, duration) if ideal else None
         self.workers = []                  # (names, process, connection)
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
-            (os.cpu_count() or 1)
-        if cpus < 2 or "fork" not in mp.get_all_start_methods() or \
+        if available_cpus() < 2 or "fork" not in mp.get_all_start_methods() or \
                 mp.current_process().daemon:
             return
         ctx = mp.get_context("fork")

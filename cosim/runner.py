@@ -296,6 +296,14 @@ class RunFolder:
         return m
 
 
+def available_cpus() -> int:
+    """The CPUs this process may run on (its affinity where the OS has one)."""
+    import os
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def positive_int(name: str):
     """An argparse ``type`` for option ``name``: an integer >= 1 (``50e6`` too)."""
     import argparse

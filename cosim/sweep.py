@@ -72,18 +72,18 @@ import itertools
 import json
 import logging
 import math
-import os
 import sys
 import time
 import tomllib
 from concurrent.futures import as_completed
+from contextlib import contextmanager
 from pathlib import Path
 
 from .runner import positive_int
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario, parse_scenario
 
 __all__ = ["SweepError", "MODES", "parse_values", "parse_distribution", "plan", "run_point",
-           "execute", "run_sweep", "make_executor", "scenario_with", "add_parser"]
+           "execute", "run_sweep", "make_executor", "engine", "get_value", "scenario_with", "add_parser"]
 
 #: the modes a sweep runs in
 MODES = ("ideal", "sampled", "cosim")
@@ -213,7 +213,8 @@ def _draw(rng, dist: tuple, base, doc: dict):
 
 # -- scenarios with overrides ----------------------------------------------------------------
 
-def _get(doc: dict, key: str):
+def get_value(doc: dict, key: str):
+    """The value at dotted ``key`` of a (scenario) document, None if absent."""
     node = doc
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
@@ -299,7 +300,7 @@ def plan(scenario, *, mode="sampled", controllers=None, grid=(), random=(), samp
                 rng = np.random.default_rng([int(seed), di])
                 over = dict(zip([k for k, _ in grid], values))
                 for k, dist in random:
-                    over[k] = _draw(rng, dist, _get(doc, k), doc)
+                    over[k] = _draw(rng, dist, get_value(doc, k), doc)
                 todo.append((gi, di, over))
     code = _code()
     tasks, checked = [], {}
@@ -412,10 +413,8 @@ def make_executor(*, scheduler=None, workers=None, executor=None):
     if scheduler:
         client = Client(scheduler)
         return client.get_executor(), client.close
-    n = workers
-    if n is None:
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
-            (os.cpu_count() or 1)
+    from .runner import available_cpus
+    n = available_cpus() if workers is None else workers
     # its log: only what stops it (a worker that loses its scheduler while the
     # cluster closes logs tracebacks at ERROR; the runs' own errors are rows)
     cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True,
@@ -426,6 +425,20 @@ def make_executor(*, scheduler=None, workers=None, executor=None):
         client.close()
         cluster.close()
     return client.get_executor(), close
+
+
+@contextmanager
+def engine(executor=None, *, scheduler=None, workers=None):
+    """The executor to run on: ``executor`` itself when it is an executor object
+    (left open), else one :func:`make_executor` makes, closed on the way out."""
+    if executor is not None and not isinstance(executor, str):
+        yield executor
+        return
+    ex, close = make_executor(scheduler=scheduler, workers=workers, executor=executor)
+    try:
+        yield ex
+    finally:
+        close()
 
 
 # -- the sweep -------------------------------------------------------------------------------
@@ -501,7 +514,6 @@ def execute(tasks: list[dict], runs: Path, *, executor=None, scheduler=None, wor
     """Run the tasks of :func:`plan` (those not reused from ``runs`` with
     ``resume``) on the executor (:func:`make_executor`); returns their rows in
     task order. Each row is written to ``runs/<key>.json`` as it completes."""
-    from .runner import describe_error, write_json
     runs = Path(runs)
     runs.mkdir(parents=True, exist_ok=True)
     rows, todo = {}, []
@@ -520,33 +532,33 @@ def execute(tasks: list[dict], runs: Path, *, executor=None, scheduler=None, wor
             rows[t["key"]] = None
             todo.append(t)
     if todo:
-        own = None
-        if executor is None or isinstance(executor, str):
-            ex, own = make_executor(scheduler=scheduler, workers=workers, executor=executor)
-        else:
-            ex = executor
-        bar = _Bar(len(todo), label, progress)
-        failed = 0
-        try:
-            futures = {ex.submit(run_point, t): t for t in todo}
-            for fut in as_completed(futures):
-                t = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as e:  # noqa: BLE001 - the worker itself failed
-                    row = {"key": t["key"], "scenario": t["scenario"], "mode": t["mode"],
-                           "controller": t["controller"], "point": t["point"],
-                           "draw": t["draw"], "error": f"worker: {describe_error(e)}"}
-                row["reused"] = False
-                failed += row["error"] is not None
-                rows[t["key"]] = row
-                write_json(runs / f"{t['key']}.json", row)
-                bar.step(failed)
-        finally:
-            bar.close()
-            if own is not None:
-                own()
+        with engine(executor, scheduler=scheduler, workers=workers) as ex:
+            _run(ex, todo, rows, runs, label, progress)
     return [rows[t["key"]] for t in tasks]
+
+
+def _run(ex, todo, rows, runs, label, progress):
+    """Submit ``todo`` to ``ex``; each row into ``rows`` and ``runs/`` as it comes."""
+    from .runner import describe_error, write_json
+    bar = _Bar(len(todo), label, progress)
+    failed = 0
+    try:
+        futures = {ex.submit(run_point, t): t for t in todo}
+        for fut in as_completed(futures):
+            t = futures[fut]
+            try:
+                row = fut.result()
+            except Exception as e:  # noqa: BLE001 - the worker itself failed
+                row = {"key": t["key"], "scenario": t["scenario"], "mode": t["mode"],
+                       "controller": t["controller"], "point": t["point"],
+                       "draw": t["draw"], "error": f"worker: {describe_error(e)}"}
+            row["reused"] = False
+            failed += row["error"] is not None
+            rows[t["key"]] = row
+            write_json(runs / f"{t['key']}.json", row)
+            bar.step(failed)
+    finally:
+        bar.close()
 
 
 def run_sweep(scenario, *, out="build/sweep", mode="sampled", controllers=None, grid=(),

@@ -56,7 +56,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario
-from .sweep import SweepError, add_engine_arguments, execute, make_executor, plan
+from .sweep import SweepError, add_engine_arguments, engine, execute, get_value, plan
 
 __all__ = ["SPACES", "TUNING_SET", "VALIDATION_SET", "Choice", "cost", "tune", "add_parser"]
 
@@ -132,7 +132,8 @@ def _points(space, budget: int, seed: int) -> list[dict]:
 
 def _evaluate(controller, points, scenarios, *, duration, out, executor, resume, progress,
               label):
-    """Cost of each point over ``scenarios``: ``(mean costs, per-scenario costs, rows)``."""
+    """Cost of each point over ``scenarios``: ``(mean costs, per-scenario costs,
+    scenario names)``."""
     tasks, meta = [], {}
     for name in scenarios:
         sc = load_scenario(name)
@@ -214,23 +215,17 @@ def tune(controller: str, *, budget=24, seed=0, out="build/tune", duration=None,
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     points = _points(space, budget, seed)
-    own = None
-    if executor is None or isinstance(executor, str):     # one engine for every run
-        executor, own = make_executor(scheduler=scheduler, workers=workers, executor=executor)
-    try:
+    with engine(executor, scheduler=scheduler, workers=workers) as ex:   # one for every run
         return _tune(controller, space, points, out, t0, budget, seed, tuning, validation,
-                     plots, dict(duration=duration, out=out, executor=executor, resume=resume,
+                     plots, dict(duration=duration, out=out, executor=ex, resume=resume,
                                  progress=progress))
-    finally:
-        if own is not None:
-            own()
 
 
 def _tune(controller, space, points, out, t0, budget, seed, tuning, validation, plots, kw):
     mean, per, names = _evaluate(controller, points, tuning, label=f"tune {controller}", **kw)
     best = min(range(len(points)), key=lambda i: (mean[i], i))
     ref_sc = load_scenario(tuning[0]).raw
-    shipped = {c.key: _lookup(ref_sc, c.key) for c in space}
+    shipped = {c.key: _plain(get_value(ref_sc, c.key)) for c in space}
     chosen = {**shipped, **points[best]}
     with open(out / "evaluations.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
@@ -274,11 +269,9 @@ def _mm(v: float):
     return v * 1e3 if math.isfinite(v) else None
 
 
-def _lookup(raw: dict, key: str):
-    node = raw
-    for part in key.split("."):
-        node = node[part]
-    return list(node) if isinstance(node, (list, tuple)) else node
+def _plain(v):
+    """A validated vector (a tuple) as the list a TOML value is."""
+    return list(v) if isinstance(v, (list, tuple)) else v
 
 
 def _cmd(args) -> int:
