@@ -113,3 +113,44 @@ def test_cost_per_crossing(capsys):
     with capsys.disabled():
         print(f"\nencoder pin_events (3 x 280 k crossings/s, 25 000-cycle windows): "
               f"{runs[0]:.0f}/{runs[2]:.0f}/{runs[4]:.0f} ns per crossing (min/median/max of 5)")
+
+
+def test_a_step_solved_in_pieces_is_the_whole_step():
+    # The engine solves a window's crossings only as far as the hardware needs
+    # their pins (EncoderBank::begin/extend): the writes, counts and statistics
+    # of a step extended piece by piece to its end are those of pin_events,
+    # for fast and slow, monotone and turning wheels, with and without index.
+    rng = np.random.default_rng(15)
+    params = [EncoderParams(), EncoderParams(index=False), EncoderParams(lines=100, invert=True)]
+    whole = EncoderBank(3, params, CLK)
+    pieces = EncoderBank(3, params, CLK)
+    c0, n_writes = 0, 0
+    angles = rng.uniform(-3.0, 3.0, 3)
+    rates = rng.normal(0.0, 40.0, 3)
+    for bank in (whole, pieces):
+        bank.reset(angles, cycle=0)
+    for _ in range(300):
+        N = int(rng.integers(2, 30_000))
+        c1 = c0 + N
+        rates1 = rates + rng.normal(0.0, 60.0, 3) * (rng.random() < 0.5)
+        angles1 = angles + (rates + rates1) / 2 * N / CLK + rng.normal(0.0, 0.02, 3)
+        ends = sorted(set(int(e) for e in rng.integers(c0 - 5, c1 + 5, rng.integers(0, 6))))
+        want = whole.pin_events(c0, c1, angles, rates, angles1, rates1)
+        got = pieces._native.pin_events_pieces(c0, c1, angles, rates, angles1, rates1, ends)
+        assert got == want, (c0, c1, ends)
+        assert pieces.counts() == whole.counts() and pieces.stats == whole.stats
+        n_writes += len(want)
+        c0, angles, rates = c1, angles1, rates1
+    assert n_writes > 10_000
+
+
+def test_an_abandoned_step_restarts_clean():
+    # a window cut early (reset before the step is solved) leaves nothing behind
+    b, ref = EncoderBank(1, EncoderParams(), CLK), EncoderBank(1, EncoderParams(), CLK)
+    b.reset([0.0], cycle=0)
+    b._native.pin_events_pieces(0, 10_000, [0.0], [300.0], [0.06], [300.0], [500])
+    for bank in (b, ref):
+        bank.reset([0.01], cycle=500)
+    args = (600, 20_000, [0.01], [-200.0], [-0.05], [-200.0])
+    assert b.pin_events(*args) == ref.pin_events(*args)
+    assert b.stats == ref.stats and b.counts() == ref.counts()

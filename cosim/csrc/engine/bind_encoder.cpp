@@ -80,6 +80,20 @@ public:
         return batch(cyc, ang, rat, pe_);
     }
 
+    // pin_events by begin() and extend() to each of ``ends``, then to the step's
+    // end: the co-simulation's lazy path, for the tests that tie it to pin_events
+    py::list pin_events_pieces(int64_t c0, int64_t c1, const py::handle& a0,
+                               const py::handle& r0, const py::handle& a1, const py::handle& r1,
+                               const std::vector<int64_t>& ends) {
+        read_step(a0, r0, a1, r1);
+        pe_.clear();
+        bank_.begin(c0, c1, buf_, buf_ + 32, buf_ + 64, buf_ + 96);
+        for (int64_t e : ends) bank_.extend(e, pe_);
+        bank_.extend(c1 + 1, pe_);
+        if (!bank_.complete()) throw std::logic_error("pin_events_pieces: step not complete");
+        return to_list(pe_);
+    }
+
     py::list counts() const { return py::cast(bank_.counts()); }
 
     py::list state() const {
@@ -131,15 +145,21 @@ private:
         bank_.pin_events(c0, c1, a0, r0, a1, r1, out);
     }
 
-    template <class Event>
-    py::list one(int64_t c0, int64_t c1, const py::handle& a0, const py::handle& r0,
-                 const py::handle& a1, const py::handle& r1, std::vector<Event>& out) {
-        bank_.check_cycles(c0, c1);  // before the values, as the Python did
+    // a step's angles and rates at both ends into buf_
+    void read_step(const py::handle& a0, const py::handle& r0, const py::handle& a1,
+                   const py::handle& r1) {
         const int n = bank_.n();
         read_channels(a0, n, "angle0", buf_);
         read_channels(r0, n, "rate0", buf_ + 32);
         read_channels(a1, n, "angle1", buf_ + 64);
         read_channels(r1, n, "rate1", buf_ + 96);
+    }
+
+    template <class Event>
+    py::list one(int64_t c0, int64_t c1, const py::handle& a0, const py::handle& r0,
+                 const py::handle& a1, const py::handle& r1, std::vector<Event>& out) {
+        bank_.check_cycles(c0, c1);  // before the values, as the Python did
+        read_step(a0, r0, a1, r1);
         out.clear();
         step(c0, c1, buf_, buf_ + 32, buf_ + 64, buf_ + 96, out);
         return to_list(out);
@@ -229,6 +249,7 @@ ports : tuple of 3 str
         .def("pin_events", &Bank::pin_events)
         .def("edges_batch", &Bank::edges_batch)
         .def("pin_events_batch", &Bank::pin_events_batch)
+        .def("pin_events_pieces", &Bank::pin_events_pieces)
         .def("counts", &Bank::counts)
         .def("state", &Bank::state)
         .def("vectors", &Bank::vectors)

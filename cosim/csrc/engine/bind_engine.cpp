@@ -119,6 +119,7 @@ public:
         for (const auto& e : ev_) out.push_back({e.cycle, e.port, e.value});
     }
     uint32_t peek(uint32_t address) override { return m_.peek(address); }
+    int64_t transfer_horizon() const override { return m_.max_transfer_cycles(); }
 
 private:
     static BusResult bus(const omni::BusResult& r) {

@@ -136,110 +136,6 @@ void roots(const int64_t* levels, double* out, double ta, double tb, double ya, 
 //! levels solved together in the crossing loop
 constexpr int ROOT_LANES = 4;
 
-// The crossings of one channel in time order, merged per cycle as they come:
-// the cycle offsets are clamped into 1..N and kept non-decreasing, so equal
-// offsets are adjacent and a group closes when the offset changes.
-class Merger {
-public:
-    Merger(int ch, int64_t c0, int64_t N, int64_t s, int64_t q, EncoderStats& st,
-           std::vector<EncoderEvent>& out)
-        : ch_(ch), c0_(c0), N_(N), q_(q), s0_(s), r0_(q ? ((s % q) + q) % q : 0), prev_(s),
-          i_prev_(index_at(s, q)), st_(st), out_(out) {}
-
-    // one crossing at step fraction tau, into quarter state ``state``
-    void add(double tau, int64_t state) {
-        // off = ceil(tau * N), then: if off < last: off = last / elif off > N: off = N.
-        // Compared as doubles: last and N are exact, like Python's int/int
-        // comparisons, and a huge ceil is clamped, not converted.
-        const double c = std::ceil(tau * static_cast<double>(N_));
-        int64_t off;
-        if (c < static_cast<double>(last_)) {
-            if (std::isinf(c)) throw std::overflow_error(INF_TO_INT);
-            off = last_;
-        } else if (c > static_cast<double>(N_)) {
-            if (std::isinf(c)) throw std::overflow_error(INF_TO_INT);
-            off = N_;
-        } else if (c == c) {
-            off = static_cast<int64_t>(c);
-        } else {
-            throw std::domain_error(NAN_TO_INT);
-        }
-        last_ = off;
-        add_run(off, 1, state);
-    }
-
-    // ``count`` crossings at offset ``off`` ending in quarter state ``state``
-    void add_run(int64_t off, int64_t count, int64_t state) {
-        nx_ += count;
-        if (n_ && off == off_) {
-            n_ += count;
-        } else {
-            if (n_) close();
-            off_ = off;
-            n_ = count;
-        }
-        new_ = state;
-    }
-
-    // close the last group; returns the number of crossings
-    int64_t finish() {
-        if (n_) close();
-        st_.crossings += nx_;
-        return nx_;
-    }
-
-    int64_t state() const { return prev_; }
-
-private:
-    void close() {
-        const int m_old = static_cast<int>(prev_ & 3);  // two's complement: Python's s & 3
-        const int m_new = static_cast<int>(new_ & 3);
-        const bool i_old = i_prev_;
-        const bool i_new = index(new_);
-        if (m_new == m_old && i_new == i_old) {
-            st_.merged += n_;
-            st_.cancelled += 1;
-        } else {
-            out_.push_back({c0_ + off_, ch_, QUAD_A[m_new], QUAD_B[m_new],
-                            static_cast<uint8_t>(i_new), n_});
-            st_.events += 1;
-            if (n_ > 1) {
-                st_.merged += n_ - 1;
-                st_.merged_events += 1;
-            }
-            if (((m_new - m_old) & 3) == 2) st_.illegal += 1;
-        }
-        prev_ = new_;
-        i_prev_ = i_new;
-    }
-
-    // index_at(state, q) without a 64-bit division for the states near the
-    // channel's start s0 (all but jumps of a revolution or more): with
-    // r0 = s0 mod q and |state - s0| < q, r0 + state - s0 is in (-q, 2q).
-    bool index(int64_t state) const {
-        if (!q_) return false;
-        const int64_t d = state - s0_;
-        if (d > -q_ && d < q_) {
-            const int64_t v = r0_ + d;
-            return v == 0 || v == q_;
-        }
-        return index_at(state, q_);
-    }
-
-    const int ch_;
-    const int64_t c0_, N_, q_;
-    const int64_t s0_, r0_;  // the channel's state at the step start, and mod q
-    int64_t prev_;          // state before the open group
-    bool i_prev_;           // its index level
-    int64_t last_ = 1;      // last offset
-    int64_t off_ = 0;       // offset of the open group
-    int64_t n_ = 0;         // crossings in the open group (0: none open)
-    int64_t new_ = 0;       // state after the open group
-    int64_t nx_ = 0;        // crossings so far
-    EncoderStats& st_;
-    std::vector<EncoderEvent>& out_;
-};
-
 }  // namespace
 
 EncoderBank::EncoderBank(std::vector<EncoderChannel> channels, int64_t clock_hz)
@@ -252,7 +148,9 @@ EncoderBank::EncoderBank(std::vector<EncoderChannel> channels, int64_t clock_hz)
                                     ", expected an integer > 0");
     s_.assign(ch_.size(), 0);
     stats_.assign(ch_.size(), EncoderStats());
-    chan_end_.assign(ch_.size(), 0);
+    cur_.assign(ch_.size(), Cursor());
+    ev_.assign(ch_.size(), {});
+    rd_.assign(ch_.size(), 0);
 }
 
 void EncoderBank::reset(const double* angles, int64_t cycle) {
@@ -265,6 +163,7 @@ void EncoderBank::reset(const double* angles, int64_t cycle) {
     }
     std::copy(s, s + n, s_.begin());
     cycle_ = cycle;
+    started_ = false;
     stats_.assign(ch_.size(), EncoderStats());
 }
 
@@ -287,80 +186,101 @@ void EncoderBank::vectors(uint32_t& va, uint32_t& vb, uint32_t& vi) const {
     }
 }
 
-void EncoderBank::channel(int c, int64_t c0, int64_t N, double x0, double m0, double m1,
-                          double x1, bool monotone) {
-    const int64_t s = s_[c];
-    const double base = static_cast<double>(s);  // float(s): exact, |s| <= 2**52
-    const double y0 = x0 - base;
-    const double y1 = x1 - base;
-    const double d = y1 - y0;
-    const double c2 = 3.0 * d - 2.0 * m0 - m1;
-    const double c3 = m0 + m1 - 2.0 * d;
-    // The Python raised (NaN, infinity) before it touched the statistics; the
-    // merger updates them as it goes: undo on the way out.
-    const EncoderStats stats0 = stats_[c];
-    const std::size_t events0 = chan_ev_.size();
-    try {
-        crossings(c, c0, N, s, y0, y1, m0, c2, c3, monotone);
-    } catch (...) {
-        stats_[c] = stats0;
-        chan_ev_.resize(events0);
-        throw;
-    }
+
+// -- Merger -----------------------------------------------------------------------------
+
+void EncoderBank::Merger::start(int ch, int64_t c0, int64_t N, int64_t s, int64_t q,
+                                EncoderStats* st, std::vector<EncoderEvent>* out) {
+    ch_ = ch;
+    c0_ = c0;
+    N_ = N;
+    q_ = q;
+    s0_ = s;
+    r0_ = q ? ((s % q) + q) % q : 0;
+    prev_ = s;
+    i_prev_ = index_at(s, q);
+    last_ = 1;
+    off_ = n_ = new_ = nx_ = 0;
+    st_ = st;
+    out_ = out;
 }
 
-void EncoderBank::crossings(int c, int64_t c0, int64_t N, int64_t s, double y0, double y1,
-                            double m0, double c2, double c3, bool monotone) {
-    Merger g(c, c0, N, s, ch_[c].index_period, stats_[c], chan_ev_);
-    // discontinuity: jump from the tracked state to y0 at tau = 0.  Every one
-    // of these crossings lands on offset 1 (ceil(0.0 * N) = 0, clamped to
-    // ``last`` = 1), so they are one run, not |f0| separate crossings.
-    const int64_t f0 = level(std::floor(y0));
-    if (f0 > 0)
-        g.add_run(1, f0, s + f0);  // states s + 1 .. s + f0
-    else if (f0 < 0)
-        g.add_run(1, -f0, s + f0);  // states s - 1 .. s + f0
-    // extrema of the cubic in (0, 1); a monotone Bezier polygon means a
-    // monotone cubic: skip the search
-    double cuts[2];
-    const int ncuts = monotone ? 0 : extrema(m0, c2, c3, cuts);
-    double ta = 0.0, ya = y0;
-    for (int pi = 0; pi <= ncuts; ++pi) {
-        double tb, yb;
-        if (pi < ncuts) {
-            tb = cuts[pi];
-            yb = y0 + tb * (m0 + tb * (c2 + tb * c3));
-        } else {
-            tb = 1.0;
-            yb = y1;
-        }
-        const int64_t fa = level(std::floor(ya));
-        const int64_t fb = level(std::floor(yb));
-        // the levels crossed, in time order, and the state each crossing enters
-        const int64_t step = fb > fa ? 1 : -1;
-        const int64_t first = fb > fa ? fa + 1 : fa, after = fb > fa ? fb + 1 : fb;
-        const int64_t into = fb > fa ? 0 : -1;
-        int64_t lv = first;
-        for (; (after - lv) * step >= ROOT_LANES; lv += step * ROOT_LANES) {
-            int64_t lvs[ROOT_LANES];
-            double taus[ROOT_LANES];
-            for (int i = 0; i < ROOT_LANES; ++i) lvs[i] = lv + step * i;
-            roots<ROOT_LANES>(lvs, taus, ta, tb, ya, yb, y0, m0, c2, c3);
-            for (int i = 0; i < ROOT_LANES; ++i) g.add(taus[i], s + lvs[i] + into);
-        }
-        for (; lv != after; lv += step) {
-            double tau;
-            roots<1>(&lv, &tau, ta, tb, ya, yb, y0, m0, c2, c3);
-            g.add(tau, s + lv + into);
-        }
-        ta = tb;
-        ya = yb;
+void EncoderBank::Merger::add(double tau, int64_t state) {
+    // off = ceil(tau * N), then: if off < last: off = last / elif off > N: off = N.
+    // Compared as doubles: last and N are exact, like Python's int/int
+    // comparisons, and a huge ceil is clamped, not converted.
+    const double c = std::ceil(tau * static_cast<double>(N_));
+    int64_t off;
+    if (c < static_cast<double>(last_)) {
+        if (std::isinf(c)) throw std::overflow_error(INF_TO_INT);
+        off = last_;
+    } else if (c > static_cast<double>(N_)) {
+        if (std::isinf(c)) throw std::overflow_error(INF_TO_INT);
+        off = N_;
+    } else if (c == c) {
+        off = static_cast<int64_t>(c);
+    } else {
+        throw std::domain_error(NAN_TO_INT);
     }
-    if (g.finish() == 0) return;
-    const int64_t s1 = g.state();
-    check_state(s1);
-    s_[c] = s1;
+    last_ = off;
+    add_run(off, 1, state);
 }
+
+void EncoderBank::Merger::add_run(int64_t off, int64_t count, int64_t state) {
+    nx_ += count;
+    if (n_ && off == off_) {
+        n_ += count;
+    } else {
+        if (n_) close();
+        off_ = off;
+        n_ = count;
+    }
+    new_ = state;
+}
+
+int64_t EncoderBank::Merger::finish() {
+    if (n_) close();
+    n_ = 0;
+    st_->crossings += nx_;
+    return nx_;
+}
+
+void EncoderBank::Merger::close() {
+    const int m_old = static_cast<int>(prev_ & 3);  // two's complement: Python's s & 3
+    const int m_new = static_cast<int>(new_ & 3);
+    const bool i_old = i_prev_;
+    const bool i_new = index(new_);
+    if (m_new == m_old && i_new == i_old) {
+        st_->merged += n_;
+        st_->cancelled += 1;
+    } else {
+        out_->push_back({c0_ + off_, ch_, QUAD_A[m_new], QUAD_B[m_new],
+                         static_cast<uint8_t>(i_new), n_});
+        st_->events += 1;
+        if (n_ > 1) {
+            st_->merged += n_ - 1;
+            st_->merged_events += 1;
+        }
+        if (((m_new - m_old) & 3) == 2) st_->illegal += 1;
+    }
+    prev_ = new_;
+    i_prev_ = i_new;
+}
+
+// index_at(state, q) without a 64-bit division for the states near the
+// channel's start s0 (all but jumps of a revolution or more): with
+// r0 = s0 mod q and |state - s0| < q, r0 + state - s0 is in (-q, 2q).
+bool EncoderBank::Merger::index(int64_t state) const {
+    if (!q_) return false;
+    const int64_t d = state - s0_;
+    if (d > -q_ && d < q_) {
+        const int64_t v = r0_ + d;
+        return v == 0 || v == q_;
+    }
+    return index_at(state, q_);
+}
+
+// -- one step ---------------------------------------------------------------------------
 
 void EncoderBank::check_cycles(int64_t c0, int64_t c1) const {
     if (c1 <= c0)
@@ -372,17 +292,18 @@ void EncoderBank::check_cycles(int64_t c0, int64_t c1) const {
                                     std::to_string(cycle_));
 }
 
-int EncoderBank::solve(int64_t c0, int64_t c1, const double* a0, const double* r0,
-                       const double* a1, const double* r1) {
+void EncoderBank::start(int64_t c0, int64_t c1, const double* a0, const double* r0,
+                        const double* a1, const double* r1) {
     check_cycles(c0, c1);
     const int64_t N = c1 - c0;
     // h3 = N / self.clock_hz / 3.0 (int / int: correctly rounded, as the doubles)
     const double h3 = static_cast<double>(N) / static_cast<double>(clock_hz_) / 3.0;
     const int n = this->n();
-    chan_ev_.clear();
-    int nonempty = 0;
+    // every channel's cubic, pieces and levels first: whatever throws (NaN,
+    // infinity, a level beyond 2**52) throws before anything changes
+    Cursor next[32];
     for (int c = 0; c < n; ++c) {
-        const size_t before = chan_ev_.size();
+        Cursor& u = next[c];
         const double k = ch_[c].scale;
         const double x0 = k * a0[c];
         const double x1 = k * a1[c];
@@ -407,44 +328,153 @@ int EncoderBank::solve(int64_t c0, int64_t c1, const double* a0, const double* r
             lo = b2;
         else if (b2 > hi)
             hi = b2;
-        if (!(s <= lo && hi < s + 1.0)) {
-            const bool monotone = (x0 <= b1 && b1 <= b2 && b2 <= x1) ||
-                                  (x0 >= b1 && b1 >= b2 && b2 >= x1);
-            channel(c, c0, N, x0, 3.0 * (b1 - x0), 3.0 * (x1 - b2), x1, monotone);
+        if (s <= lo && hi < s + 1.0) continue;
+        const bool monotone = (x0 <= b1 && b1 <= b2 && b2 <= x1) ||
+                              (x0 >= b1 && b1 >= b2 && b2 >= x1);
+        const double m0 = 3.0 * (b1 - x0), m1 = 3.0 * (x1 - b2);
+        u.active = true;
+        u.s = s_[c];
+        u.y0 = x0 - s;
+        const double y1 = x1 - s;
+        const double d = y1 - u.y0;
+        u.m0 = m0;
+        u.c2 = 3.0 * d - 2.0 * m0 - m1;
+        u.c3 = m0 + m1 - 2.0 * d;
+        // discontinuity: the jump from the tracked state to y0 at tau = 0
+        u.fa0 = level(std::floor(u.y0));
+        // extrema of the cubic in (0, 1); a monotone Bezier polygon means a
+        // monotone cubic: skip the search
+        double cuts[2];
+        const int ncuts = monotone ? 0 : extrema(u.m0, u.c2, u.c3, cuts);
+        u.np = ncuts + 1;
+        for (int pi = 0; pi < ncuts; ++pi) {
+            const double tb = cuts[pi];
+            u.tb[pi] = tb;
+            u.yb[pi] = u.y0 + tb * (u.m0 + tb * (u.c2 + tb * u.c3));
+            u.fb[pi] = level(std::floor(u.yb[pi]));
         }
-        chan_end_[c] = chan_ev_.size();
-        if (chan_ev_.size() > before) ++nonempty;
+        u.tb[ncuts] = 1.0;
+        u.yb[ncuts] = y1;
+        u.fb[ncuts] = level(std::floor(y1));
     }
+    vectors(va_, vb_, vi_);     // the pins at c0
+    for (int c = 0; c < n; ++c) {
+        Cursor& u = cur_[c];
+        u = next[c];
+        ev_[c].clear();
+        rd_[c] = 0;
+        if (!u.active) continue;
+        u.g.start(c, c0, N, u.s, ch_[c].index_period, &stats_[c], &ev_[c]);
+        // every crossing of the jump lands on offset 1 (ceil(0.0 * N) = 0,
+        // clamped to ``last`` = 1): one run, not |f0| separate crossings
+        const int64_t f0 = u.fa0;
+        if (f0 > 0)
+            u.g.add_run(1, f0, u.s + f0);   // states s + 1 .. s + f0
+        else if (f0 < 0)
+            u.g.add_run(1, -f0, u.s + f0);  // states s - 1 .. s + f0
+        u.pi = 0;
+        open_piece(u);
+    }
+    started_ = true;
+    c0_ = c0;
     cycle_ = c1;
-    return nonempty;
+}
+
+void EncoderBank::open_piece(Cursor& u) {
+    // the levels crossed, in time order, and the state each crossing enters
+    const int64_t fa = u.pi ? u.fb[u.pi - 1] : u.fa0, fb = u.fb[u.pi];
+    u.step = fb > fa ? 1 : -1;
+    u.lv = fb > fa ? fa + 1 : fa;
+    u.after = fb > fa ? fb + 1 : fb;
+    u.into = fb > fa ? 0 : -1;
+}
+
+void EncoderBank::run(int c, int64_t k) {
+    Cursor& u = cur_[c];
+    while (u.active) {
+        if (u.g.closed_below(k)) return;
+        if (u.lv == u.after) {
+            if (++u.pi < u.np) {
+                open_piece(u);
+                continue;
+            }
+            u.active = false;
+            if (u.g.finish() == 0) return;
+            const int64_t s1 = u.g.state();
+            check_state(s1);
+            s_[c] = s1;
+            return;
+        }
+        const double ta = u.pi ? u.tb[u.pi - 1] : 0.0, ya = u.pi ? u.yb[u.pi - 1] : u.y0;
+        const double tb = u.tb[u.pi], yb = u.yb[u.pi];
+        if ((u.after - u.lv) * u.step >= ROOT_LANES) {
+            int64_t lvs[ROOT_LANES];
+            double taus[ROOT_LANES];
+            for (int i = 0; i < ROOT_LANES; ++i) lvs[i] = u.lv + u.step * i;
+            roots<ROOT_LANES>(lvs, taus, ta, tb, ya, yb, u.y0, u.m0, u.c2, u.c3);
+            for (int i = 0; i < ROOT_LANES; ++i) u.g.add(taus[i], u.s + lvs[i] + u.into);
+            u.lv += u.step * ROOT_LANES;
+        } else {
+            double tau = 0.0;  // roots<1> always sets it
+            roots<1>(&u.lv, &tau, ta, tb, ya, yb, u.y0, u.m0, u.c2, u.c3);
+            u.g.add(tau, u.s + u.lv + u.into);
+            u.lv += u.step;
+        }
+    }
+}
+
+void EncoderBank::run_all() {
+    for (int c = 0; c < n(); ++c) run(c, INT64_MAX);
 }
 
 template <class Visit>
-void EncoderBank::merge(Visit visit) const {
+void EncoderBank::merge(int64_t end, Visit visit) {
     // each channel's events have increasing cycles: merge them by (cycle,
     // channel), the order of the Python's sort of the event tuples
     const int n = this->n();
-    size_t pos[32];
-    int64_t head[32];  // cycle of each channel's next event, INT64_MAX when done
+    int64_t head[32];  // cycle of each channel's next event, INT64_MAX when none before end
+    int live = 0, only = 0;
     for (int c = 0; c < n; ++c) {
-        pos[c] = c == 0 ? 0 : chan_end_[c - 1];
-        head[c] = pos[c] < chan_end_[c] ? chan_ev_[pos[c]].cycle : INT64_MAX;
+        head[c] = rd_[c] < ev_[c].size() && ev_[c][rd_[c]].cycle < end ? ev_[c][rd_[c]].cycle
+                                                                       : INT64_MAX;
+        if (head[c] != INT64_MAX) ++live, only = c;
     }
-    for (size_t left = chan_ev_.size(); left > 0; --left) {
+    if (live == 0) return;
+    if (live == 1) {
+        const std::vector<EncoderEvent>& v = ev_[only];
+        std::size_t i = rd_[only];
+        for (; i < v.size() && v[i].cycle < end; ++i) visit(v[i]);
+        rd_[only] = i;
+        return;
+    }
+    for (;;) {
         int best = 0;
         for (int c = 1; c < n; ++c) best = head[c] < head[best] ? c : best;
-        const size_t i = pos[best]++;
-        visit(chan_ev_[i]);
-        head[best] = pos[best] < chan_end_[best] ? chan_ev_[pos[best]].cycle : INT64_MAX;
+        if (head[best] == INT64_MAX) return;
+        const std::vector<EncoderEvent>& v = ev_[best];
+        visit(v[rd_[best]++]);
+        const std::size_t i = rd_[best];
+        head[best] = i < v.size() && v[i].cycle < end ? v[i].cycle : INT64_MAX;
     }
+}
+
+bool EncoderBank::complete() const {
+    if (!started_) return true;
+    for (int c = 0; c < n(); ++c)
+        if (cur_[c].active || rd_[c] < ev_[c].size()) return false;
+    return true;
+}
+
+void EncoderBank::begin(int64_t c0, int64_t c1, const double* a0, const double* r0,
+                        const double* a1, const double* r1) {
+    start(c0, c1, a0, r0, a1, r1);
 }
 
 void EncoderBank::edges(int64_t c0, int64_t c1, const double* a0, const double* r0,
                         const double* a1, const double* r1, std::vector<EncoderEvent>& out) {
-    if (solve(c0, c1, a0, r0, a1, r1) <= 1)
-        out.insert(out.end(), chan_ev_.begin(), chan_ev_.end());
-    else
-        merge([&out](const EncoderEvent& e) { out.push_back(e); });
+    start(c0, c1, a0, r0, a1, r1);
+    run_all();
+    merge(INT64_MAX, [&out](const EncoderEvent& e) { out.push_back(e); });
 }
 
 namespace {
@@ -467,6 +497,7 @@ public:
         ni_ = (ni_ & m) | (uint32_t(e.index) << e.channel);
     }
 
+    // the writes of the cycle being folded; returns the vectors after it
     void flush() {
         if (na_ != va_) out_.push_back({cyc_, PORT_A, na_});
         if (nb_ != vb_) out_.push_back({cyc_, PORT_B, nb_});
@@ -474,6 +505,11 @@ public:
         va_ = na_;
         vb_ = nb_;
         vi_ = ni_;
+    }
+    void vectors(uint32_t& va, uint32_t& vb, uint32_t& vi) const {
+        va = va_;
+        vb = vb_;
+        vi = vi_;
     }
 
 private:
@@ -485,16 +521,23 @@ private:
 
 }  // namespace
 
+void EncoderBank::extend(int64_t end, std::vector<PinEvent>& out) {
+    if (!started_) return;
+    // offsets below k are the cycles before end; a group closes when a later
+    // offset comes, so each channel solves until one comes at or after k
+    const int64_t k = end - c0_;
+    for (int c = 0; c < n(); ++c) run(c, k);
+    // every event before end is solved: the cycles before end are whole
+    Folder fold(va_, vb_, vi_, out);
+    merge(end, [&fold](const EncoderEvent& e) { fold.add(e); });
+    fold.flush();
+    fold.vectors(va_, vb_, vi_);
+}
+
 void EncoderBank::pin_events(int64_t c0, int64_t c1, const double* a0, const double* r0,
                              const double* a1, const double* r1, std::vector<PinEvent>& out) {
-    uint32_t va, vb, vi;
-    vectors(va, vb, vi);
-    Folder fold(va, vb, vi, out);
-    if (solve(c0, c1, a0, r0, a1, r1) <= 1)
-        for (const EncoderEvent& e : chan_ev_) fold.add(e);
-    else
-        merge([&fold](const EncoderEvent& e) { fold.add(e); });
-    fold.flush();
+    start(c0, c1, a0, r0, a1, r1);
+    extend(INT64_MAX, out);
 }
 
 }  // namespace cosim

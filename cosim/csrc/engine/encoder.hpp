@@ -101,30 +101,98 @@ public:
     void pin_events(int64_t c0, int64_t c1, const double* a0, const double* r0,
                     const double* a1, const double* r1, std::vector<PinEvent>& out);
 
+    //! pin_events in pieces, as they are needed: start the step (the same
+    //! checks and exceptions as pin_events, raised before anything changes;
+    //! the state is at ``c1`` from here on, as after pin_events), then
+    //! extend() appends its port writes of the cycles before ``end``. Each
+    //! crossing is solved by the same operations whenever it is solved, and
+    //! the writes come in the same order, so a step extended to its end gives
+    //! pin_events' writes, bit for bit; a step abandoned by reset() has solved
+    //! only what was asked (the co-simulation cuts most windows early).
+    void begin(int64_t c0, int64_t c1, const double* a0, const double* r0, const double* a1,
+               const double* r1);
+    void extend(int64_t end, std::vector<PinEvent>& out);
+    //! Whether the started step is solved to its end (trivially true when none is).
+    bool complete() const;
+
 private:
-    // check the cycles, solve every channel into chan_ev_, advance to c1;
-    // returns the number of channels with events
-    int solve(int64_t c0, int64_t c1, const double* a0, const double* r0, const double* a1,
-              const double* r1);
-    // visit chan_ev_ in (cycle, channel) order
+    // One channel's crossings in time order, merged per cycle as they come:
+    // the cycle offsets are clamped into 1..N and kept non-decreasing, so
+    // equal offsets are adjacent and a group closes when the offset changes.
+    class Merger {
+    public:
+        void start(int ch, int64_t c0, int64_t N, int64_t s, int64_t q, EncoderStats* st,
+                   std::vector<EncoderEvent>* out);
+        // one crossing at step fraction tau, into quarter state ``state``
+        void add(double tau, int64_t state);
+        // ``count`` crossings at offset ``off`` ending in quarter state ``state``
+        void add_run(int64_t off, int64_t count, int64_t state);
+        // close the last group; returns the number of crossings
+        int64_t finish();
+        int64_t state() const { return prev_; }
+        // every group at an offset below ``k`` is closed
+        bool closed_below(int64_t k) const { return n_ && off_ >= k; }
+
+    private:
+        void close();
+        bool index(int64_t state) const;
+
+        int ch_ = 0;
+        int64_t c0_ = 0, N_ = 0, q_ = 0;
+        int64_t s0_ = 0, r0_ = 0;  // the channel's state at the step start, and mod q
+        int64_t prev_ = 0;         // state before the open group
+        bool i_prev_ = false;      // its index level
+        int64_t last_ = 1;         // last offset
+        int64_t off_ = 0;          // offset of the open group
+        int64_t n_ = 0;            // crossings in the open group (0: none open)
+        int64_t new_ = 0;          // state after the open group
+        int64_t nx_ = 0;           // crossings so far
+        EncoderStats* st_ = nullptr;
+        std::vector<EncoderEvent>* out_ = nullptr;
+    };
+
+    // Where the solver of one channel stands in the started step: the cubic
+    // y0 + m0 t + c2 t^2 + c3 t^3 - s on [0, 1], cut at its extrema into
+    // monotone pieces, and the next level to solve in the current piece.
+    struct Cursor {
+        bool active = false;       // crossings left to solve
+        int64_t s = 0;             // state at the step start
+        double y0 = 0, m0 = 0, c2 = 0, c3 = 0;
+        int np = 0, pi = 0;        // pieces, the current one
+        double tb[3] = {}, yb[3] = {};  // each piece's end (fraction, value)
+        int64_t fb[3] = {};        // and its level
+        int64_t fa0 = 0;           // the level at t = 0
+        int64_t lv = 0, step = 0, after = 0, into = 0;  // the current piece's levels
+        Merger g;
+    };
+
+    // check the cycles and set up every channel's cursor (nothing changes if
+    // it throws); advance the state to c1
+    void start(int64_t c0, int64_t c1, const double* a0, const double* r0, const double* a1,
+               const double* r1);
+    // the levels of piece ``pi`` of cursor ``u``
+    static void open_piece(Cursor& u);
+    // solve channel ch's crossings until every group below offset k is closed
+    void run(int ch, int64_t k);
+    // every channel to the step's end
+    void run_all();
+    // visit the solved events with cycle < end in (cycle, channel) order
     template <class Visit>
-    void merge(Visit visit) const;
-    // crossings of one channel's cubic (end values x0, x1, end slopes m0, m1 in
-    // quarter states per step), merged per cycle, appended to chan_ev_
-    void channel(int ch, int64_t c0, int64_t N, double x0, double m0, double m1, double x1,
-                 bool monotone);
-    // its crossings from state s: cubic y0 + m0 t + c2 t^2 + c3 t^3 - s on [0, 1]
-    void crossings(int ch, int64_t c0, int64_t N, int64_t s, double y0, double y1, double m0,
-                   double c2, double c3, bool monotone);
+    void merge(int64_t end, Visit visit);
 
     std::vector<EncoderChannel> ch_;
     int64_t clock_hz_;
     int64_t cycle_ = 0;
     std::vector<int64_t> s_;
     std::vector<EncoderStats> stats_;
-    // scratch, kept between calls (no allocation once grown)
-    std::vector<EncoderEvent> chan_ev_;  // events of every channel, channel after channel
-    std::vector<std::size_t> chan_end_;  // end of each channel's run in chan_ev_
+    // the started step: its first cycle, the cursors, each channel's solved
+    // events and how many of them are handed out, the port vectors so far
+    bool started_ = false;
+    int64_t c0_ = 0;
+    std::vector<Cursor> cur_;
+    std::vector<std::vector<EncoderEvent>> ev_;  // kept between steps (no allocation once grown)
+    std::vector<std::size_t> rd_;
+    uint32_t va_ = 0, vb_ = 0, vi_ = 0;
 };
 
 }  // namespace cosim

@@ -59,14 +59,28 @@ void Engine::open_window() {
     double r0[3], r1[3];
     rates(x_, r0);
     rates(x1_, r1);
-    // translate the encoder's port numbers (0 a, 1 b, 2 index) to the SoPC's inputs
-    const std::size_t from = pins_.size();
-    enc_.pin_events(c0, c1, wheel_angles(x_), r0, wheel_angles(x1_), r1, pins_);
-    for (std::size_t i = from; i < pins_.size(); ++i)
-        pins_[i].port = wiring_.enc_port[pins_[i].port];
+    // the crossings are solved as the hardware needs their pins (need())
+    enc_.begin(c0, c1, wheel_angles(x_), r0, wheel_angles(x1_), r1);
+    solved_ = c0;
     w0_ = c0;
     w1_ = c1;
     ++windows;
+}
+
+void Engine::need(int64_t end) {
+    // the window's events reach its end cycle w1_ (offsets 1..N)
+    if (end > w1_ + 1) end = w1_ + 1;
+    if (end <= solved_) return;
+    // translate the encoder's port numbers (0 a, 1 b, 2 index) to the SoPC's inputs
+    const std::size_t from = pins_.size();
+    enc_.extend(end, pins_);
+    for (std::size_t i = from; i < pins_.size(); ++i)
+        pins_[i].port = wiring_.enc_port[pins_[i].port];
+    solved_ = end;
+}
+
+void Engine::finish_window() {
+    if (w1_ > w0_) need(w1_ + 1);
 }
 
 void Engine::ensure_window() {
@@ -75,13 +89,17 @@ void Engine::ensure_window() {
         if (now > w1_)
             throw EngineError("hardware at cycle " + std::to_string(now) +
                               " ran past the plant window end " + std::to_string(w1_));
-        if (w1_ > w0_) x_ = x1_;
+        if (w1_ > w0_) {
+            need(w1_ + 1);      // the pins of the end cycle belong to what comes next
+            x_ = x1_;
+        }
         open_window();
     }
 }
 
 void Engine::restart_window(const std::array<double, 3>& u_used) {
     const int64_t now = hw_->cycle();
+    if (w1_ > w0_) need(now + 1);
     if (now > w0_) x_ = step(x_, u_used.data(), double(w0_) * dt_, double(now - w0_) * dt_,
                              params_);
     if (trace_cuts) {
@@ -101,11 +119,13 @@ void Engine::restart_window(const std::array<double, 3>& u_used) {
     ++cuts;
 }
 
-std::size_t Engine::pins_before(int64_t end) const {
-    std::size_t n = 0;
-    const std::size_t size = pins_.size();
-    while (head_ + n < size && pins_[head_ + n].cycle < end) ++n;
-    return n;
+std::size_t Engine::pins_before(int64_t end) {
+    need(end);
+    // the queue is in cycle order
+    const auto first = pins_.begin() + std::ptrdiff_t(head_);
+    return std::size_t(std::partition_point(first, pins_.end(), [end](const PinEvent& p) {
+                           return p.cycle < end;
+                       }) - first);
 }
 
 void Engine::consume(std::size_t n) {
@@ -178,10 +198,20 @@ void Engine::record_transfer(int64_t start, const BusResult& r, bool write, uint
     }
 }
 
-void Engine::check_window_end(const char* what) const {
+int64_t Engine::transfer_end(int64_t start) const {
+    const int64_t h = hw_->transfer_horizon();
+    return h < w1_ - start ? start + h : w1_;
+}
+
+void Engine::check_transfer(int64_t start, const BusResult& r, const char* what) const {
     if (hw_->cycle() > w1_)
         throw EngineError(std::string("bus ") + what + " crossed the plant window end at cycle " +
                           std::to_string(w1_));
+    if (r.cycles > hw_->transfer_horizon())
+        throw EngineError(std::string("bus ") + what + " at cycle " + std::to_string(start) +
+                          " took " + std::to_string(r.cycles) +
+                          " cycles, more than the hardware's transfer_horizon() of " +
+                          std::to_string(hw_->transfer_horizon()));
 }
 
 std::pair<uint32_t, int> Engine::read32(uint32_t address) {
@@ -190,12 +220,12 @@ std::pair<uint32_t, int> Engine::read32(uint32_t address) {
         restart_window(u_);
         ensure_window();
     }
-    const std::size_t np = pins_before(w1_);
     const int64_t start = hw_->cycle();
+    const std::size_t np = pins_before(transfer_end(start));
     const BusResult res = hw_->read(address, pins_.data() + head_, np);
     consume(res.pins_used);
     record_transfer(start, res, false, address, 0);
-    check_window_end("read");
+    check_transfer(start, res, "read");
     handle_outputs();
     return {res.data, res.response};
 }
@@ -206,12 +236,12 @@ int Engine::write32(uint32_t address, uint32_t data, unsigned byteenable) {
         restart_window(u_);
         ensure_window();
     }
-    const std::size_t np = pins_before(w1_);
     const int64_t start = hw_->cycle();
+    const std::size_t np = pins_before(transfer_end(start));
     const BusResult res = hw_->write(address, data, byteenable, pins_.data() + head_, np);
     consume(res.pins_used);
     record_transfer(start, res, true, address, data);
-    check_window_end("write");
+    check_transfer(start, res, "write");
     handle_outputs();
     return res.response;
 }

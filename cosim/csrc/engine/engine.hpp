@@ -78,6 +78,9 @@ public:
     virtual bool irq() const = 0;
     //! Append every output change since the last call to ``out``.
     virtual void take_outputs(std::vector<OutEvent>& out) = 0;
+    //! The most cycles a transfer can take: the engine hands a transfer the
+    //! pin events of that many cycles (default: the whole plant window).
+    virtual int64_t transfer_horizon() const { return INT64_MAX / 4; }
     //! What a read of ``address`` returns now, without bus cycles (diagnostics).
     virtual uint32_t peek(uint32_t /*address*/) {
         throw std::logic_error("peek: only the native model backend can look without a "
@@ -186,7 +189,13 @@ public:
     std::vector<Cut> cut_states;
 
     const omni::DACBoard& board() const { return board_; }
-    const EncoderBank& encoders() const { return enc_; }
+    //! The encoders, with the current window solved to its end (the engine
+    //! solves a window's crossings only as far as the hardware has needed
+    //! them; the statistics and counts are those of the whole window).
+    const EncoderBank& encoders() {
+        finish_window();
+        return enc_;
+    }
     const std::array<double, 3>& voltages() const { return u_; }
     int64_t window_start() const { return w0_; }
     int64_t window_end() const { return w1_; }
@@ -196,12 +205,17 @@ private:
     void ensure_window();
     void restart_window(const std::array<double, 3>& u_used);
     void handle_outputs();
-    //! pin events queued with cycle < end: [head, head + count)
-    std::size_t pins_before(int64_t end) const;
+    //! the window's pin events solved and queued up to cycle ``end`` (excluded)
+    void need(int64_t end);
+    void finish_window();
+    //! pin events queued with cycle < end: [head, head + count), solved first
+    std::size_t pins_before(int64_t end);
     void consume(std::size_t n);
     void record_transfer(int64_t start, const BusResult& r, bool write, uint32_t address,
                          uint32_t data);
-    void check_window_end(const char* what) const;
+    //! the end of the pins a transfer starting at ``start`` is given
+    int64_t transfer_end(int64_t start) const;
+    void check_transfer(int64_t start, const BusResult& r, const char* what) const;
     void set_voltages_from_board();
     void rates(const State& x, double* out) const;
 
@@ -220,6 +234,7 @@ private:
     std::array<double, 3> u_{};
     std::vector<PinEvent> pins_;     // queued pin events, [head_, size) pending
     std::size_t head_ = 0;
+    int64_t solved_ = 0;             // the window's pins are queued for cycles < solved_
     std::vector<PinEvent> scratch_;
     std::vector<OutEvent> outs_;
 };

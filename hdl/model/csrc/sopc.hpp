@@ -28,6 +28,7 @@
 // a transfer starting in cycle c ends after edge c + cycles).
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <map>
@@ -141,6 +142,10 @@ public:
 
     int64_t cycle() const { return cycle_; }
     bool irq() const { return irq_; }
+    // the most cycles a transfer takes (a register bank's or the error responder's)
+    int max_transfer_cycles() const {
+        return std::max(desc_.bus.transfer_cycles, desc_.bus.error_cycles);
+    }
     int n_inputs() const { return int(desc_.inputs.size()); }
     int n_outputs() const { return int(desc_.outputs.size()); }
     const PortDesc& input(int port) const { return desc_.inputs[port]; }
