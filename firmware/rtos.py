@@ -461,10 +461,9 @@ class Queue(_Event):
         return (None, OS_ERR_TIMEOUT)
 
     def _post(self, msg: Any, front: bool) -> Err:
+        # µC/OS-II has queued NULL messages since V2.60 (a mailbox still refuses them)
         k = self._k
         k._charge(k._os_call)
-        if msg is None:
-            return OS_ERR_POST_NULL_PTR
         w = self._highest_waiter()
         if w is not None:
             k._wake(w, (msg, OS_ERR_NONE))
@@ -524,15 +523,18 @@ class FlagGroup(_Event):
             raise ValueError(f"invalid wait_type {wait_type!r} (OS_ERR_FLAG_WAIT_TYPE)")
         return flags, wt, consume
 
-    def _match(self, flags: int, wt: int) -> int:
-        """Flags that make the wait true (0 if not satisfied)."""
+    def _match(self, flags: int, wt: int) -> tuple[bool, int]:
+        """``(satisfied, flags_rdy)``: the flags of ``flags`` set (or clear, for
+        the CLR types) now, and whether the wait is met: all of them for the ALL
+        types (so a mask of 0 is met at once), any for the ANY types (a mask of
+        0 never is), as OSFlagPend and OSFlagAccept test it."""
         if wt in (OS_FLAG_WAIT_SET_ALL, OS_FLAG_WAIT_SET_ANY):
             rdy = self.flags & flags
         else:
             rdy = ~self.flags & flags & _FLAGS_MASK
         if wt in (OS_FLAG_WAIT_SET_ALL, OS_FLAG_WAIT_CLR_ALL):
-            return rdy if rdy == flags else 0
-        return rdy
+            return rdy == flags, rdy
+        return rdy != 0, rdy
 
     def _consume(self, rdy: int, wt: int) -> None:
         if wt in (OS_FLAG_WAIT_SET_ALL, OS_FLAG_WAIT_SET_ANY):
@@ -552,10 +554,8 @@ class FlagGroup(_Event):
 
     def _try(self, t: _TCB, args: tuple) -> tuple[bool, Any]:
         flags, wt, consume = args
-        if flags == 0:
-            return True, (0, OS_ERR_NONE)
-        rdy = self._match(flags, wt)
-        if rdy:
+        ok, rdy = self._match(flags, wt)
+        if ok:
             if consume:
                 self._consume(rdy, wt)
             return True, (rdy, OS_ERR_NONE)
@@ -566,12 +566,14 @@ class FlagGroup(_Event):
 
     def accept(self, flags: int, wait_type: int = OS_FLAG_WAIT_SET_ANY, *,
                consume: bool = False) -> tuple[int, Err]:
-        """``OSFlagAccept``: ``(flags_ready, OS_ERR_NONE | OS_ERR_FLAG_NOT_RDY)``."""
+        """``OSFlagAccept``: ``(flags_ready, OS_ERR_NONE | OS_ERR_FLAG_NOT_RDY)``;
+        when the wait is not met, the flags of the mask that are ready (some of
+        an ALL wait's; 0 for an ANY wait), as µC/OS-II returns them."""
         flags, wt, c = self._check(flags, wait_type)
         k = self._k
         k._charge(k._os_call)
         ok, res = self._try(None, (flags, wt, c or consume))  # type: ignore[arg-type]
-        return res if ok else (0, OS_ERR_FLAG_NOT_RDY)
+        return res if ok else (self._match(flags, wt)[1], OS_ERR_FLAG_NOT_RDY)
 
     def post(self, flags: int, opt: int = OS_FLAG_SET) -> Err:
         """``OSFlagPost``: set or clear ``flags``, then ready satisfied waiters.
@@ -1027,11 +1029,10 @@ class Kernel:
                     if t.state == _DELAYED:
                         self._make_ready(t, OS_ERR_NONE)
                     elif t.state == _PEND:
-                        ev = t.pend_on
-                        ev._waiters.remove(t)
-                        t.pend_on = None
-                        t.pend_args = ()
-                        self._make_ready(t, ev._timeout_result())
+                        # readied with the timeout status, but on the event's
+                        # wait list until it runs (µC/OS-II's pend removes it
+                        # then): a post before that reaches it, OS_ERR_NONE
+                        self._make_ready(t, t.pend_on._timeout_result())
             if t.period:
                 if t.job_active and not t.job_missed and tick >= t.job_deadline_tick:
                     self._miss(t, now)
@@ -1218,6 +1219,8 @@ class Kernel:
     def _step(self, t: _TCB, now: int | None = None) -> None:
         if self._owner is not t:
             self._set_owner(t, now)
+        if t.pend_on is not None:         # its pend timed out: off the wait list now
+            self._unlist(t)
         val, t.send = t.send, None
         try:
             req = t.gen.send(val)
@@ -1282,11 +1285,13 @@ class Kernel:
         ev._waiters.append(t)
         self._why = req.name
 
-    def _wake(self, t: _TCB, result: Any) -> None:
-        ev = t.pend_on
-        ev._waiters.remove(t)
+    def _unlist(self, t: _TCB) -> None:
+        t.pend_on._waiters.remove(t)
         t.pend_on = None
         t.pend_args = ()
+
+    def _wake(self, t: _TCB, result: Any) -> None:
+        self._unlist(t)
         t.dly = 0
         self._make_ready(t, result)
         if not self.OSIntNesting:

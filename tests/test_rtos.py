@@ -794,3 +794,144 @@ def test_err_codes_print_as_macro_names():
     assert repr(OS_ERR_Q_FULL) == "OS_ERR_Q_FULL" and OS_ERR_Q_FULL == 30
     assert str(OS_ERR_NONE) == "OS_ERR_NONE" and OS_ERR_NONE == 0
     assert repr(Err(99)) == "Err(99)"
+
+
+# ------------------------------------------- µC/OS-II V2.9x: a timeout and a post
+#
+# OSTimeTick readies a task whose pend timed out (OSTCBStatPend = OS_STAT_PEND_TO)
+# but leaves it on the event's wait list; the pend call removes it only when
+# the task runs (OS_EventTaskRemove / OS_FlagUnlink after OS_Sched). A post
+# made before that, e.g. later in the same ISR, finds it on the list and
+# readies it with OS_STAT_PEND_OK: the task gets OS_ERR_NONE and the post's
+# semaphore count, message or flags (OS_EventTaskRdy / OS_FlagTaskRdy).
+
+
+def _run(os, task, until):
+    """``task`` as the only task (priority 1), run to cycle ``until``."""
+    os.OSTaskCreate(task, 1)
+    os.OSStart()
+    os.run_until(until)
+
+
+def _tick_then_post(hw, os, post):
+    """The ISR of firmware/app.py: acknowledge, OSTimeTick, then post."""
+    def isr(k):
+        if hw.line:
+            hw.ack()
+            k.OSTimeTick()
+            post()
+    os.OSIntHandlerSet(isr)
+
+
+def test_post_in_the_isr_after_the_timeout_tick_reaches_the_waiter():
+    hw, os = make(period=10_000)
+    sem = os.OSSemCreate(0)
+    _tick_then_post(hw, os, lambda: hw.fired == 3 and sem.post())
+    got = []
+
+    def t():
+        got.append((yield sem.pend(timeout=3)))
+        got.append(sem.query())
+
+    _run(os, t, 50_000)
+    assert got == [OS_ERR_NONE, 0]           # the post went to the task, not to the count
+
+
+def test_pend_with_timeout_one_on_a_semaphore_posted_every_tick():
+    hw, os = make(period=10_000)
+    sem = os.OSSemCreate(0)
+    _tick_then_post(hw, os, sem.post)
+    errs = []
+
+    def t():
+        while True:
+            errs.append((yield sem.pend(timeout=1)))
+
+    _run(os, t, 100_000)
+    assert len(errs) == 9 and set(errs) == {OS_ERR_NONE} and sem.query() == 0
+
+
+def test_flag_post_after_the_timeout_tick_reaches_the_waiter_and_consumes():
+    hw, os = make(period=10_000)
+    fl = os.OSFlagCreate(0)
+    _tick_then_post(hw, os, lambda: hw.fired == 2 and fl.post(0b100))
+    got = []
+
+    def t():
+        got.append((yield fl.pend(0b110, OS_FLAG_WAIT_SET_ANY, consume=True, timeout=2)))
+        got.append(fl.query())
+
+    _run(os, t, 50_000)
+    assert got == [(0b100, OS_ERR_NONE), 0]
+
+
+def test_queue_post_after_the_timeout_tick_delivers_the_message():
+    hw, os = make(period=10_000)
+    q = os.OSQCreate(4)
+    _tick_then_post(hw, os, lambda: hw.fired == 1 and q.post("m"))
+    got = []
+
+    def t():
+        got.append((yield q.pend(timeout=1)))
+
+    _run(os, t, 30_000)
+    assert got == [("m", OS_ERR_NONE)] and len(q) == 0
+
+
+def test_a_timed_out_task_that_ran_is_off_the_wait_list():
+    # once it has run with OS_ERR_TIMEOUT, a later post counts up
+    hw, os = make(period=10_000)
+    sem = os.OSSemCreate(0)
+    got = []
+
+    def t():
+        got.append((yield sem.pend(timeout=1)))
+        got.append(sem.post())
+        got.append(sem.query())
+        yield os.OSTimeDly(100)
+
+    _run(os, t, 30_000)
+    assert got == [OS_ERR_TIMEOUT, OS_ERR_NONE, 1] and sem._waiters == []
+
+
+def test_queue_takes_null_messages():
+    # µC/OS-II V2.60 and later: OSQPost(pevent, (void *)0) queues a NULL message;
+    # OSMboxPost still refuses one (OS_ERR_POST_NULL_PTR, test_mailbox_semantics)
+    hw, os = make()
+    q = os.OSQCreate(2)
+    got = []
+
+    def t():
+        assert q.post(None) == OS_ERR_NONE and len(q) == 1
+        got.append((yield q.pend()))
+        assert q.post(None) == OS_ERR_NONE
+        got.append(q.accept())
+        got.append(q.accept())
+        yield os.OSTimeDly(10)
+
+    _run(os, t, 10_000)
+    assert got == [(None, OS_ERR_NONE), (None, OS_ERR_NONE), (None, OS_ERR_Q_EMPTY)]
+
+
+def test_flag_accept_and_pend_test_the_mask_as_ucos():
+    # OSFlagAccept returns the flags of the mask that are ready even when the
+    # wait is not met (OS_ERR_FLAG_NOT_RDY); a mask of 0 meets an ALL wait at
+    # once and never an ANY wait (flags_rdy == flags / flags_rdy != 0)
+    hw, os = make(period=10_000)
+    fl = os.OSFlagCreate(0b0101)
+    got = []
+
+    def t():
+        got.append(fl.accept(0b0111, OS_FLAG_WAIT_SET_ALL))
+        got.append(fl.accept(0b1010, OS_FLAG_WAIT_SET_ANY))
+        got.append(fl.accept(0, OS_FLAG_WAIT_SET_ALL))
+        got.append(fl.accept(0, OS_FLAG_WAIT_SET_ANY))
+        got.append((yield fl.pend(0, OS_FLAG_WAIT_SET_ALL, timeout=5)))
+        got.append(os.OSTimeGet())
+        got.append((yield fl.pend(0, OS_FLAG_WAIT_SET_ANY, timeout=5)))
+        got.append(os.OSTimeGet())
+
+    _run(os, t, 100_000)
+    assert got == [(0b0101, OS_ERR_FLAG_NOT_RDY), (0, OS_ERR_FLAG_NOT_RDY),
+                   (0, OS_ERR_NONE), (0, OS_ERR_FLAG_NOT_RDY),
+                   (0, OS_ERR_NONE), 0, (0, OS_ERR_TIMEOUT), 5]
