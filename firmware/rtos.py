@@ -122,6 +122,12 @@ OS_ERR_Q_FULL = _err("OS_ERR_Q_FULL", 30)
 OS_ERR_Q_EMPTY = _err("OS_ERR_Q_EMPTY", 31)
 OS_ERR_PRIO_EXIST = _err("OS_ERR_PRIO_EXIST", 40)
 OS_ERR_PRIO_INVALID = _err("OS_ERR_PRIO_INVALID", 42)
+OS_ERR_TASK_NOT_EXIST = _err("OS_ERR_TASK_NOT_EXIST", 67)
+OS_ERR_TASK_NOT_SUSPENDED = _err("OS_ERR_TASK_NOT_SUSPENDED", 68)
+OS_ERR_TASK_RESUME_PRIO = _err("OS_ERR_TASK_RESUME_PRIO", 70)
+OS_ERR_TASK_SUSPEND_IDLE = _err("OS_ERR_TASK_SUSPEND_IDLE", 71)
+OS_ERR_TASK_SUSPEND_PRIO = _err("OS_ERR_TASK_SUSPEND_PRIO", 72)
+OS_ERR_TIME_NOT_DLY = _err("OS_ERR_TIME_NOT_DLY", 80)
 OS_ERR_SEM_OVF = _err("OS_ERR_SEM_OVF", 51)
 OS_ERR_NOT_MUTEX_OWNER = _err("OS_ERR_NOT_MUTEX_OWNER", 100)
 OS_ERR_FLAG_WAIT_TYPE = _err("OS_ERR_FLAG_WAIT_TYPE", 111)
@@ -131,6 +137,9 @@ OS_ERR_FLAG_INVALID_OPT = _err("OS_ERR_FLAG_INVALID_OPT", 113)
 __all__ += [n for n in list(globals()) if n.startswith("OS_ERR_")]
 
 OS_LOWEST_PRIO = 63
+#: ``OS_PRIO_SELF``: the calling task, for OSTaskSuspend
+OS_PRIO_SELF = 0xFF
+_LOCK_MAX = 255  # OSLockNesting is an INT8U
 
 OS_FLAG_WAIT_CLR_ALL = 0
 OS_FLAG_WAIT_CLR_ANY = 1
@@ -283,6 +292,7 @@ class _TCB:
         self.dly = 0
         self.pend_on: _Event | None = None
         self.pend_args: tuple = ()
+        self.suspended = False      # OS_STAT_SUSPEND: off the ready list whatever its state
         self.crit = 0
         self.stk_size = stk_size
         # statistics
@@ -341,8 +351,9 @@ class _Event:
     def _try(self, t: _TCB, args: tuple) -> tuple[bool, Any]:  # pragma: no cover
         raise NotImplementedError
 
-    def _timeout_result(self) -> Any:
-        return OS_ERR_TIMEOUT
+    def _fail(self, err: Err) -> Any:
+        """What a pend that ends with ``err`` (a timeout, a locked scheduler) returns."""
+        return err
 
 
 class Semaphore(_Event):
@@ -412,8 +423,8 @@ class Mailbox(_Event):
             return True, (m, OS_ERR_NONE)
         return False, None
 
-    def _timeout_result(self) -> Any:
-        return (None, OS_ERR_TIMEOUT)
+    def _fail(self, err: Err) -> Any:
+        return (None, err)
 
     def post(self, msg: Any) -> Err:
         """``OSMboxPost``: ``OS_ERR_MBOX_FULL`` if a message is already there."""
@@ -457,8 +468,8 @@ class Queue(_Event):
             return True, (self._msgs.popleft(), OS_ERR_NONE)
         return False, None
 
-    def _timeout_result(self) -> Any:
-        return (None, OS_ERR_TIMEOUT)
+    def _fail(self, err: Err) -> Any:
+        return (None, err)
 
     def _post(self, msg: Any, front: bool) -> Err:
         # µC/OS-II has queued NULL messages since V2.60 (a mailbox still refuses them)
@@ -561,8 +572,8 @@ class FlagGroup(_Event):
             return True, (rdy, OS_ERR_NONE)
         return False, None
 
-    def _timeout_result(self) -> Any:
-        return (0, OS_ERR_TIMEOUT)
+    def _fail(self, err: Err) -> Any:
+        return (0, err)
 
     def accept(self, flags: int, wait_type: int = OS_FLAG_WAIT_SET_ANY, *,
                consume: bool = False) -> tuple[int, Err]:
@@ -759,6 +770,7 @@ class Kernel:
         self.OSRunning = False
         self.OSCtxSwCtr = 0
         self.OSIntCtr = 0
+        self.OSLockNesting = 0
         self.OSCPUUsage: float | None = None  # percent, last full window
 
         self.trace: deque[TraceEntry] = deque(maxlen=trace_len)
@@ -990,6 +1002,111 @@ class Kernel:
             raise OSISRError("wait_period() called from an ISR")
         return self._new_req(_Period())
 
+    # ------------------------------------------------ task management
+
+    def _task_prio(self, prio: object) -> bool:
+        """Whether ``prio`` is a priority a task may have (0 .. OS_LOWEST_PRIO - 1)."""
+        return not isinstance(prio, bool) and isinstance(prio, int) and 0 <= prio < self.lowest_prio
+
+    def _task_at(self, prio: int) -> "_TCB | None | Mutex":
+        """The task running at priority ``prio`` (a mutex that reserves it; None)."""
+        t = self._at.get(prio)
+        if t is None:
+            t = self._prio.get(prio)
+        return t
+
+    def OSTaskSuspend(self, prio: int = OS_PRIO_SELF) -> Err:
+        """``OSTaskSuspend``: take the task at ``prio`` (``OS_PRIO_SELF``: the
+        caller) off the ready list until :meth:`OSTaskResume`, whatever it waits
+        for meanwhile (a delay or pend still runs out; the task is then ready
+        but stays suspended). ``yield`` it to suspend the caller at once."""
+        self._charge(self._os_call)
+        if prio == OS_PRIO_SELF:
+            if self._cur is None:
+                raise OSUsageError("OSTaskSuspend(OS_PRIO_SELF) before OSStart()")
+            t = self._cur
+        elif prio == self.lowest_prio:
+            return OS_ERR_TASK_SUSPEND_IDLE
+        elif not self._task_prio(prio):
+            return OS_ERR_PRIO_INVALID
+        else:
+            t = self._task_at(prio)
+            if t is None:
+                return OS_ERR_TASK_SUSPEND_PRIO
+            if not isinstance(t, _TCB):
+                return OS_ERR_TASK_NOT_EXIST        # a mutex's reserved priority
+        if t is self._idle:
+            return OS_ERR_TASK_SUSPEND_IDLE
+        if not t.suspended:
+            t.suspended = True
+            if t.state == _READY:
+                self._rdy &= ~(1 << t.prio)
+                if t is self._hi:
+                    self._rescan()
+            self._why = "OSTaskSuspend"
+        return OS_ERR_NONE
+
+    def OSTaskResume(self, prio: int) -> Err:
+        """``OSTaskResume``: undo :meth:`OSTaskSuspend`; the task is ready again
+        if it no longer waits for anything. A scheduling point when yielded."""
+        self._charge(self._os_call)
+        if not self._task_prio(prio):
+            return OS_ERR_PRIO_INVALID
+        t = self._task_at(prio)
+        if t is None:
+            return OS_ERR_TASK_RESUME_PRIO
+        if not isinstance(t, _TCB):
+            return OS_ERR_TASK_NOT_EXIST
+        if not t.suspended:
+            return OS_ERR_TASK_NOT_SUSPENDED
+        t.suspended = False
+        if t.state == _READY:
+            self._make_ready(t, t.send)
+            if not self.OSIntNesting:
+                self._why = "OSTaskResume"
+        return OS_ERR_NONE
+
+    def OSTimeDlyResume(self, prio: int) -> Err:
+        """``OSTimeDlyResume``: end the delay (or the pend timeout) of the task at
+        ``prio`` now. A delayed task returns from OSTimeDly; a task pending with
+        a timeout gets ``OS_ERR_TIMEOUT`` (uC/OS-II V2.9x), and a post before it
+        runs still reaches it."""
+        self._charge(self._os_call)
+        if not self._task_prio(prio):
+            return OS_ERR_PRIO_INVALID
+        t = self._task_at(prio)
+        if not isinstance(t, _TCB):
+            return OS_ERR_TASK_NOT_EXIST
+        if not t.dly:
+            return OS_ERR_TIME_NOT_DLY
+        t.dly = 0
+        if t.state == _PEND:
+            self._make_ready(t, t.pend_on._fail(OS_ERR_TIMEOUT))
+        else:
+            self._make_ready(t, OS_ERR_NONE)
+        if not self.OSIntNesting:
+            self._why = "OSTimeDlyResume"
+        return OS_ERR_NONE
+
+    def OSSchedLock(self) -> Err:
+        """``OSSchedLock``: no task switch until the matching :meth:`OSSchedUnlock`
+        (nestable to 255); interrupts are still served, and the ISR returns to
+        the locked task. A pend that would block returns ``OS_ERR_PEND_LOCKED``,
+        OSTimeDly returns at once. No effect from an ISR or before OSStart."""
+        if self.OSRunning and not self.OSIntNesting and self.OSLockNesting < _LOCK_MAX:
+            self._charge(self._os_call)
+            self.OSLockNesting += 1
+        return OS_ERR_NONE
+
+    def OSSchedUnlock(self) -> Err:
+        """``OSSchedUnlock``: the last one lets the highest ready task run (yield it)."""
+        if self.OSRunning and not self.OSIntNesting and self.OSLockNesting:
+            self._charge(self._os_call)
+            self.OSLockNesting -= 1
+            if not self.OSLockNesting:
+                self._why = "OSSchedUnlock"
+        return OS_ERR_NONE
+
     # ------------------------------------------------ non-blocking services
 
     def OSTimeGet(self) -> int:
@@ -1032,7 +1149,7 @@ class Kernel:
                         # readied with the timeout status, but on the event's
                         # wait list until it runs (µC/OS-II's pend removes it
                         # then): a post before that reaches it, OS_ERR_NONE
-                        self._make_ready(t, t.pend_on._timeout_result())
+                        self._make_ready(t, t.pend_on._fail(OS_ERR_TIMEOUT))
             if t.period:
                 if t.job_active and not t.job_missed and tick >= t.job_deadline_tick:
                     self._miss(t, now)
@@ -1091,8 +1208,11 @@ class Kernel:
                     continue
                 t = self._hi                                # the highest ready task
                 if t is not self._cur:
-                    c = self._switch(t, c)
-                    continue
+                    cur = self._cur
+                    if not self.OSLockNesting or cur is None or cur.state == _DELETED:
+                        c = self._switch(t, c)
+                        continue
+                    t = cur                     # OSSchedLock: the caller keeps the CPU
                 if t is idle:
                     if self._owner is not t:
                         self._set_owner(t, c)
@@ -1133,6 +1253,8 @@ class Kernel:
     def _make_ready(self, t: _TCB, send: Any) -> None:
         t.state = _READY
         t.send = send
+        if t.suspended:                 # ready once it is resumed (OSTaskResume)
+            return
         self._rdy |= 1 << t.prio
         if t.prio < self._hi.prio:
             self._hi = t
@@ -1260,13 +1382,16 @@ class Kernel:
             raise OSUsageError(f"task {t.name!r} called {req.name}() inside a critical section")
         if isinstance(req, _Delay):
             self._charge(self._cost.os_call)
-            if req.ticks:
+            if req.ticks and not self.OSLockNesting:    # locked: OSTimeDly returns at once
                 self._block(t, _DELAYED)
                 t.dly = req.ticks
                 self._why = "OSTimeDly"
             else:
                 t.send = OS_ERR_NONE
         elif isinstance(req, _Period):
+            if self.OSLockNesting:
+                raise OSUsageError(f"task {t.name!r} called wait_period() with the scheduler "
+                                   "locked (OSSchedLock)")
             self._period_wait(t)
         else:
             self._pend(t, req)
@@ -1277,6 +1402,9 @@ class Kernel:
         ok, res = ev._try(t, req.args)
         if ok:
             t.send = res
+            return
+        if self.OSLockNesting:          # uC/OS-II: a pend cannot block a locked scheduler
+            t.send = ev._fail(OS_ERR_PEND_LOCKED)
             return
         self._block(t, _PEND)
         t.pend_on = ev
@@ -1389,7 +1517,7 @@ class Kernel:
         self._charge(self._cost.os_int_exit)
         self.OSIntNesting -= 1
         self._crit = saved_crit
-        if self._cur is not None and self._hi is not self._cur:
+        if self._cur is not None and self._hi is not self._cur and not self.OSLockNesting:
             self._from_isr = True
         now = self.platform.now()
         self._set_owner(self._cur if self._cur is not None else _OS, now)

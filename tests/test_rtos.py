@@ -12,6 +12,8 @@ import pytest
 from firmware.cost import CpuCost
 from firmware.rtos import (
     OS_ERR_FLAG_NOT_RDY, OS_ERR_MBOX_FULL, OS_ERR_NONE, OS_ERR_NOT_MUTEX_OWNER,
+    OS_ERR_PEND_LOCKED, OS_ERR_TASK_NOT_SUSPENDED, OS_ERR_TASK_RESUME_PRIO,
+    OS_ERR_TASK_SUSPEND_IDLE, OS_ERR_TASK_SUSPEND_PRIO, OS_ERR_TIME_NOT_DLY, OS_PRIO_SELF,
     OS_ERR_POST_NULL_PTR, OS_ERR_PRIO_EXIST, OS_ERR_PRIO_INVALID, OS_ERR_Q_EMPTY,
     OS_ERR_Q_FULL, OS_ERR_SEM_OVF, OS_ERR_TIMEOUT, OS_FLAG_CLR, OS_FLAG_CONSUME,
     OS_FLAG_WAIT_CLR_ANY, OS_FLAG_WAIT_SET_ALL, OS_FLAG_WAIT_SET_ANY, Err, Kernel,
@@ -935,3 +937,119 @@ def test_flag_accept_and_pend_test_the_mask_as_ucos():
     assert got == [(0b0101, OS_ERR_FLAG_NOT_RDY), (0, OS_ERR_FLAG_NOT_RDY),
                    (0, OS_ERR_NONE), (0, OS_ERR_FLAG_NOT_RDY),
                    (0, OS_ERR_NONE), 0, (0, OS_ERR_TIMEOUT), 5]
+
+
+# ------------------------------------------- task management services (µC/OS-II V2.9x)
+
+
+def test_task_suspend_and_resume():
+    # OSTaskSuspend takes a task off the ready list whatever it waits for: its
+    # delay still runs out (OSTimeTick) but it runs only after OSTaskResume;
+    # the calling task may suspend itself (OS_PRIO_SELF); the idle task, a
+    # missing task and a task that is not suspended give their error codes
+    hw, os = make(period=10_000)
+    log = []
+
+    def hi():
+        yield os.OSTimeDly(2)
+        log.append(("hi", os.OSTimeGet()))
+        yield os.OSTaskSuspend(OS_PRIO_SELF)
+        log.append(("hi again", os.OSTimeGet()))
+        yield os.OSTimeDly(1000)
+
+    def lo():
+        log.append(os.OSTaskSuspend(1))                 # hi is delayed: suspended too
+        log.append(os.OSTaskResume(1))
+        log.append(os.OSTaskResume(1))                  # not suspended any more
+        log.append(os.OSTaskSuspend(1))
+        yield os.OSTimeDly(5)                           # hi's delay ends at tick 2 ...
+        log.append(("lo", os.OSTimeGet()))
+        log.append((yield os.OSTaskResume(1)))          # ... it runs only now (tick 5)
+        yield os.OSTimeDly(3)
+        log.append(("lo", os.OSTimeGet()))
+        log.append((yield os.OSTaskResume(1)))          # hi had suspended itself
+        log.extend([os.OSTaskSuspend(os.lowest_prio), os.OSTaskSuspend(9),
+                    os.OSTaskResume(9)])
+        yield os.OSTimeDly(1000)
+
+    os.OSTaskCreate(hi, 1)
+    os.OSTaskCreate(lo, 2)
+    os.OSStart()
+    os.run_until(200_000)
+    assert log == [OS_ERR_NONE, OS_ERR_NONE, OS_ERR_TASK_NOT_SUSPENDED, OS_ERR_NONE,
+                   ("lo", 5), ("hi", 5), OS_ERR_NONE, ("lo", 8), ("hi again", 8),
+                   OS_ERR_NONE, OS_ERR_TASK_SUSPEND_IDLE, OS_ERR_TASK_SUSPEND_PRIO,
+                   OS_ERR_TASK_RESUME_PRIO]
+
+
+def test_time_dly_resume():
+    # OSTimeDlyResume ends a delay at once; a pend with a timeout ends with
+    # OS_ERR_TIMEOUT (OSTCBStatPend = OS_STAT_PEND_TO); a task that is not
+    # delayed, or pends without a timeout, gives OS_ERR_TIME_NOT_DLY
+    hw, os = make(period=10_000)
+    sem = os.OSSemCreate(0)
+    log = []
+
+    def sleeper():
+        yield os.OSTimeDly(100)
+        log.append(("woke", os.OSTimeGet()))
+        log.append((yield sem.pend(timeout=50)))
+        log.append(("pend ended", os.OSTimeGet()))
+        log.append((yield sem.pend()))
+
+    def waker():
+        yield os.OSTimeDly(3)
+        log.append((yield os.OSTimeDlyResume(1)))
+        yield os.OSTimeDly(4)
+        log.append((yield os.OSTimeDlyResume(1)))
+        yield os.OSTimeDly(1)
+        log.append(os.OSTimeDlyResume(1))               # pends without a timeout
+        log.append(os.OSTimeDlyResume(2))               # itself: running, not delayed
+        sem.post()
+        yield os.OSTimeDly(1000)
+
+    os.OSTaskCreate(sleeper, 1)
+    os.OSTaskCreate(waker, 2)
+    os.OSStart()
+    os.run_until(200_000)
+    # (a yielded OSTimeDlyResume is a scheduling point: the sleeper runs first)
+    assert log == [("woke", 3), OS_ERR_NONE, OS_ERR_TIMEOUT, ("pend ended", 7), OS_ERR_NONE,
+                   OS_ERR_TIME_NOT_DLY, OS_ERR_TIME_NOT_DLY, OS_ERR_NONE]
+
+
+def test_sched_lock():
+    # while the scheduler is locked the caller keeps the CPU: a post readies a
+    # higher task that runs only after the last OSSchedUnlock; interrupts (the
+    # tick) are still served; a pend that would block returns
+    # OS_ERR_PEND_LOCKED and OSTimeDly returns at once
+    hw, os = make(period=10_000)
+    sem, other = os.OSSemCreate(0), os.OSSemCreate(0)
+    log = []
+
+    def hi():
+        log.append(("hi waits", os.OSTimeGet()))
+        yield sem.pend()
+        log.append(("hi runs", os.OSTimeGet(), os.OSLockNesting))
+        yield os.OSTimeDly(1000)
+
+    def lo():
+        os.OSSchedLock()
+        os.OSSchedLock()
+        log.append((yield sem.post()))                  # hi is ready, but locked out
+        log.append((yield other.pend(timeout=10)))      # would block: refused
+        yield os.OSTimeDly(5)                           # returns at once
+        yield os.compute(35_000)                        # ticks 1..3 happen meanwhile
+        log.append(("lo", os.OSTimeGet()))
+        yield os.OSSchedUnlock()
+        log.append(("lo still", os.OSLockNesting))
+        yield os.OSSchedUnlock()                        # hi runs here
+        log.append(("lo after", os.OSTimeGet()))
+        yield os.OSTimeDly(1000)
+
+    os.OSTaskCreate(hi, 1)
+    os.OSTaskCreate(lo, 2)
+    os.OSStart()
+    os.run_until(100_000)
+    assert log == [("hi waits", 0), OS_ERR_NONE, OS_ERR_PEND_LOCKED, ("lo", 3),
+                   ("lo still", 1), ("hi runs", 3, 0), ("lo after", 3)]
+    assert os.OSSchedUnlock() == OS_ERR_NONE and os.OSLockNesting == 0
