@@ -121,7 +121,11 @@ OS_ERR_MBOX_FULL = _err("OS_ERR_MBOX_FULL", 20)
 OS_ERR_Q_FULL = _err("OS_ERR_Q_FULL", 30)
 OS_ERR_Q_EMPTY = _err("OS_ERR_Q_EMPTY", 31)
 OS_ERR_PRIO_EXIST = _err("OS_ERR_PRIO_EXIST", 40)
+OS_ERR_PRIO = _err("OS_ERR_PRIO", 41)
 OS_ERR_PRIO_INVALID = _err("OS_ERR_PRIO_INVALID", 42)
+OS_ERR_TASK_DEL = _err("OS_ERR_TASK_DEL", 61)
+OS_ERR_TASK_DEL_IDLE = _err("OS_ERR_TASK_DEL_IDLE", 62)
+OS_ERR_TASK_DEL_ISR = _err("OS_ERR_TASK_DEL_ISR", 64)
 OS_ERR_TASK_NOT_EXIST = _err("OS_ERR_TASK_NOT_EXIST", 67)
 OS_ERR_TASK_NOT_SUSPENDED = _err("OS_ERR_TASK_NOT_SUSPENDED", 68)
 OS_ERR_TASK_RESUME_PRIO = _err("OS_ERR_TASK_RESUME_PRIO", 70)
@@ -779,6 +783,7 @@ class Kernel:
 
         self._prio: dict[int, _TCB | Mutex] = {}
         self._tcbs: list[_TCB] = []          # sorted by base priority (fixed order)
+        self._deleted: list[_TCB] = []       # tasks that returned or were deleted (statistics)
         self._events: list[_Event] = []
         self._cur: _TCB | None = None
         self._crit = 0
@@ -882,11 +887,9 @@ class Kernel:
                  period, deadline, stk_size)
         self._prio[prio] = t
         self._tcbs.append(t)
-        self._tcbs.sort(key=lambda x: x.base_prio)
         self._at[prio] = t
         self._make_ready(t, None)
-        self._tick_cost = (self._cost.os_time_tick
-                           + self._cost.os_time_tick_per_task * len(self._tcbs))
+        self._task_list_changed()
         if self.OSRunning:
             self._charge(self._cost.os_call)
             self._why = "post"
@@ -1086,6 +1089,56 @@ class Kernel:
             self._make_ready(t, OS_ERR_NONE)
         if not self.OSIntNesting:
             self._why = "OSTimeDlyResume"
+        return OS_ERR_NONE
+
+    def OSTaskChangePrio(self, oldprio: int, newprio: int) -> Err:
+        """``OSTaskChangePrio``: move the task at ``oldprio`` (``OS_PRIO_SELF``: the
+        caller) to the free priority ``newprio``, in the ready list, the wait
+        lists and the tick's order. A task that runs at a mutex's PIP keeps it
+        until it posts the mutex, then drops to ``newprio``."""
+        self._charge(self._os_call)
+        if not self._task_prio(newprio) or (oldprio != OS_PRIO_SELF
+                                             and not self._task_prio(oldprio)):
+            return OS_ERR_PRIO_INVALID
+        if newprio in self._prio:
+            return OS_ERR_PRIO_EXIST
+        t = self._cur if oldprio == OS_PRIO_SELF else self._task_at(oldprio)
+        if t is None:
+            return OS_ERR_PRIO
+        if not isinstance(t, _TCB):
+            return OS_ERR_TASK_NOT_EXIST
+        del self._prio[t.base_prio]
+        self._prio[newprio] = t
+        inherited = t.prio != t.base_prio
+        t.base_prio = newprio
+        if not inherited:
+            self._set_prio(t, newprio)
+        self._task_list_changed()
+        return OS_ERR_NONE
+
+    def OSTaskDel(self, prio: int) -> Err:
+        """``OSTaskDel``: delete the task at ``prio`` (``OS_PRIO_SELF``: the caller,
+        which must yield the call and never runs again): off the ready and wait
+        lists, its delay and periodic releases ended. A mutex it owns stays
+        owned, as in uC/OS-II (delete only tasks that hold none)."""
+        if self.OSIntNesting:
+            return OS_ERR_TASK_DEL_ISR
+        self._charge(self._os_call)
+        if prio == self.lowest_prio:
+            return OS_ERR_TASK_DEL_IDLE
+        if prio == OS_PRIO_SELF:
+            t = self._cur
+        elif not self._task_prio(prio):
+            return OS_ERR_PRIO_INVALID
+        else:
+            t = self._task_at(prio)
+        if t is None:
+            return OS_ERR_TASK_NOT_EXIST
+        if not isinstance(t, _TCB):
+            return OS_ERR_TASK_DEL
+        self._kill(t)
+        if t is not self._cur and t.gen is not None:
+            t.gen.close()                   # the caller's generator closes when it leaves
         return OS_ERR_NONE
 
     def OSSchedLock(self) -> Err:
@@ -1314,6 +1367,7 @@ class Kernel:
             reason = "start"
         elif prev.state == _DELETED:
             reason = "exit"
+            prev.gen.close()                # OSTaskDel(OS_PRIO_SELF): it never runs again
         if now is None:
             now = self.platform.now()
         # tuple.__new__ builds the same TraceEntry without the Python-level __new__
@@ -1436,12 +1490,25 @@ class Kernel:
         self._rescan()
         self._why = "prio"
 
+    def _task_list_changed(self) -> None:
+        # OSTimeTick walks the live tasks in base-priority order, at a cost per task
+        self._tcbs.sort(key=lambda x: x.base_prio)
+        self._tick_cost = (self._cost.os_time_tick
+                           + self._cost.os_time_tick_per_task * len(self._tcbs))
+
     def _kill(self, t: _TCB) -> None:
+        if t.pend_on is not None:
+            self._unlist(t)
+        t.dly = 0
+        t.suspended = False
         self._block(t, _DELETED)
         if self._at.get(t.prio) is t:
             del self._at[t.prio]
         if self._prio.get(t.base_prio) is t:
             del self._prio[t.base_prio]
+        self._tcbs.remove(t)
+        self._deleted.append(t)
+        self._task_list_changed()
         self._why = "exit"
 
     def _start_job(self, t: _TCB, cycle: int, tick: int) -> None:
@@ -1537,7 +1604,8 @@ class Kernel:
         """Per-task statistics, in priority order (idle task last)."""
         self._flush()
         return [TaskStats(t.name, t.base_prio, t.state, t.runs, t.cycles, t.jobs, t.releases,
-                          t.misses, t.worst_response, t.last_response) for t in self._tcbs]
+                          t.misses, t.worst_response, t.last_response)
+                for t in sorted(self._tcbs + self._deleted, key=lambda x: x.base_prio)]
 
     def report(self) -> dict[str, Any]:
         """JSON-ready summary for run metrics."""

@@ -12,7 +12,8 @@ import pytest
 from firmware.cost import CpuCost
 from firmware.rtos import (
     OS_ERR_FLAG_NOT_RDY, OS_ERR_MBOX_FULL, OS_ERR_NONE, OS_ERR_NOT_MUTEX_OWNER,
-    OS_ERR_PEND_LOCKED, OS_ERR_TASK_NOT_SUSPENDED, OS_ERR_TASK_RESUME_PRIO,
+    OS_ERR_PEND_LOCKED, OS_ERR_PRIO, OS_ERR_TASK_DEL_IDLE, OS_ERR_TASK_NOT_EXIST,
+    OS_ERR_TASK_NOT_SUSPENDED, OS_ERR_TASK_RESUME_PRIO,
     OS_ERR_TASK_SUSPEND_IDLE, OS_ERR_TASK_SUSPEND_PRIO, OS_ERR_TIME_NOT_DLY, OS_PRIO_SELF,
     OS_ERR_POST_NULL_PTR, OS_ERR_PRIO_EXIST, OS_ERR_PRIO_INVALID, OS_ERR_Q_EMPTY,
     OS_ERR_Q_FULL, OS_ERR_SEM_OVF, OS_ERR_TIMEOUT, OS_FLAG_CLR, OS_FLAG_CONSUME,
@@ -808,9 +809,10 @@ def test_err_codes_print_as_macro_names():
 # semaphore count, message or flags (OS_EventTaskRdy / OS_FlagTaskRdy).
 
 
-def _run(os, task, until):
-    """``task`` as the only task (priority 1), run to cycle ``until``."""
-    os.OSTaskCreate(task, 1)
+def _run(os, until, *tasks):
+    """Create the ``(task, prio)`` pairs, start, run to cycle ``until``."""
+    for task, prio in tasks:
+        os.OSTaskCreate(task, prio)
     os.OSStart()
     os.run_until(until)
 
@@ -835,7 +837,7 @@ def test_post_in_the_isr_after_the_timeout_tick_reaches_the_waiter():
         got.append((yield sem.pend(timeout=3)))
         got.append(sem.query())
 
-    _run(os, t, 50_000)
+    _run(os, 50_000, (t, 1))
     assert got == [OS_ERR_NONE, 0]           # the post went to the task, not to the count
 
 
@@ -849,7 +851,7 @@ def test_pend_with_timeout_one_on_a_semaphore_posted_every_tick():
         while True:
             errs.append((yield sem.pend(timeout=1)))
 
-    _run(os, t, 100_000)
+    _run(os, 100_000, (t, 1))
     assert len(errs) == 9 and set(errs) == {OS_ERR_NONE} and sem.query() == 0
 
 
@@ -863,7 +865,7 @@ def test_flag_post_after_the_timeout_tick_reaches_the_waiter_and_consumes():
         got.append((yield fl.pend(0b110, OS_FLAG_WAIT_SET_ANY, consume=True, timeout=2)))
         got.append(fl.query())
 
-    _run(os, t, 50_000)
+    _run(os, 50_000, (t, 1))
     assert got == [(0b100, OS_ERR_NONE), 0]
 
 
@@ -876,7 +878,7 @@ def test_queue_post_after_the_timeout_tick_delivers_the_message():
     def t():
         got.append((yield q.pend(timeout=1)))
 
-    _run(os, t, 30_000)
+    _run(os, 30_000, (t, 1))
     assert got == [("m", OS_ERR_NONE)] and len(q) == 0
 
 
@@ -892,7 +894,7 @@ def test_a_timed_out_task_that_ran_is_off_the_wait_list():
         got.append(sem.query())
         yield os.OSTimeDly(100)
 
-    _run(os, t, 30_000)
+    _run(os, 30_000, (t, 1))
     assert got == [OS_ERR_TIMEOUT, OS_ERR_NONE, 1] and sem._waiters == []
 
 
@@ -911,7 +913,7 @@ def test_queue_takes_null_messages():
         got.append(q.accept())
         yield os.OSTimeDly(10)
 
-    _run(os, t, 10_000)
+    _run(os, 10_000, (t, 1))
     assert got == [(None, OS_ERR_NONE), (None, OS_ERR_NONE), (None, OS_ERR_Q_EMPTY)]
 
 
@@ -933,7 +935,7 @@ def test_flag_accept_and_pend_test_the_mask_as_ucos():
         got.append((yield fl.pend(0, OS_FLAG_WAIT_SET_ANY, timeout=5)))
         got.append(os.OSTimeGet())
 
-    _run(os, t, 100_000)
+    _run(os, 100_000, (t, 1))
     assert got == [(0b0101, OS_ERR_FLAG_NOT_RDY), (0, OS_ERR_FLAG_NOT_RDY),
                    (0, OS_ERR_NONE), (0, OS_ERR_FLAG_NOT_RDY),
                    (0, OS_ERR_NONE), 0, (0, OS_ERR_TIMEOUT), 5]
@@ -972,10 +974,7 @@ def test_task_suspend_and_resume():
                     os.OSTaskResume(9)])
         yield os.OSTimeDly(1000)
 
-    os.OSTaskCreate(hi, 1)
-    os.OSTaskCreate(lo, 2)
-    os.OSStart()
-    os.run_until(200_000)
+    _run(os, 200_000, (hi, 1), (lo, 2))
     assert log == [OS_ERR_NONE, OS_ERR_NONE, OS_ERR_TASK_NOT_SUSPENDED, OS_ERR_NONE,
                    ("lo", 5), ("hi", 5), OS_ERR_NONE, ("lo", 8), ("hi again", 8),
                    OS_ERR_NONE, OS_ERR_TASK_SUSPEND_IDLE, OS_ERR_TASK_SUSPEND_PRIO,
@@ -1008,10 +1007,7 @@ def test_time_dly_resume():
         sem.post()
         yield os.OSTimeDly(1000)
 
-    os.OSTaskCreate(sleeper, 1)
-    os.OSTaskCreate(waker, 2)
-    os.OSStart()
-    os.run_until(200_000)
+    _run(os, 200_000, (sleeper, 1), (waker, 2))
     # (a yielded OSTimeDlyResume is a scheduling point: the sleeper runs first)
     assert log == [("woke", 3), OS_ERR_NONE, OS_ERR_TIMEOUT, ("pend ended", 7), OS_ERR_NONE,
                    OS_ERR_TIME_NOT_DLY, OS_ERR_TIME_NOT_DLY, OS_ERR_NONE]
@@ -1046,10 +1042,82 @@ def test_sched_lock():
         log.append(("lo after", os.OSTimeGet()))
         yield os.OSTimeDly(1000)
 
-    os.OSTaskCreate(hi, 1)
-    os.OSTaskCreate(lo, 2)
-    os.OSStart()
-    os.run_until(100_000)
+    _run(os, 100_000, (hi, 1), (lo, 2))
     assert log == [("hi waits", 0), OS_ERR_NONE, OS_ERR_PEND_LOCKED, ("lo", 3),
                    ("lo still", 1), ("hi runs", 3, 0), ("lo after", 3)]
     assert os.OSSchedUnlock() == OS_ERR_NONE and os.OSLockNesting == 0
+
+
+def test_task_change_prio():
+    # OSTaskChangePrio moves a task to a free priority: the scheduler and the
+    # wait lists use the new one at once; errors for a priority in use
+    # (OS_ERR_PRIO_EXIST), no task (OS_ERR_PRIO), an invalid one
+    hw, os = make(period=10_000)
+    sem = os.OSSemCreate(0)
+    log = []
+
+    def a():                                    # starts at 3, below b
+        log.append(("a", (yield sem.pend())))
+        yield os.OSTimeDly(1000)
+
+    def b():                                    # at 4
+        log.append(("b", (yield sem.pend())))
+        yield os.OSTimeDly(1000)
+
+    def boss():
+        yield os.OSTimeDly(1)
+        log.extend([os.OSTaskChangePrio(3, 4), os.OSTaskChangePrio(9, 12),
+                    os.OSTaskChangePrio(3, os.lowest_prio)])
+        log.append(os.OSTaskChangePrio(3, 8))   # a now waits below b
+        sem.post()                              # the highest waiter: b
+        yield os.OSTimeDly(1)
+        log.append(os.OSTaskChangePrio(OS_PRIO_SELF, 2))
+        yield os.OSTimeDly(1000)
+
+    _run(os, 50_000, (a, 3), (b, 4), (boss, 1))
+    assert log == [OS_ERR_PRIO_EXIST, OS_ERR_PRIO, OS_ERR_PRIO_INVALID, OS_ERR_NONE,
+                   ("b", OS_ERR_NONE), OS_ERR_NONE]
+    assert [(s.name, s.prio) for s in os.task_stats()] == [
+        ("boss", 2), ("b", 4), ("a", 8), ("uC/OS-II Idle", os.lowest_prio)]
+
+
+def test_task_del():
+    # OSTaskDel takes a task off the ready and wait lists for good (a post then
+    # counts up), a periodic task's releases stop, the caller may delete
+    # itself (OS_PRIO_SELF, yielded: it never runs again); the idle task and a
+    # missing task give their error codes
+    hw, os = make(period=10_000)
+    sem = os.OSSemCreate(0)
+    log = []
+
+    def waiter():
+        yield sem.pend()
+        log.append("waiter ran")                # never
+
+    def periodic():
+        while True:
+            yield os.wait_period()
+            log.append(("tick task", os.OSTimeGet()))
+
+    def boss():
+        yield os.OSTimeDly(2)
+        log.extend([os.OSTaskDel(3), os.OSTaskDel(4), os.OSTaskDel(3), os.OSTaskDel(9),
+                    os.OSTaskDel(os.lowest_prio)])
+        log.append(sem.post())
+        log.append(sem.query())
+        yield os.OSTaskDel(OS_PRIO_SELF)
+        log.append("boss ran")                  # never
+
+    os.OSTaskCreate(waiter, 3)
+    os.OSTaskCreate(periodic, 4, period=1)
+    os.OSTaskCreate(boss, 1)
+    os.OSStart()
+    os.run_until(80_000)
+    # (at tick 2 the boss, higher, runs before the periodic task's second job)
+    assert log == [("tick task", 1), OS_ERR_NONE, OS_ERR_NONE,
+                   OS_ERR_TASK_NOT_EXIST, OS_ERR_TASK_NOT_EXIST, OS_ERR_TASK_DEL_IDLE,
+                   OS_ERR_NONE, 1]
+    assert {s.name: s.state for s in os.task_stats()} == {
+        "boss": "deleted", "waiter": "deleted", "periodic": "deleted",
+        "uC/OS-II Idle": "ready"}
+    assert sem._waiters == [] and os.OSTaskCreate(waiter, 3) == OS_ERR_NONE
