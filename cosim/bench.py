@@ -54,7 +54,6 @@ import platform
 import statistics
 import sys
 import time
-from pathlib import Path
 
 __all__ = ["workload_pins", "bench_backend", "hardware_bench", "scenario_bench", "MODES",
            "add_parser"]
@@ -166,6 +165,11 @@ def _make(name, **opts):
 
 def hardware_bench(*, backends=("pysim", "model", "verilator"), cycles=None, log=print):
     """The synthetic hardware workload on each backend (see the module docs)."""
+    from .args import UserError
+    from .backend import BACKENDS
+    unknown = [b for b in backends if b not in BACKENDS]
+    if unknown:
+        raise UserError(f"backends {unknown!r}, expected some of {sorted(BACKENDS)}")
     cycles = dict({"pysim": 100_000, "model": 2_000_000, "verilator": 4_000_000,
                    "verilator-noskip": 2_000_000}, **(cycles or {}))
     result = {"workload": {"clock_hz": CLOCK_HZ, "window_cycles": WINDOW,
@@ -265,7 +269,13 @@ def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEF
             raise ScenarioError(f"controller {c!r}, expected some of {list(CONTROLLER_NAMES)}")
     if repeats < 1:
         raise ScenarioError(f"repeats {repeats!r}, expected >= 1")
+    from .args import check_seconds
+    for key, v in (("duration", duration), ("verilator_seconds", verilator_seconds),
+                   ("pysim_seconds", pysim_seconds)):
+        if v is not None:
+            check_seconds(v, key)
     names = list(scenarios or scenario_names())
+    loaded = {name: load_scenario(name) for name in names}     # every name checked first
     short = {"verilator": verilator_seconds, "pysim": pysim_seconds}
     table = []
     if "verilator" in modes:                    # build (or find cached) before timing
@@ -278,7 +288,7 @@ def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEF
     total = len(names) * len(controllers) * len(modes) * repeats
     done = 0
     for name in names:
-        sc = load_scenario(name)
+        sc = loaded[name]
         for ctl in controllers:
             row = {"scenario": sc.name, "controller": ctl, "duration_s": sc.duration,
                    "modes": {}}
@@ -340,63 +350,58 @@ def _machine():
 
 
 def add_parser(sub):
+    from .args import names, out_file, positive_int, seconds
+    from .backend import BACKENDS
+    from .scenario import CONTROLLER_NAMES
     p = sub.add_parser("bench", help="real-time factors of every scenario in every mode "
                                      "(writes build/bench.json)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenarios", nargs="*", help="scenario names (default: every shipped one)")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+    p.add_argument("--controllers", type=names(CONTROLLER_NAMES, "controllers"),
+                   default=DEFAULT_CONTROLLERS,
                    help="comma-separated controllers (default: improved,adaptive)")
-    p.add_argument("--modes", default=",".join(DEFAULT_MODES),
+    p.add_argument("--modes", type=names(MODES, "modes"), default=DEFAULT_MODES,
                    help=f"comma-separated modes, of {','.join(MODES)} "
                         f"(default: {','.join(DEFAULT_MODES)})")
-    p.add_argument("--repeats", type=int, default=3, help="runs of each (default 3)")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--repeats", type=positive_int, default=3, help="runs of each (default 3)")
+    p.add_argument("--duration", type=seconds, default=None,
                    help="simulated seconds of each run (default: the scenario's whole duration)")
-    p.add_argument("--verilator-seconds", type=float, default=0.2,
+    p.add_argument("--verilator-seconds", type=seconds, default=0.2,
                    help="simulated seconds of the verilator runs (default 0.2)")
-    p.add_argument("--pysim-seconds", type=float, default=0.005,
+    p.add_argument("--pysim-seconds", type=seconds, default=0.005,
                    help="simulated seconds of the pysim runs (default 0.005)")
     p.add_argument("--workload", action="store_true",
                    help="also the synthetic hardware workload on each backend")
-    p.add_argument("--backends", default="pysim,model,verilator",
+    p.add_argument("--backends", type=names(BACKENDS, "backends"),
+                   default=("pysim", "model", "verilator"),
                    help="backends of the hardware workload (default: pysim,model,verilator)")
-    p.add_argument("--cycles", type=int, default=None,
+    p.add_argument("--cycles", type=positive_int, default=None,
                    help="cycles per hardware workload for every backend except pysim")
-    p.add_argument("--out", default="build/bench.json")
+    p.add_argument("--out", type=out_file, default="build/bench.json",
+                   help="the results (default build/bench.json; '': none)")
     p.set_defaults(func=_run)
     return p
 
 
 def _run(args):
-    from .scenario import ScenarioError
     log = lambda s: print(s, file=sys.stderr, flush=True)   # noqa: E731
-    for opt in ("duration", "verilator_seconds", "pysim_seconds"):
-        v = getattr(args, opt)
-        if v is not None and not v > 0:
-            print(f"omnisopc bench: --{opt.replace('_', '-')} {v!r}, expected > 0",
-                  file=sys.stderr)
-            return 2
-    modes = tuple(m for m in args.modes.split(",") if m)
+    modes = args.modes
     result = {"machine": _machine()}
-    try:
-        result["scenarios"] = scenario_bench(
-            args.scenarios, controllers=tuple(c for c in args.controllers.split(",") if c),
-            modes=modes, repeats=args.repeats, duration=args.duration,
-            verilator_seconds=args.verilator_seconds, pysim_seconds=args.pysim_seconds, log=log)
-    except ScenarioError as e:
-        print(f"omnisopc bench: {e}", file=sys.stderr)
-        return 2
+    result["scenarios"] = scenario_bench(
+        args.scenarios, controllers=args.controllers, modes=modes, repeats=args.repeats,
+        duration=args.duration, verilator_seconds=args.verilator_seconds,
+        pysim_seconds=args.pysim_seconds, log=log)
     if args.workload:
         cycles = None
         if args.cycles:
             cycles = {"model": args.cycles, "verilator": args.cycles,
                       "verilator-noskip": args.cycles}
         result["hardware"] = hardware_bench(
-            backends=tuple(b for b in args.backends.split(",") if b), cycles=cycles, log=log)
+            backends=args.backends, cycles=cycles, log=log)
     print(format_table(result["scenarios"], [m for m in modes
                                              if any(m in r["modes"] for r in result["scenarios"])]))
     if args.out:
-        out = Path(args.out)
+        out = args.out
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=1, default=str) + "\n")
         log(f"wrote {out}")

@@ -29,13 +29,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from .args import check_out_folder, check_seconds, out_folder, seconds
 from .ideal import run_ideal
-from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
+from .scenario import CONTROLLER_NAMES, Scenario, load_scenario
 
 __all__ = ["bandwidths", "matched_gains", "run_compare", "add_parser"]
 
@@ -151,7 +151,8 @@ def run_compare(scenario: Scenario | str, *, duration=None, out=None, continuous
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if matched:
         sc = matched_gains(sc)
-    base = Path(out) if out else Path("runs")
+    duration = None if duration is None else check_seconds(duration)
+    base = check_out_folder(out) if out else Path("runs")
     suffix = "sampled" if sampled else ("ideal-ct" if continuous else "ideal")
     if matched:
         suffix += "-matched"
@@ -200,13 +201,9 @@ def run_compare(scenario: Scenario | str, *, duration=None, out=None, continuous
 
 
 def _cmd(args) -> int:
-    try:
-        rows = run_compare(args.scenario, duration=args.duration, out=args.out,
-                           continuous=args.continuous, progress=not args.quiet,
-                           sampled=args.sampled, matched=args.matched)
-    except ScenarioError as e:
-        print(f"omnisopc compare: {e}", file=sys.stderr)
-        return 2
+    rows = run_compare(args.scenario, duration=args.duration, out=args.out,
+                       continuous=args.continuous, progress=not args.quiet,
+                       sampled=args.sampled, matched=args.matched)
     for name, m in rows.items():
         print(f"{name:10s} rms pos {m['whole']['rms_pos_err']:.4f} m  "
               f"u_variation {m['u_variation']:.1f} V/s  complete {m['complete']}")
@@ -217,8 +214,9 @@ def add_parser(subparsers):
     """Register ``omnisopc compare``."""
     p = subparsers.add_parser("compare", help="run every controller on a scenario")
     p.add_argument("scenario", help="scenario path or shipped name")
-    p.add_argument("--duration", type=float, default=None, help="run length, s")
-    p.add_argument("--out", type=Path, default=None, help="parent folder of the run folders")
+    p.add_argument("--duration", type=seconds, default=None, help="run length, s")
+    p.add_argument("--out", type=out_folder, default=None,
+                   help="parent folder of the run folders (default: runs)")
     p.add_argument("--continuous", action="store_true", help="continuous-time laws")
     p.add_argument("--sampled", action="store_true",
                    help="implementation-faithful sampled mode (cosim.sampled)")

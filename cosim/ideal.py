@@ -24,7 +24,6 @@ the ``"error"``.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numpy as np
 from firmware.control import Measurement, make_controller
 
 from . import plant as pl
+from .args import check_seconds, out_folder, seconds
 from .metrics import run_metrics
 from .runner import Progress, RunFolder, describe_error
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
@@ -162,9 +162,7 @@ def run_ideal(scenario: Scenario | str, controller: str | None = None, *,
     controller = controller or sc.controller
     if controller not in CONTROLLER_NAMES:
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
-    duration = sc.duration if duration is None else float(duration)
-    if not duration > 0:
-        raise ValueError(f"duration {duration!r}, expected > 0 s")
+    duration = sc.duration if duration is None else check_seconds(duration)
     mode = "ideal-ct" if continuous else "ideal"
     out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{controller}-{mode}"
     labels = [c.label or "main" for c in sc.cases]
@@ -207,13 +205,9 @@ def run_ideal(scenario: Scenario | str, controller: str | None = None, *,
 
 
 def _cmd(args) -> int:
-    try:
-        res = run_ideal(args.scenario, args.controller, duration=args.duration, out=args.out,
-                        continuous=args.continuous, float32=True if args.float32 else None,
-                        progress=not args.quiet)
-    except ScenarioError as e:
-        print(f"omnisopc ideal: {e}", file=sys.stderr)
-        return 2
+    res = run_ideal(args.scenario, args.controller, duration=args.duration, out=args.out,
+                    continuous=args.continuous, float32=True if args.float32 else None,
+                    progress=not args.quiet)
     m = res.metrics
     w = m["whole"]
     print(f"{res.out_dir}: rms pos err {w['rms_pos_err']:.4f} m, max {w['max_pos_err']:.4f} m, "
@@ -228,8 +222,8 @@ def add_parser(subparsers):
     p.add_argument("scenario", help="scenario path or shipped name (e.g. limacon)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
                    help="controller (default: the scenario's)")
-    p.add_argument("--duration", type=float, default=None, help="run length, s")
-    p.add_argument("--out", type=Path, default=None, help="run folder")
+    p.add_argument("--duration", type=seconds, default=None, help="run length, s")
+    p.add_argument("--out", type=out_folder, default=None, help="run folder")
     p.add_argument("--continuous", action="store_true",
                    help="continuous-time law via solve_ivp instead of sampled ZOH")
     p.add_argument("--float32", action="store_true", help="controller in single precision")

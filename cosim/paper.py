@@ -35,6 +35,7 @@ import sys
 import time
 from pathlib import Path
 
+from .args import UserError, check_out_folder, check_seconds
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario
 
 __all__ = ["PAPER_SCENARIOS", "TARGET_RMS", "run_paper", "add_parser"]
@@ -455,7 +456,10 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
     "Failed runs" and report.json's ``"failed"`` name it with its error (and
     ``omnisopc paper`` exits 1). ``robustness``: the draws of the Monte Carlo
     study (:mod:`cosim.robust`, in ``robustness_mode``; 0: none)."""
-    out = Path(out)
+    out = check_out_folder(out)
+    for key, v in (("duration", duration), ("cosim_duration", cosim_duration)):
+        if v is not None:
+            check_seconds(v, key)
     scenarios = list(scenarios or PAPER_SCENARIOS)
     controllers = list(controllers or CONTROLLER_NAMES)
     for s in scenarios:
@@ -469,7 +473,8 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
         jobs = os.cpu_count() or 1
     if not isinstance(jobs, int) or jobs < 1:
         raise ScenarioError(f"paper jobs {jobs!r}, expected an integer >= 1")
-    out.mkdir(parents=True, exist_ok=True)
+    if not report_only:
+        out.mkdir(parents=True, exist_ok=True)
     specs = _plan(out, scenarios, controllers, backend, cosim_duration, point_goals, duration,
                   ablations, cosim_controllers)
     full = {}
@@ -484,6 +489,9 @@ def run_paper(*, out="build/paper", backend="model", cosim_duration=None, scenar
             m = _reuse(spec)
             if m is not None:
                 results[_key(spec)] = m
+        if not results:
+            raise UserError(f"--report-only: expected the complete runs of an earlier "
+                            f"omnisopc paper in {str(out)!r}, found none of its {len(specs)} runs")
         log(f"paper: report from {len(results)} of {len(specs)} runs in {out}")
     else:
         for spec in specs:
@@ -521,42 +529,15 @@ def _robustness(out, controllers, draws, mode, duration, jobs, resume, report_on
     return res
 
 
-def _duration(text):
-    if text == "full":
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"duration {text!r}, expected seconds > 0 "
-                                         f"or 'full'") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"duration {text!r}, expected seconds > 0 or 'full'")
-    return v
-
-
-def _jobs(text):
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"--jobs {text!r}, expected an integer >= 1")
-    return v
-
-
 def _cmd(args):
-    try:
-        path = run_paper(out=args.out, backend=args.backend, cosim_duration=args.cosim_duration,
-                         scenarios=args.scenarios, controllers=args.controllers,
-                         point_goals=args.point_goals, jobs=args.jobs,
-                         duration=args.duration, ablations=not args.no_ablations,
-                         resume=args.resume, report_only=args.report_only,
-                         cosim_controllers=args.cosim_controllers,
-                         progress=not args.quiet, log=lambda s: print(s, file=sys.stderr),
-                         robustness=args.robustness, robustness_mode=args.robustness_mode)
-    except ScenarioError as e:
-        print(f"omnisopc paper: {e}", file=sys.stderr)
-        return 2
+    path = run_paper(out=args.out, backend=args.backend, cosim_duration=args.cosim_duration,
+                     scenarios=args.scenarios, controllers=args.controllers,
+                     point_goals=args.point_goals, jobs=args.jobs,
+                     duration=args.duration, ablations=not args.no_ablations,
+                     resume=args.resume, report_only=args.report_only,
+                     cosim_controllers=args.cosim_controllers,
+                     progress=not args.quiet, log=lambda s: print(s, file=sys.stderr),
+                     robustness=args.robustness, robustness_mode=args.robustness_mode)
     print(path)
     failed = json.loads((Path(args.out) / "report.json").read_text()).get("failed")
     if failed:
@@ -567,26 +548,28 @@ def _cmd(args):
 
 
 def add_parser(subparsers):
+    from .args import nonneg_int, out_folder, positive_int, seconds_or_full
     from .backend import BACKENDS
     p = subparsers.add_parser("paper", help="all paper results, ideal and co-simulated, "
                                             "into one Markdown report",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="build/paper", help="output folder (default build/paper)")
+    p.add_argument("--out", type=out_folder, default="build/paper",
+                   help="output folder (default build/paper)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model")
-    p.add_argument("--cosim-duration", type=_duration, default=None, metavar="S|full",
+    p.add_argument("--cosim-duration", type=seconds_or_full, default=None, metavar="S|full",
                    help="co-simulated seconds per run (default: the whole scenario)")
     p.add_argument("--scenarios", nargs="+", default=None, metavar="NAME",
                    help=f"subset of {list(PAPER_SCENARIOS)}")
     p.add_argument("--controllers", nargs="+", default=None, choices=CONTROLLER_NAMES)
-    p.add_argument("--point-goals", type=int, default=None,
+    p.add_argument("--point-goals", type=positive_int, default=None,
                    help="co-simulate only the first N goals of 'point'")
-    p.add_argument("--duration", type=_duration, default=None, metavar="S|full",
+    p.add_argument("--duration", type=seconds_or_full, default=None, metavar="S|full",
                    help="every mode over the first S seconds only (a quick look; "
                         "default: the whole scenario)")
-    p.add_argument("--jobs", type=_jobs, default=None,
+    p.add_argument("--jobs", type=positive_int, default=None,
                    help="worker processes (default: one per core)")
-    p.add_argument("--robustness", type=int, default=200, metavar="DRAWS",
+    p.add_argument("--robustness", type=nonneg_int, default=200, metavar="DRAWS",
                    help="Monte Carlo draws of the robustness study (cosim/robust.py; "
                         "default 200, 0: none)")
     p.add_argument("--robustness-mode", choices=("ideal", "sampled", "cosim"),

@@ -33,7 +33,7 @@ import argparse
 import random
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,8 +51,10 @@ from .backend import make_backend, BACKENDS
 from .encoder import EncoderParams
 from .engine import fill_waves, hardware_side
 from .metrics import run_metrics
-from .runner import Progress, RunFolder, describe_error, gc_paused, positive_int
-from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
+from .args import UserError, check_seconds, check_window, nonneg_int, out_folder, positive_int, \
+    seconds, window
+from .runner import Progress, RunFolder, describe_error, gc_paused
+from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult"]
 
@@ -62,17 +64,6 @@ class CoSimResult:
     out_dir: Path | None
     metrics: dict
     telemetry: list = field(default_factory=list)
-
-
-def _hardware(sc: Scenario, clock_hz=None, control_hz=None):
-    hw = sc.hardware
-    if clock_hz is not None or control_hz is not None:
-        hw = replace(hw, **({"clock_hz": int(clock_hz)} if clock_hz else {}),
-                     **({"control_hz": int(control_hz)} if control_hz else {}))
-    if hw.clock_hz % hw.control_hz:
-        raise ScenarioError(f"hardware.control_hz = {hw.control_hz!r}, expected a divisor of "
-                            f"hardware.clock_hz = {hw.clock_hz}")
-    return hw
 
 
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
@@ -205,11 +196,11 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     if controller not in CONTROLLER_NAMES:
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
     if backend not in BACKENDS:
-        raise ScenarioError(f"backend {backend!r}, expected one of {sorted(BACKENDS)}")
-    hw = _hardware(sc, clock_hz, control_hz)
-    duration = sc.duration if duration is None else float(duration)
-    if not duration > 0:
-        raise ScenarioError(f"duration {duration!r}, expected > 0 s")
+        raise UserError(f"backend {backend!r}, expected one of {sorted(BACKENDS)}")
+    hw = with_rates(sc, clock_hz, control_hz)
+    duration = sc.duration if duration is None else check_seconds(duration)
+    if waves:
+        check_window(waves, duration)
     selected = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
     out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{controller}-{backend}"
     labels = [c.label or "main" for c in selected]
@@ -388,26 +379,11 @@ class _Figures:
             conn.close()
 
 
-def _parse_waves(text):
-    try:
-        a, b = (float(v) for v in text.split(":"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--waves {text!r}, expected T0:T1 in seconds "
-                                         f"(e.g. 0.010:0.012)") from None
-    if not 0 <= a < b:
-        raise argparse.ArgumentTypeError(f"--waves {text!r}, expected 0 <= T0 < T1")
-    return a, b
-
-
 def _cmd(args) -> int:
-    try:
-        res = run_cosim(args.scenario, args.controller, backend=args.backend,
-                        clock_hz=args.clock_hz, control_hz=args.control_hz,
-                        duration=args.duration, seed=args.seed, out=args.out,
-                        waves=args.waves, ideal=not args.no_ideal, progress=not args.quiet)
-    except (ScenarioError, ValueError) as e:
-        print(f"omnisopc run: {e}", file=sys.stderr)
-        return 2
+    res = run_cosim(args.scenario, args.controller, backend=args.backend,
+                    clock_hz=args.clock_hz, control_hz=args.control_hz,
+                    duration=args.duration, seed=args.seed, out=args.out,
+                    waves=args.waves, ideal=not args.no_ideal, progress=not args.quiet)
     m = res.metrics
     w = m.get("whole", {})
     steady = m.get("steady", {}).get("rms_pos_err")
@@ -429,16 +405,17 @@ def add_parser(subparsers):
                    help="controller (default: the scenario's)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model",
                    help="hardware backend (default: model)")
-    p.add_argument("--clock-hz", type=positive_int("--clock-hz"), default=None,
+    p.add_argument("--clock-hz", type=positive_int, default=None,
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
-    p.add_argument("--control-hz", type=positive_int("--control-hz"), default=None,
+    p.add_argument("--control-hz", type=positive_int, default=None,
                    help="control/OS tick rate, Hz (default: the scenario's)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time, s")
-    p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")
-    p.add_argument("--out", type=Path, default=None, help="run folder")
-    p.add_argument("--waves", type=_parse_waves, default=None, metavar="T0:T1",
-                   help="write waves.vcd of this window (s) into the run folder: encoder "
-                        "pins, DAC pins, IRQ, bus transfers, motor voltages (GTKWave)")
+    p.add_argument("--duration", type=seconds, default=None, help="simulated time, s")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed (encoder phases)")
+    p.add_argument("--out", type=out_folder, default=None, help="run folder")
+    p.add_argument("--waves", type=window, default=None, metavar="T0:T1",
+                   help="write waves.vcd of this window (s, inside the run) into the run "
+                        "folder: encoder pins, DAC pins, IRQ, bus transfers, motor voltages "
+                        "(GTKWave)")
     p.add_argument("--no-ideal", action="store_true",
                    help="do not run the ideal mode for the overlay plots")
     p.add_argument("--quiet", action="store_true", help="no progress line")

@@ -266,17 +266,15 @@ class RunFolder:
     """
 
     def __init__(self, out, head, scenario_text, options):
-        self.dir = None if out is None else Path(out)
-        if self.dir is not None:
-            if self.dir.exists() and not self.dir.is_dir():
-                raise FileExistsError(f"--out {str(self.dir)!r} is a file, expected a folder "
-                                      f"(or a path that does not exist yet)")
-            self.dir.mkdir(parents=True, exist_ok=True)
-            (self.dir / "scenario.toml").write_text(scenario_text, encoding="utf-8")
+        from .args import check_out_folder
+        self.dir = None if out is None else check_out_folder(out)
         self.head = dict(head, complete=False,
                          provenance=provenance(scenario_text, options))
         if self.dir is not None:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            # "complete": false first, so that no state of the folder looks done
             write_json(self.dir / "metrics.json", self.head)
+            (self.dir / "scenario.toml").write_text(scenario_text, encoding="utf-8")
         self.t0 = time.perf_counter()
 
     def finish(self, metrics: dict, tels: list, labels: list, error: str | None = None) -> dict:
@@ -302,22 +300,6 @@ def available_cpus() -> int:
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
-
-
-def positive_int(name: str):
-    """An argparse ``type`` for option ``name``: an integer >= 1 (``50e6`` too)."""
-    import argparse
-
-    def conv(text):
-        try:
-            v = int(float(text))
-        except (ValueError, OverflowError):
-            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer") \
-                from None
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer")
-        return v
-    return conv
 
 
 def describe_error(e: BaseException) -> str:

@@ -61,6 +61,8 @@ from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_
 
 from . import plant as pl
 from .ideal import _alloc, _record
+from .args import UserError, check_seconds, nonneg_int, nonneg_seconds, or_word, out_folder, \
+    seconds
 from .metrics import run_metrics
 from .runner import Progress, RunFolder, describe_error, gc_paused, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
@@ -69,6 +71,24 @@ __all__ = ["DEFAULT_LATENCY", "SampledLoop", "run_case_sampled", "run_sampled", 
 
 #: release-to-LDAC span of the control job on the co-simulated SoPC (s)
 DEFAULT_LATENCY = 122e-6
+
+
+def check_latency(latency, T) -> float:
+    """``latency`` (s, or ``"sample"``: ``T``) as a delay in ``[0, T]``, else UserError."""
+    if latency == "sample":
+        return T
+    if isinstance(latency, bool) or not isinstance(latency, (int, float)) or \
+            not 0.0 <= latency <= T:
+        raise UserError(f"latency: expected a delay in [0, {T:g}] s or 'sample', got "
+                        f"{latency!r}")
+    return float(latency)
+
+
+def check_validate(sc: Scenario, duration: float):
+    """:func:`validate` needs two control periods."""
+    if round(duration * sc.hardware.control_hz) < 2:
+        raise UserError(f"duration: expected at least 2 control periods to validate "
+                        f"({2 / sc.hardware.control_hz:g} s), got {duration!r} s")
 
 
 class SampledLoop:
@@ -95,13 +115,7 @@ class SampledLoop:
                  velocity_tau: float = 0.0, seed: int = 0, quantize: bool = True):
         hw = sc.hardware
         self.T = hw.dt
-        if latency == "sample":
-            latency = self.T
-        if isinstance(latency, bool) or not isinstance(latency, (int, float)) or \
-                not 0.0 <= latency <= self.T:
-            raise ValueError(f"latency {latency!r}, expected a delay in [0, {self.T}] s "
-                             "or 'sample'")
-        self.latency = float(latency)
+        self.latency = check_latency(latency, self.T)
         self.sc, self.ctrl, self.quantize = sc, ctrl, bool(quantize)
         self.params = sc.plant
         op = OdometryParams(L=sc.plant.L, R=sc.plant.R, counts_per_rev=hw.counts_per_rev,
@@ -231,9 +245,9 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
     controller = controller or sc.controller
     if controller not in CONTROLLER_NAMES:
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
-    duration = sc.duration if duration is None else float(duration)
-    if not duration > 0:
-        raise ScenarioError(f"duration {duration!r}, expected > 0 s")
+    duration = sc.duration if duration is None else check_seconds(duration)
+    velocity_tau = check_seconds(velocity_tau, "velocity_tau", zero=True)
+    check_latency(latency, sc.hardware.dt)
     sel = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
     labels = [c.label or "main" for c in sel]
     head = {"scenario": sc.name, "controller": controller, "mode": "sampled",
@@ -304,6 +318,7 @@ def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed
     sampled --validate`` calls it on the first case of its run.
     """
     sc = sc if isinstance(sc, Scenario) else load_scenario(sc)
+    check_validate(sc, duration)
     if not 0 <= case < len(sc.cases):
         raise ScenarioError(f"case {case!r}, expected 0..{len(sc.cases) - 1}")
     if cosim_tel is None:
@@ -314,9 +329,6 @@ def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed
         sc, sc.cases[case], controller, duration, latency=latency, velocity_tau=velocity_tau,
         seed=seed)
     n = min(len(st["t"]), len(cosim_tel["t"]))
-    if n < 2:
-        raise ValueError(f"validate: {n} common samples, expected at least 2 "
-                         f"(duration {duration!r} s)")
     # cosim truth row k is at the end of period k; sampled row k at its start
     xs = np.asarray(st["x"])[1:n]
     xc = np.asarray(cosim_tel["x"])[:n - 1]
@@ -329,27 +341,19 @@ def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed
             "U_diff_rms": float(np.sqrt(np.mean(du ** 2))), "U_diff_max": float(du.max())}
 
 
-def _latency(text):
-    if text == "sample":
-        return text
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--latency {text!r}, expected seconds or 'sample'")
-
-
 def _arguments(p):
     p.add_argument("scenario", help="scenario path or shipped name (e.g. archimedes)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
                    help="controller (default: the scenario's)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time, s")
-    p.add_argument("--latency", type=_latency, default=DEFAULT_LATENCY,
+    p.add_argument("--duration", type=seconds, default=None, help="simulated time, s")
+    p.add_argument("--latency", type=or_word(nonneg_seconds, "sample", "sample"),
+                   default=DEFAULT_LATENCY,
                    help="computation latency, s, or 'sample' (default: the firmware's "
                         "measured release-to-DAC latency)")
-    p.add_argument("--velocity-tau", type=float, default=0.0,
+    p.add_argument("--velocity-tau", type=nonneg_seconds, default=0.0,
                    help="low-pass time constant of the velocity estimate, s")
-    p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed (encoder phases)")
+    p.add_argument("--out", type=out_folder, default=None,
                    help="run folder (default: runs/<scenario>-<controller>-sampled)")
     p.add_argument("--validate", action="store_true",
                    help="also co-simulate the first case (model backend, same duration and "
@@ -360,15 +364,13 @@ def _arguments(p):
 
 
 def _run(a) -> int:
-    try:
-        sc = load_scenario(a.scenario)
-        controller = a.controller or sc.controller
-        out = a.out or Path("runs") / f"{sc.name}-{controller}-sampled"
-        m = run_sampled(sc, controller, duration=a.duration, out=out, latency=a.latency,
-                        velocity_tau=a.velocity_tau, seed=a.seed, progress=not a.quiet)
-    except (ScenarioError, ValueError) as e:
-        print(f"omnisopc sampled: {e}", file=sys.stderr)
-        return 2
+    sc = load_scenario(a.scenario)
+    controller = a.controller or sc.controller
+    out = a.out or Path("runs") / f"{sc.name}-{controller}-sampled"
+    if a.validate:       # its minimum length, checked before the run
+        check_validate(sc, sc.duration if a.duration is None else a.duration)
+    m = run_sampled(sc, controller, duration=a.duration, out=out, latency=a.latency,
+                    velocity_tau=a.velocity_tau, seed=a.seed, progress=not a.quiet)
     tels = m.pop("telemetry")
     s = m["steady"]
     line = (f"{out}: {m['scenario']}/{m['controller']} sampled: steady rms {s['rms_pos_err']} "
@@ -398,9 +400,9 @@ def add_parser(subparsers):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cosim.sampled",
-                                description=__doc__.split("\n\n")[0])
-    return _run(_arguments(p).parse_args(argv))
+    """``python -m cosim.sampled ...`` = ``omnisopc sampled ...``."""
+    from .cli import main as cli_main
+    return cli_main(["sampled", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

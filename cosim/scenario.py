@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
@@ -59,16 +59,18 @@ from firmware.control.params import toml_checks
 
 from hdl.spec.dac import BITS as DAC_BITS
 
+from .args import UserError
 from .plant import PayloadEvent, PlantParams
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
-           "scenario_names", "parse_scenario", "CONTROLLER_NAMES"]
+           "scenario_names", "parse_scenario", "scenario_from_text", "with_rates",
+           "CONTROLLER_NAMES"]
 
 #: the registered controllers, in registry order (firmware.control.REGISTRY)
 CONTROLLER_NAMES = tuple(REGISTRY)
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError):
     """A scenario file is invalid; the message names the key path."""
 
 
@@ -319,7 +321,8 @@ def _reference(ref: dict) -> list[tuple[str, tr.PolarTrajectory]]:
     def need(*keys):
         for k in keys:
             if ref[k] is None:
-                raise ScenarioError(f"reference.{k}: missing required key for kind {kind!r}")
+                raise ScenarioError(f"reference.{k}: missing required key for reference.kind = "
+                                    f"{kind!r}")
     tl = dict(phi_rate=ref["phi_rate"], phi0=ref["phi0"], theta=ref["theta"])
     if kind == "limacon":
         need("a", "b")
@@ -348,9 +351,7 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     if times != sorted(times):
         raise ScenarioError(f"plant.payload: expected events sorted by t, got times {times!r}")
     plant = PlantParams(payload=payload, **pl)
-    if hw["clock_hz"] % hw["control_hz"]:
-        raise ScenarioError(f"hardware.control_hz: expected a divisor of hardware.clock_hz "
-                            f"({hw['clock_hz']}), got {hw['control_hz']!r}")
+    _check_rates(hw["clock_hz"], hw["control_hz"])
     hardware = HardwareConfig(hw["clock_hz"], hw["control_hz"], hw["encoder"]["counts_per_rev"],
                               hw["encoder"]["gear_ratio"], hw["dac"]["bits"], hw["dac"]["vref"],
                               hw["drive"]["u_max"])
@@ -384,6 +385,28 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
                     steady_from=v["metrics"]["steady_from"], source=source, raw=v)
 
 
+def _check_rates(clock_hz, control_hz):
+    if clock_hz % control_hz:
+        raise ScenarioError(f"hardware.control_hz: expected a divisor of hardware.clock_hz "
+                            f"({clock_hz}), got {control_hz!r}")
+
+
+def with_rates(sc: Scenario, clock_hz=None, control_hz=None) -> HardwareConfig:
+    """The scenario's hardware with ``hardware.clock_hz`` / ``hardware.control_hz``
+    replaced (None: kept), checked as in a scenario file."""
+    hw = sc.hardware
+    new = {}
+    for key, v in (("clock_hz", clock_hz), ("control_hz", control_hz)):
+        if v is not None:
+            try:
+                new[key] = _SCHEMA["hardware"][key].check(v)
+            except ValueError as e:
+                raise ScenarioError(f"hardware.{key}: expected {e}, got {v!r}") from None
+    hw = replace(hw, **new)
+    _check_rates(hw.clock_hz, hw.control_hz)
+    return hw
+
+
 def scenario_names() -> list[str]:
     """Names of the shipped scenarios."""
     d = resources.files("cosim") / "scenarios"
@@ -400,9 +423,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
+        if p.is_dir():
+            raise ScenarioError(f"scenario {str(p)!r} is a folder, expected a scenario file "
+                                f"(.toml) or one of {scenario_names()}")
         if not p.is_file():
             raise ScenarioError(f"scenario file {str(p)!r} not found")
-        text = p.read_text(encoding="utf-8")
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise ScenarioError(f"scenario file {str(p)!r}: expected a readable UTF-8 TOML "
+                                f"file, got {type(e).__name__}: {e}") from None
         source = str(p)
     else:
         res = resources.files("cosim") / "scenarios" / f"{name_or_path}.toml"
@@ -411,6 +441,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                                 f"one of {scenario_names()}")
         text = res.read_text(encoding="utf-8")
         source = str(res)
+    return scenario_from_text(text, source)
+
+
+def scenario_from_text(text: str, source: str = "<text>") -> Scenario:
+    """Parse and validate a scenario file's text (``raw["_text"]`` keeps it)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -79,7 +79,7 @@ from concurrent.futures import as_completed
 from contextlib import contextmanager
 from pathlib import Path
 
-from .runner import positive_int
+from .args import UserError, check_seconds, names, nonneg_int, out_folder, positive_int, seconds
 from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario, parse_scenario
 
 __all__ = ["SweepError", "MODES", "parse_values", "parse_distribution", "plan", "run_point",
@@ -92,7 +92,7 @@ MODES = ("ideal", "sampled", "cosim")
 METRICS = ("steady_rms_pos_err", "whole_rms_pos_err")
 
 
-class SweepError(ValueError):
+class SweepError(UserError):
     """A bad sweep description (keys, values, distributions, options)."""
 
 
@@ -280,9 +280,7 @@ def plan(scenario, *, mode="sampled", controllers=None, grid=(), random=(), samp
         raise SweepError(f"controllers {bad!r}, expected names from {list(CONTROLLER_NAMES)}")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise SweepError(f"samples {samples!r}, expected an integer >= 1")
-    duration = sc.duration if duration is None else float(duration)
-    if not duration > 0:
-        raise SweepError(f"duration {duration!r}, expected > 0 s")
+    duration = sc.duration if duration is None else check_seconds(duration)
     keys = [k for k, _ in grid] + [k for k, _ in random]
     dup = sorted({k for k in keys if keys.count(k) > 1})
     if dup:
@@ -607,18 +605,13 @@ def run_sweep(scenario, *, out="build/sweep", mode="sampled", controllers=None, 
 # -- command line ----------------------------------------------------------------------------
 
 def _cmd(args) -> int:
-    try:
-        grid = [parse_values(g) for g in args.grid]
-        rand = [parse_distribution(r) for r in args.random]
-        res = run_sweep(args.scenario, out=args.out, mode=args.mode,
-                        controllers=args.controllers.split(",") if args.controllers else None,
-                        grid=grid, random=rand, samples=args.samples, seed=args.seed,
-                        duration=args.duration, backend=args.backend, executor=args.executor,
-                        scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                        progress=not args.quiet, metric=args.metric)
-    except (SweepError, ScenarioError) as e:
-        print(f"omnisopc sweep: {e}", file=sys.stderr)
-        return 2
+    grid = [parse_values(g) for g in args.grid]
+    rand = [parse_distribution(r) for r in args.random]
+    res = run_sweep(args.scenario, out=args.out, mode=args.mode, controllers=args.controllers,
+                    grid=grid, random=rand, samples=args.samples, seed=args.seed,
+                    duration=args.duration, backend=args.backend, executor=args.executor,
+                    scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                    progress=not args.quiet, metric=args.metric)
     ok = [r for r in res["rows"] if r.get("error") is None]
     print(f"{args.out}: {res['runs']} runs ({res['reused']} reused, {res['failed']} failed) "
           f"in {res['wall_s']:.1f} s; results.csv" +
@@ -641,7 +634,7 @@ def _cmd(args) -> int:
 def add_engine_arguments(p) -> None:
     """The options of the sweep engine (:func:`make_executor`), for every command
     that runs on it."""
-    p.add_argument("--workers", type=positive_int("--workers"),
+    p.add_argument("--workers", type=positive_int,
                    help="local Dask cluster: worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="use the Dask cluster of this scheduler")
@@ -658,21 +651,23 @@ def add_parser(subparsers):
     p.add_argument("--mode", choices=MODES, default="sampled", help="default: sampled")
     p.add_argument("--backend", choices=("model", "verilator", "pysim"), default="model",
                    help="the co-simulation's hardware (--mode cosim; default: model)")
-    p.add_argument("--controllers", help="comma-separated (default: the scenario's)")
+    p.add_argument("--controllers", type=names(CONTROLLER_NAMES, "controllers"),
+                   help="comma-separated (default: the scenario's)")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a swept key and its values (repeatable: the cartesian product)")
     p.add_argument("--random", action="append", default=[], metavar="KEY=DIST",
                    help="a key drawn at random (repeatable; distributions in the docs)")
-    p.add_argument("--samples", type=positive_int("--samples"), default=1,
+    p.add_argument("--samples", type=positive_int, default=1,
                    help="random draws per grid point (default: 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the draws and the encoders")
-    p.add_argument("--duration", type=float, help="simulated time per run, s "
+    p.add_argument("--seed", type=nonneg_int, default=0,
+                   help="seed of the draws and the encoders")
+    p.add_argument("--duration", type=seconds, help="simulated time per run, s "
                                                   "(default: the scenario's)")
     add_engine_arguments(p)
     p.add_argument("--metric", help="the table's column to summarise and plot (default: "
                                     "steady_rms_pos_err, or whole_rms_pos_err for runs that "
                                     "end before the settled window)")
-    p.add_argument("--out", default="build/sweep", help="results folder")
+    p.add_argument("--out", type=out_folder, default="build/sweep", help="results folder")
     p.add_argument("--resume", action="store_true",
                    help="reuse the runs in OUT/runs whose key matches")
     p.add_argument("--quiet", action="store_true", help="no progress")

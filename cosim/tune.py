@@ -50,12 +50,12 @@ import csv
 import json
 import math
 import re
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario
+from .args import check_seconds, nonneg_int, out_folder, positive_int, seconds
+from .scenario import CONTROLLER_NAMES, load_scenario
 from .sweep import SweepError, add_engine_arguments, engine, execute, get_value, plan
 
 __all__ = ["SPACES", "TUNING_SET", "VALIDATION_SET", "Choice", "cost", "tune", "add_parser"]
@@ -210,6 +210,8 @@ def tune(controller: str, *, budget=24, seed=0, out="build/tune", duration=None,
         raise SweepError(f"controller {controller!r}, expected one of {list(SPACES)}")
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise SweepError(f"budget {budget!r}, expected an integer >= 1")
+    if duration is not None:
+        duration = check_seconds(duration)
     space = SPACES[controller]
     out = Path(out) / controller
     out.mkdir(parents=True, exist_ok=True)
@@ -275,14 +277,10 @@ def _plain(v):
 
 
 def _cmd(args) -> int:
-    try:
-        res = tune(args.controller, budget=args.budget, seed=args.seed, out=args.out,
-                   duration=args.duration, executor=args.executor, scheduler=args.scheduler,
-                   workers=args.workers, resume=args.resume, progress=not args.quiet,
-                   validation=() if args.no_validation else VALIDATION_SET)
-    except (SweepError, ScenarioError) as e:
-        print(f"omnisopc tune: {e}", file=sys.stderr)
-        return 2
+    res = tune(args.controller, budget=args.budget, seed=args.seed, out=args.out,
+               duration=args.duration, executor=args.executor, scheduler=args.scheduler,
+               workers=args.workers, resume=args.resume, progress=not args.quiet,
+               validation=() if args.no_validation else VALIDATION_SET)
     ref, ch = res["reference"], res["chosen"]
 
     def mm(v):
@@ -307,23 +305,22 @@ def _cmd(args) -> int:
 
 
 def add_parser(subparsers):
-    from .runner import positive_int
     p = subparsers.add_parser("tune", help="tune a controller (the same cost, budget and "
                                            "tuning set for every controller)",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("controller", choices=[c for c in CONTROLLER_NAMES if c in SPACES])
-    p.add_argument("--budget", type=positive_int("--budget"), default=24,
+    p.add_argument("--budget", type=positive_int, default=24,
                    help="evaluations (points), the shipped values included (default 24)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube")
-    p.add_argument("--duration", type=float,
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed of the Latin hypercube")
+    p.add_argument("--duration", type=seconds,
                    help="simulated seconds per run (default: each scenario's)")
     p.add_argument("--apply", action="store_true",
                    help="write the chosen values into the shipped scenario files")
     p.add_argument("--no-validation", action="store_true",
                    help="skip the runs on the validation scenarios")
     add_engine_arguments(p)
-    p.add_argument("--out", default="build/tune", help="results folder")
+    p.add_argument("--out", type=out_folder, default="build/tune", help="results folder")
     p.add_argument("--resume", action="store_true", help="reuse the runs whose key matches")
     p.add_argument("--quiet", action="store_true", help="no progress")
     p.set_defaults(func=_cmd)

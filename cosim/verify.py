@@ -102,14 +102,10 @@ def _one(job):
 
 
 def _cmd(args) -> int:
-    from .scenario import scenario_names
+    from .scenario import load_scenario, scenario_names
     names = args.scenarios or scenario_names()
-    if not args.seconds > 0:
-        print(f"omnisopc verify: --seconds {args.seconds!r}, expected > 0", file=sys.stderr)
-        return 2
-    if args.jobs < 1:
-        print(f"omnisopc verify: --jobs {args.jobs!r}, expected >= 1", file=sys.stderr)
-        return 2
+    for name in names:                  # every name checked before the first run
+        load_scenario(name)
     jobs = [(name, args.controller, args.seconds, args.seed) for name in names]
     print(f"{len(jobs)} differential run(s) of {args.seconds:g} s, model vs verilator, "
           f"{args.jobs} at a time ...", file=sys.stderr, flush=True)
@@ -124,9 +120,8 @@ def _cmd(args) -> int:
         results = [_say(_one(j), args.seconds) for j in jobs]
     if args.out:
         from .runner import write_json
-        from pathlib import Path
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        write_json(Path(args.out), {"seconds": args.seconds, "seed": args.seed,
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_json(args.out, {"seconds": args.seconds, "seed": args.seed,
                                     "runs": results})
         print(f"wrote {args.out}", file=sys.stderr)
     bad = sum(not r["identical"] for r in results)
@@ -144,20 +139,25 @@ def _say(r, seconds):
 
 
 def add_parser(subparsers):
+    from .args import nonneg_int, out_file, positive_int, seconds
+    from .scenario import CONTROLLER_NAMES
     p = subparsers.add_parser("verify", help="differential runs: model backend vs the "
                                              "Verilated RTL, every log and array equal",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenarios", nargs="*", help="scenario names (default: every shipped one)")
-    p.add_argument("--seconds", type=float, default=5.0,
+    p.add_argument("--seconds", type=seconds, default=5.0,
                    help="simulated seconds of each run (default 5)")
-    p.add_argument("--controller", default=None, help="controller (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, help="seed (encoder phases)")
-    p.add_argument("--jobs", type=int, default=1, help="scenarios run at once (default 1)")
-    p.add_argument("--out", default=None, help="write the results as JSON here")
+    p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
+                   help="controller (default: the scenario's)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed (encoder phases)")
+    p.add_argument("--jobs", type=positive_int, default=1,
+                   help="scenarios run at once (default 1)")
+    p.add_argument("--out", type=out_file, default=None, help="write the results as JSON here")
     p.set_defaults(func=_cmd)
     return p
 
 
 if __name__ == "__main__":
-    sys.exit(_cmd(add_parser(argparse.ArgumentParser().add_subparsers()).parse_args()))
+    from .cli import main
+    sys.exit(main(["verify", *sys.argv[1:]]))

@@ -32,11 +32,15 @@ def test_bench_writes_every_mode_with_min_median_max(tmp_path, capsys):
 
 def test_bench_rejects_bad_options(capsys):
     assert main(["bench", "--modes", "ideal,fast", "--out", ""]) == 2
-    assert "mode 'fast', expected some of ['ideal', 'sampled', 'model', 'verilator', " \
-           "'pysim']" in capsys.readouterr().err
+    assert "--modes: expected comma-separated modes from ['ideal', 'sampled', 'model', " \
+           "'verilator', 'pysim'], got 'ideal,fast' ('fast' unknown)" in capsys.readouterr().err
     assert main(["bench", "--controllers", "pid", "--out", ""]) == 2
-    assert "controller 'pid'" in capsys.readouterr().err
+    assert "--controllers: expected comma-separated controllers from" in capsys.readouterr().err
+    assert main(["bench", "--backends", "model,foo", "--workload", "--out", ""]) == 2
+    assert "--backends: expected comma-separated backends from ['pysim', 'model', " \
+           "'verilator'], got 'model,foo' ('foo' unknown)" in capsys.readouterr().err
     assert main(["bench", "--duration", "-1", "--out", ""]) == 2
-    assert "--duration -1.0, expected > 0" in capsys.readouterr().err
+    assert "--duration: expected seconds > 0 (a finite number), got '-1'" in \
+        capsys.readouterr().err
     assert main(["bench", "--repeats", "0", "--out", ""]) == 2
-    assert "repeats 0, expected >= 1" in capsys.readouterr().err
+    assert "--repeats: expected an integer >= 1, got '0'" in capsys.readouterr().err

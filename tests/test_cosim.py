@@ -103,18 +103,16 @@ def test_run_folder_and_interrupted_run(tmp_path, monkeypatch):
 
 
 def test_cli_errors_name_the_flag(capsys):
-    with pytest.raises(SystemExit):
-        cli_main(["run", "limacon", "--waves", "3"])
-    assert "--waves '3', expected T0:T1 in seconds" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli_main(["run", "limacon", "--backend", "fpga"])
-    assert "invalid choice: 'fpga'" in capsys.readouterr().err
+    assert cli_main(["run", "limacon", "--waves", "3"]) == 2
+    assert "--waves: expected T0:T1 in seconds with 0 <= T0 < T1 (e.g. 0.010:0.012), got '3'" \
+        in capsys.readouterr().err
+    assert cli_main(["run", "limacon", "--backend", "fpga"]) == 2
+    assert "--backend: invalid choice: 'fpga'" in capsys.readouterr().err
     assert cli_main(["run", "limacon", "--control-hz", "7", "--duration", "0.01"]) == 2
-    assert "hardware.control_hz = 7, expected a divisor of hardware.clock_hz" in \
+    assert "hardware.control_hz: expected a divisor of hardware.clock_hz (50000000), got 7" in \
         capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli_main(["run", "limacon", "--clock-hz", "-5"])
-    assert "--clock-hz '-5', expected a positive integer" in capsys.readouterr().err
+    assert cli_main(["run", "limacon", "--clock-hz", "-5"]) == 2
+    assert "--clock-hz: expected an integer >= 1, got '-5'" in capsys.readouterr().err
 
 
 def test_qep_count_tracks_the_wheel_angle_at_every_window_cut():

@@ -164,12 +164,11 @@ def test_bad_arguments_are_refused(capsys, tmp_path):
     with pytest.raises(ScenarioError, match=r"paper controller 'pid', expected one of"):
         paper.run_paper(out=out, controllers=["pid"], jobs=1)
     assert not out.exists()
-    with pytest.raises(SystemExit):
-        cli_main(["paper", "--jobs", "zero"])
-    assert "--jobs 'zero', expected an integer >= 1" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli_main(["paper", "--duration", "-1"])
-    assert "duration '-1', expected seconds > 0 or 'full'" in capsys.readouterr().err
+    assert cli_main(["paper", "--jobs", "zero"]) == 2
+    assert "--jobs: expected an integer >= 1, got 'zero'" in capsys.readouterr().err
+    assert cli_main(["paper", "--duration", "-1"]) == 2
+    assert "--duration: expected seconds > 0 (a finite number) or 'full', got '-1'" in \
+        capsys.readouterr().err
 
 
 def test_the_report_has_the_robustness_study(tmp_path):

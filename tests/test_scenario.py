@@ -107,7 +107,7 @@ def test_unknown_key():
 def test_missing_keys():
     with pytest.raises(ScenarioError, match=r"^scenario\.duration: missing required key$"):
         parse_scenario(_mutated("scenario.duration", delete=True))
-    with pytest.raises(ScenarioError, match=r"^reference\.b: missing required key for kind 'limacon'$"):
+    with pytest.raises(ScenarioError, match=r"^reference\.b: missing required key for reference\.kind = 'limacon'$"):
         parse_scenario(_mutated("reference.b", delete=True))
 
 

@@ -58,9 +58,10 @@ def test_cli_reports_and_rejects_bad_values(tools, tmp_path, capsys, monkeypatch
     assert got["seconds"] == 0.01 and [r["identical"] for r in got["runs"]] == [True]
     assert "1 of 1 identical" in capsys.readouterr().out
     assert main(["verify", "point", "--seconds", "0"]) == 2
-    assert "--seconds 0.0, expected > 0" in capsys.readouterr().err
+    assert "--seconds: expected seconds > 0 (a finite number), got '0'" in \
+        capsys.readouterr().err
     assert main(["verify", "point", "--jobs", "0"]) == 2
-    assert "--jobs 0, expected >= 1" in capsys.readouterr().err
+    assert "--jobs: expected an integer >= 1, got '0'" in capsys.readouterr().err
     # a run that differs fails the command and says where
     real = verify.differential
 
