@@ -86,10 +86,19 @@ class _F:
     required: bool = False
 
 
+def _finite(v) -> bool:
+    """``v`` is an int or a float (not a bool), finite as a float."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:                  # an integer too large for a float
+        return False
+
+
 def _num(pred=lambda v: True, what="a number"):
     def check(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or not pred(v):
+        if not _finite(v) or not pred(v):
             raise ValueError(what)
         return float(v)
     return check
@@ -194,7 +203,7 @@ _SCHEMA: dict = {
 
 
 def _vec_any(v):
-    if not v or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v):
+    if not v or not all(_finite(a) for a in v):
         raise ValueError("a number or a non-empty list of numbers")
     return tuple(float(a) for a in v)
 

@@ -142,6 +142,12 @@ class Check:
         a number. Otherwise any sequence and any real number (numpy's
         included) are accepted, and a ``number_or_vec3`` becomes 3 floats.
         """
+        try:
+            return self._convert(v, toml)
+        except OverflowError:              # an integer too large for a float
+            raise ValueError(self.expected) from None
+
+    def _convert(self, v, toml):
         k = self.kind
         if k == NUMBER:
             return self._number(v, toml)
