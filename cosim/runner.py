@@ -14,6 +14,12 @@ Telemetry is a dict of arrays, one row per control period; :data:`SIGNALS`
 gives each key its unit, its column labels and a description, and the npz
 carries that table (``signals``, JSON) next to the arrays, so a reader needs
 no key list of its own (:func:`load_telemetry`).
+
+A run is a pure function of its scenario, options, seed and code (DESIGN.md,
+decision 1): run again, in this process or another, it writes a bit-identical
+``telemetry.npz`` and ``metrics.json`` but for the keys of
+:data:`WALL_CLOCK_KEYS`, the wall-clock measurements of the run's speed
+(tests/test_determinism.py).
 """
 
 from __future__ import annotations
@@ -31,8 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Signal", "SIGNALS", "signal_table", "Progress", "RunFolder", "provenance",
+__all__ = ["WALL_CLOCK_KEYS", "Signal", "SIGNALS", "signal_table", "Progress", "RunFolder", "provenance",
            "save_telemetry", "load_telemetry", "write_json", "describe_error"]
+
+
+#: the keys of ``metrics.json`` (at any depth) that measure wall-clock time or
+#: speed, and so differ from run to run
+WALL_CLOCK_KEYS = frozenset({"wall_time_s", "wall_s", "cycles_per_s", "real_time_factor",
+                             "job_wall_s"})
 
 
 @dataclass(frozen=True)
