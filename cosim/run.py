@@ -66,6 +66,14 @@ class CoSimResult:
     telemetry: list = field(default_factory=list)
 
 
+def _check_dac(hw):
+    if hw.dac_bits != DAC_BITS:
+        raise ScenarioError(f"hardware.dac.bits = {hw.dac_bits!r}: the co-simulated SoPC drives "
+                            f"the AD7541, a {DAC_BITS}-bit DAC (other resolutions: the ideal "
+                            f"and sampled modes only)")
+    return hw
+
+
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None) -> tuple[dict, dict]:
@@ -79,11 +87,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     the native engine before the firmware starts (tests switch on its
     diagnostics there).
     """
-    hw = hw or sc.hardware
-    if hw.dac_bits != DAC_BITS:
-        raise ScenarioError(f"hardware.dac.bits = {hw.dac_bits!r}: the co-simulated SoPC drives "
-                            f"the AD7541, a {DAC_BITS}-bit DAC (other resolutions: the ideal "
-                            f"and sampled modes only)")
+    hw = _check_dac(hw or sc.hardware)
     clock, rate = hw.clock_hz, hw.control_hz
     period = clock // rate
     config = SoPCConfig(clock_hz=clock)
@@ -197,7 +201,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
     if backend not in BACKENDS:
         raise UserError(f"backend {backend!r}, expected one of {sorted(BACKENDS)}")
-    hw = with_rates(sc, clock_hz, control_hz)
+    hw = _check_dac(with_rates(sc, clock_hz, control_hz))
     duration = sc.duration if duration is None else check_seconds(duration)
     if waves:
         check_window(waves, duration)

@@ -46,7 +46,9 @@ polar angle.
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -63,7 +65,7 @@ from .args import UserError
 from .plant import PayloadEvent, PlantParams
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
-           "scenario_names", "parse_scenario", "scenario_from_text", "with_rates",
+           "scenario_names", "parse_scenario", "scenario_from_text", "with_rates", "key_path",
            "CONTROLLER_NAMES"]
 
 #: the registered controllers, in registry order (firmware.control.REGISTRY)
@@ -213,18 +215,18 @@ def _validate(data: Any, schema: dict, path: str) -> dict:
         raise ScenarioError(f"{path or '<root>'}: expected a table, got {data!r}")
     for key in data:
         if key not in schema:
-            raise ScenarioError(f"{_join(path, key)}: unknown key, expected one of "
+            raise ScenarioError(f"{key_path(path, key)}: unknown key, expected one of "
                                 f"{sorted(schema)}")
     out = {}
     for key, spec in schema.items():
-        p = _join(path, key)
+        p = key_path(path, key)
         if isinstance(spec, dict):
             out[key] = _validate(data.get(key, {}), spec, p)
         elif isinstance(spec, list):
             items = data.get(key, [])
             if not isinstance(items, list):
                 raise ScenarioError(f"{p}: expected an array of tables, got {items!r}")
-            out[key] = [_validate(it, spec[0], f"{p}[{i}]") for i, it in enumerate(items)]
+            out[key] = [_validate(it, spec[0], key_path(p, i)) for i, it in enumerate(items)]
         elif key in data:
             try:
                 out[key] = spec.check(data[key])
@@ -237,7 +239,14 @@ def _validate(data: Any, schema: dict, path: str) -> dict:
     return out
 
 
-def _join(path, key):
+def key_path(path: str, key) -> str:
+    """The path of ``key`` in the table at ``path`` as messages name it
+    (``plant.m``; an array item ``plant.payload[0]``); a key that is not a bare
+    TOML key is quoted as in TOML (``plant."a b"``), so a message is one line."""
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", key):
+        key = json.dumps(key)
     return f"{path}.{key}" if path else key
 
 

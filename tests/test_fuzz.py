@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from cosim import args as A
 from cosim import cli
-from cosim.scenario import ScenarioError, parse_scenario, scenario_from_text
+from cosim.scenario import ScenarioError, key_path, parse_scenario, scenario_from_text
 
 FUZZ = settings(max_examples=1000, deadline=None, derandomize=True, database=None,
                 suppress_health_check=list(HealthCheck))
@@ -38,7 +38,7 @@ DOCS = {name: tomllib.loads(text) for name, text in TEXTS.items()}
 def _dotted(path) -> str:
     out = ""
     for k in path:
-        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else k)
+        out = key_path(out, k)
     return out
 
 
@@ -103,7 +103,8 @@ def mutated(draw):
         kind = draw(st.sampled_from(["set", "set", "delete", "extra"]))
         if kind == "extra":
             table = draw(st.sampled_from(TABLES[name]))
-            key = draw(st.sampled_from(["mass", "units", "x", "Duration", "kp "]) |
+            key = draw(st.sampled_from(["mass", "units", "x", "Duration", "kp ", "\n", "a.b",
+                                        '"', ""]) |
                        st.text(min_size=1, max_size=6))
             try:
                 parent = _get(doc, table)
