@@ -14,6 +14,12 @@ Telemetry is a dict of arrays, one row per control period; :data:`SIGNALS`
 gives each key its unit, its column labels and a description, and the npz
 carries that table (``signals``, JSON) next to the arrays, so a reader needs
 no key list of its own (:func:`load_telemetry`).
+
+A run is a pure function of its scenario, options, seed and code (DESIGN.md,
+decision 1): run again, in this process or another, it writes a bit-identical
+``telemetry.npz`` and ``metrics.json`` but for the keys of
+:data:`WALL_CLOCK_KEYS`, the wall-clock measurements of the run's speed
+(tests/test_determinism.py).
 """
 
 from __future__ import annotations
@@ -31,8 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Signal", "SIGNALS", "signal_table", "Progress", "RunFolder", "provenance",
+__all__ = ["WALL_CLOCK_KEYS", "Signal", "SIGNALS", "signal_table", "Progress", "RunFolder", "provenance",
            "save_telemetry", "load_telemetry", "write_json", "describe_error"]
+
+
+#: the keys of ``metrics.json`` (at any depth) that measure wall-clock time or
+#: speed, and so differ from run to run
+WALL_CLOCK_KEYS = frozenset({"wall_time_s", "wall_s", "cycles_per_s", "real_time_factor",
+                             "job_wall_s"})
 
 
 @dataclass(frozen=True)
@@ -266,17 +278,15 @@ class RunFolder:
     """
 
     def __init__(self, out, head, scenario_text, options):
-        self.dir = None if out is None else Path(out)
-        if self.dir is not None:
-            if self.dir.exists() and not self.dir.is_dir():
-                raise FileExistsError(f"--out {str(self.dir)!r} is a file, expected a folder "
-                                      f"(or a path that does not exist yet)")
-            self.dir.mkdir(parents=True, exist_ok=True)
-            (self.dir / "scenario.toml").write_text(scenario_text, encoding="utf-8")
+        from .args import check_out_folder
+        self.dir = None if out is None else check_out_folder(out)
         self.head = dict(head, complete=False,
                          provenance=provenance(scenario_text, options))
         if self.dir is not None:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            # "complete": false first, so that no state of the folder looks done
             write_json(self.dir / "metrics.json", self.head)
+            (self.dir / "scenario.toml").write_text(scenario_text, encoding="utf-8")
         self.t0 = time.perf_counter()
 
     def finish(self, metrics: dict, tels: list, labels: list, error: str | None = None) -> dict:
@@ -302,22 +312,6 @@ def available_cpus() -> int:
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
-
-
-def positive_int(name: str):
-    """An argparse ``type`` for option ``name``: an integer >= 1 (``50e6`` too)."""
-    import argparse
-
-    def conv(text):
-        try:
-            v = int(float(text))
-        except (ValueError, OverflowError):
-            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer") \
-                from None
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} {text!r}, expected a positive integer")
-        return v
-    return conv
 
 
 def describe_error(e: BaseException) -> str:

@@ -46,9 +46,11 @@ polar angle.
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
@@ -59,16 +61,18 @@ from firmware.control.params import toml_checks
 
 from hdl.spec.dac import BITS as DAC_BITS
 
+from .args import UserError
 from .plant import PayloadEvent, PlantParams
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
-           "scenario_names", "parse_scenario", "CONTROLLER_NAMES"]
+           "scenario_names", "parse_scenario", "scenario_from_text", "with_rates", "key_path",
+           "CONTROLLER_NAMES"]
 
 #: the registered controllers, in registry order (firmware.control.REGISTRY)
 CONTROLLER_NAMES = tuple(REGISTRY)
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError):
     """A scenario file is invalid; the message names the key path."""
 
 
@@ -84,10 +88,19 @@ class _F:
     required: bool = False
 
 
+def _finite(v) -> bool:
+    """``v`` is an int or a float (not a bool), finite as a float."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:                  # an integer too large for a float
+        return False
+
+
 def _num(pred=lambda v: True, what="a number"):
     def check(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or not pred(v):
+        if not _finite(v) or not pred(v):
             raise ValueError(what)
         return float(v)
     return check
@@ -192,7 +205,7 @@ _SCHEMA: dict = {
 
 
 def _vec_any(v):
-    if not v or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v):
+    if not v or not all(_finite(a) for a in v):
         raise ValueError("a number or a non-empty list of numbers")
     return tuple(float(a) for a in v)
 
@@ -202,18 +215,18 @@ def _validate(data: Any, schema: dict, path: str) -> dict:
         raise ScenarioError(f"{path or '<root>'}: expected a table, got {data!r}")
     for key in data:
         if key not in schema:
-            raise ScenarioError(f"{_join(path, key)}: unknown key, expected one of "
+            raise ScenarioError(f"{key_path(path, key)}: unknown key, expected one of "
                                 f"{sorted(schema)}")
     out = {}
     for key, spec in schema.items():
-        p = _join(path, key)
+        p = key_path(path, key)
         if isinstance(spec, dict):
             out[key] = _validate(data.get(key, {}), spec, p)
         elif isinstance(spec, list):
             items = data.get(key, [])
             if not isinstance(items, list):
                 raise ScenarioError(f"{p}: expected an array of tables, got {items!r}")
-            out[key] = [_validate(it, spec[0], f"{p}[{i}]") for i, it in enumerate(items)]
+            out[key] = [_validate(it, spec[0], key_path(p, i)) for i, it in enumerate(items)]
         elif key in data:
             try:
                 out[key] = spec.check(data[key])
@@ -226,7 +239,14 @@ def _validate(data: Any, schema: dict, path: str) -> dict:
     return out
 
 
-def _join(path, key):
+def key_path(path: str, key) -> str:
+    """The path of ``key`` in the table at ``path`` as messages name it
+    (``plant.m``; an array item ``plant.payload[0]``); a key that is not a bare
+    TOML key is quoted as in TOML (``plant."a b"``), so a message is one line."""
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", key):
+        key = json.dumps(key)
     return f"{path}.{key}" if path else key
 
 
@@ -319,7 +339,8 @@ def _reference(ref: dict) -> list[tuple[str, tr.PolarTrajectory]]:
     def need(*keys):
         for k in keys:
             if ref[k] is None:
-                raise ScenarioError(f"reference.{k}: missing required key for kind {kind!r}")
+                raise ScenarioError(f"reference.{k}: missing required key for reference.kind = "
+                                    f"{kind!r}")
     tl = dict(phi_rate=ref["phi_rate"], phi0=ref["phi0"], theta=ref["theta"])
     if kind == "limacon":
         need("a", "b")
@@ -348,9 +369,7 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     if times != sorted(times):
         raise ScenarioError(f"plant.payload: expected events sorted by t, got times {times!r}")
     plant = PlantParams(payload=payload, **pl)
-    if hw["clock_hz"] % hw["control_hz"]:
-        raise ScenarioError(f"hardware.control_hz: expected a divisor of hardware.clock_hz "
-                            f"({hw['clock_hz']}), got {hw['control_hz']!r}")
+    _check_rates(hw["clock_hz"], hw["control_hz"])
     hardware = HardwareConfig(hw["clock_hz"], hw["control_hz"], hw["encoder"]["counts_per_rev"],
                               hw["encoder"]["gear_ratio"], hw["dac"]["bits"], hw["dac"]["vref"],
                               hw["drive"]["u_max"])
@@ -384,6 +403,28 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
                     steady_from=v["metrics"]["steady_from"], source=source, raw=v)
 
 
+def _check_rates(clock_hz, control_hz):
+    if clock_hz % control_hz:
+        raise ScenarioError(f"hardware.control_hz: expected a divisor of hardware.clock_hz "
+                            f"({clock_hz}), got {control_hz!r}")
+
+
+def with_rates(sc: Scenario, clock_hz=None, control_hz=None) -> HardwareConfig:
+    """The scenario's hardware with ``hardware.clock_hz`` / ``hardware.control_hz``
+    replaced (None: kept), checked as in a scenario file."""
+    hw = sc.hardware
+    new = {}
+    for key, v in (("clock_hz", clock_hz), ("control_hz", control_hz)):
+        if v is not None:
+            try:
+                new[key] = _SCHEMA["hardware"][key].check(v)
+            except ValueError as e:
+                raise ScenarioError(f"hardware.{key}: expected {e}, got {v!r}") from None
+    hw = replace(hw, **new)
+    _check_rates(hw.clock_hz, hw.control_hz)
+    return hw
+
+
 def scenario_names() -> list[str]:
     """Names of the shipped scenarios."""
     d = resources.files("cosim") / "scenarios"
@@ -400,9 +441,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
+        if p.is_dir():
+            raise ScenarioError(f"scenario {str(p)!r} is a folder, expected a scenario file "
+                                f"(.toml) or one of {scenario_names()}")
         if not p.is_file():
             raise ScenarioError(f"scenario file {str(p)!r} not found")
-        text = p.read_text(encoding="utf-8")
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise ScenarioError(f"scenario file {str(p)!r}: expected a readable UTF-8 TOML "
+                                f"file, got {type(e).__name__}: {e}") from None
         source = str(p)
     else:
         res = resources.files("cosim") / "scenarios" / f"{name_or_path}.toml"
@@ -411,6 +459,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                                 f"one of {scenario_names()}")
         text = res.read_text(encoding="utf-8")
         source = str(res)
+    return scenario_from_text(text, source)
+
+
+def scenario_from_text(text: str, source: str = "<text>") -> Scenario:
+    """Parse and validate a scenario file's text (``raw["_text"]`` keeps it)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
