@@ -64,26 +64,32 @@ class ActionLogic(NamedTuple):
     """How the bank implements one access action.
 
     ``ports``: names of the field port's signals; ``readback``: the one a read
-    returns (``None``: reads 0); ``elaborate(m, port, wr, wdata, wmask)``: the
-    write-side logic, with ``wr`` the register's write strobe and ``wdata`` /
-    ``wmask`` the field's slices of the write data and byte-lane mask.
+    returns (``None``: reads 0); ``elaborate(m, port, wr, wdata, wmask, lanes)``:
+    the write-side logic, with ``wr`` the register's write strobe, ``wdata`` /
+    ``wmask`` the field's slices of the write data and byte-lane mask, and
+    ``lanes`` the field's bits by byte lane: ``(bits, enable)`` pairs, ``bits``
+    a slice of the field and ``enable`` its lane's ``byteenable`` bit. RW
+    storage takes each lane as ``Mux(wr & enable, write data, data)``, which
+    maps to the flip-flops' clock enable (a merge ``(data & ~wmask) | (wdata &
+    wmask)`` cost a LUT per bit) and stays one expression per field for
+    Verilator (a slice assignment per lane ran its model 35 % slower).
     """
     ports: tuple
     readback: str | None
     elaborate: Callable
 
 
-def _r_logic(m, fp, wr, fw, fm):
+def _r_logic(m, fp, wr, fw, fm, lanes):
     """R: nothing to write; the core logic drives ``r_data``."""
 
 
-def _rw_logic(m, fp, wr, fw, fm):
+def _rw_logic(m, fp, wr, fw, fm, lanes):
     m.d.comb += fp.w_stb.eq(wr & fm.any())
-    with m.If(wr):
-        m.d.sync += fp.data.eq((fp.data & ~fm) | (fw & fm))
+    m.d.sync += fp.data.eq(Cat(Mux(wr & enable, fw[bits], fp.data[bits])
+                               for bits, enable in lanes))
 
 
-def _rw1c_logic(m, fp, wr, fw, fm):
+def _rw1c_logic(m, fp, wr, fw, fm, lanes):
     width = len(fp.data)
     clear = Signal(width, name=f"{fp.name}__clear")
     m.d.comb += clear.eq(Const(0, width))
@@ -92,14 +98,14 @@ def _rw1c_logic(m, fp, wr, fw, fm):
     m.d.sync += fp.data.eq((fp.data & ~clear) | fp.set)
 
 
-def _w1s_logic(m, fp, wr, fw, fm):
+def _w1s_logic(m, fp, wr, fw, fm, lanes):
     setb = Signal(len(fp.data), name=f"{fp.name}__setb")
     with m.If(wr):
         m.d.comb += setb.eq(fw & fm)
     m.d.sync += fp.data.eq((fp.data & ~fp.clr) | setb)
 
 
-def _w_logic(m, fp, wr, fw, fm):
+def _w_logic(m, fp, wr, fw, fm, lanes):
     m.d.comb += [fp.w_stb.eq(wr & fm.any()), fp.w_data.eq(fw & fm)]
 
 
@@ -183,6 +189,18 @@ def _check_placed(name, registers):
     # registers it changes nothing.
     placed, _ = place(name, registers)
     return tuple(placed)
+
+
+def _lanes(fld, lane, bus):
+    """A field's bits by byte lane: ``(slice of the field, byteenable bit)`` pairs."""
+    out = []
+    at = fld.shift
+    while at < fld.shift + fld.width:
+        k = at // lane
+        stop = min(fld.shift + fld.width, (k + 1) * lane)
+        out.append((slice(at - fld.shift, stop - fld.shift), bus.byteenable[k]))
+        at = stop
+    return tuple(out)
 
 
 class RegisterBank(wiring.Component):
@@ -282,7 +300,7 @@ class RegisterBank(wiring.Component):
                 sl = slice(f.shift, f.shift + f.width)
                 if fp.readback is not None:
                     m.d.comb += value[sl].eq(fp.readback)
-                fp.logic.elaborate(m, fp, wr, wdata[sl], wmask[sl])
+                fp.logic.elaborate(m, fp, wr, wdata[sl], wmask[sl], _lanes(f, lane, bus))
             if reg.name in shadows:
                 # A shadow register returns what was latched by its partner's read.
                 m.d.comb += value.eq(shadows[reg.name])
