@@ -179,7 +179,6 @@ class QEPChannel(wiring.Component):
         # -- position counter with wrap: one adder (pos + inc, inc = +1, -1 or 0)
         #    and the two wrap cases of max_en
         width = len(self.pos)
-        top = (1 << (width - 1)) - 1            # largest signed position, then the smallest
         pos = Signal(width, name="pos")
         counted = Signal(width, name="counted")
         max_en = self._ctrl("max_en")
@@ -189,10 +188,16 @@ class QEPChannel(wiring.Component):
         m.d.comb += [at_max.eq(pos >= self.max), at_zero.eq(pos == 0)]
         wrap_up = count & up & max_en & at_max
         wrap_dn = count & ~up & max_en & at_zero
+        step = Signal(width, name="step")       # pos + inc
+        # The signed wraps from the sign bits of pos and pos + inc: counting up
+        # from 2^31 - 1 is the one step that turns the sign bit on, counting
+        # down from -2^31 the one that turns it off (no 32-bit compares).
+        sign, step_sign = pos[width - 1], step[width - 1]
         m.d.comb += [
-            counted.eq(Mux(wrap_up, 0, Mux(wrap_dn, self.max, (pos + inc)[:width]))),
-            ev["ovf"].eq(count & up & Mux(max_en, at_max, pos == top)),
-            ev["unf"].eq(count & ~up & Mux(max_en, at_zero, pos == top + 1)),
+            step.eq((pos + inc)[:width]),
+            counted.eq(Mux(wrap_up, 0, Mux(wrap_dn, self.max, step))),
+            ev["ovf"].eq(count & up & Mux(max_en, at_max, ~sign & step_sign)),
+            ev["unf"].eq(count & ~up & Mux(max_en, at_zero, sign & ~step_sign)),
         ]
 
         # -- index
