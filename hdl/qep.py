@@ -96,7 +96,8 @@ class QEPChannel(wiring.Component):
     docstring and :class:`hdl.model.qep.QEPChannelModel`, its golden model).
 
     Ports: raw pins ``a``, ``b``, ``index``; configuration ``ctrl``, ``max``,
-    ``ut_period``, ``wd_timeout``; one-cycle commands ``load`` (with
+    ``ut_period``, ``wd_timeout``, and ``filt_next`` (``ctrl.filt`` as it is
+    after this edge's write, for the filters' decision a cycle ahead); one-cycle commands ``load`` (with
     ``load_val``), ``snap``, ``rearm``, ``clr_perr``; register values out;
     ``events`` (one bit per source of :data:`hdl.spec.qep.EVENTS`, pulsed in
     the cycle whose edge sets the flag). Every port is as wide as the
@@ -110,7 +111,8 @@ class QEPChannel(wiring.Component):
             return CH[name]["value"].width
         super().__init__({
             "a": In(1), "b": In(1), "index": In(1),
-            "ctrl": In(DATA_WIDTH), "max": In(value("max")),
+            "ctrl": In(DATA_WIDTH), "filt_next": In(CH["ctrl"]["filt"].width),
+            "max": In(value("max")),
             "ut_period": In(value("ut_period")), "wd_timeout": In(value("wd_timeout")),
             "load": In(1), "load_val": In(value("load")), "snap": In(1), "rearm": In(1),
             "clr_perr": In(1),
@@ -128,21 +130,27 @@ class QEPChannel(wiring.Component):
         return self.ctrl[f.shift:f.shift + f.width]
 
     @staticmethod
-    def _filter(m, pin, n, name):
+    def _filter(m, pin, n_next, name):
+        """Synchronizer and glitch filter of one input; returns its output
+        ``out`` and ``nxt``, the output after this cycle's edge.
+
+        A change of the synchronized input ``s2`` is accepted when
+        ``cnt + 1 >= n`` (``n`` = ``ctrl.filt`` of the cycle). ``nxt`` is a
+        flip-flop that makes that decision a cycle ahead, from what ``s2``,
+        ``out``, ``cnt`` and ``n`` (``n_next``: the field with this edge's write)
+        become at this edge, so the decoder and the 32-bit adders behind it
+        start from flip-flops, not from the filter's compare.
+        """
         s1 = Signal(name=f"{name}_s1")
         s2 = Signal(name=f"{name}_s2")
         out = Signal(name=f"{name}_f")
         cnt = Signal(FILT_W, name=f"{name}_fcnt")
         nxt = Signal(name=f"{name}_fnxt")
-        m.d.sync += [s1.eq(pin), s2.eq(s1), out.eq(nxt)]
-        m.d.comb += nxt.eq(out)
-        with m.If(s2 == out):
-            m.d.sync += cnt.eq(0)
-        with m.Elif(cnt + 1 >= n):
-            m.d.comb += nxt.eq(s2)
-            m.d.sync += cnt.eq(0)
-        with m.Else():
-            m.d.sync += cnt.eq(cnt + 1)
+        cnt_next = Signal(FILT_W, name=f"{name}_fcnt_next")
+        # the count restarts when the input equals the output or the change is accepted
+        m.d.comb += cnt_next.eq(Mux((s2 == out) | (nxt != out), 0, cnt + 1))
+        m.d.sync += [s1.eq(pin), s2.eq(s1), out.eq(nxt), cnt.eq(cnt_next),
+                     nxt.eq(Mux((s1 != nxt) & (cnt_next + 1 >= n_next), s1, nxt))]
         return out, nxt
 
     def elaborate(self, platform):
@@ -150,12 +158,11 @@ class QEPChannel(wiring.Component):
         ev = {name: Signal(name=f"ev_{name}") for name in FLAGS}
         m.d.comb += self.events.eq(Cat(ev[name] for name in FLAGS))
 
-        n = self._ctrl("filt")
         mode = self._ctrl("mode")
         inv = self._ctrl("inv")
-        fa, na = self._filter(m, self.a, n, "a")
-        fb, nb = self._filter(m, self.b, n, "b")
-        fi, ni = self._filter(m, self.index, n, "i")
+        fa, na = self._filter(m, self.a, self.filt_next, "a")
+        fb, nb = self._filter(m, self.b, self.filt_next, "b")
+        fi, ni = self._filter(m, self.index, self.filt_next, "i")
         ca, cb = Signal(), Signal()
         m.d.comb += [ca.eq(na != fa), cb.eq(nb != fb)]
 
@@ -233,10 +240,9 @@ class QEPChannel(wiring.Component):
         ut_pos = Signal(len(self.ut_pos), name="ut_pos")
         ut_delta = Signal(len(self.ut_delta), name="ut_delta")
         acc_inc = Signal(len(self.ut_delta), name="acc_inc")
-        # acc + 1 and acc - 1 formed in parallel with the decoder's late count
-        # and up, then selected (acc + inc after them was the HX8K's critical path)
-        w_acc = len(acc)
-        m.d.comb += acc_inc.eq(Mux(count, Mux(up, (acc + 1)[:w_acc], (acc - 1)[:w_acc]), acc))
+        # count and up come from flip-flops (the filters decide a cycle ahead),
+        # so one adder acc + inc is no longer the long path it was
+        m.d.comb += acc_inc.eq((acc + inc)[:len(acc)])
         with m.If(self.ut_period == 0):
             m.d.sync += [ut_cnt.eq(0), acc.eq(acc_inc)]
         with m.Elif(ut_cnt + 1 >= self.ut_period):
@@ -376,7 +382,7 @@ class QEP(Peripheral):
                 m.d.comb += cv[f.shift:f.shift + f.width].eq(ctrl[f.name].data)
             events = EventManager(bank, EVENTS, prefix=f"ch{k}_", name=f"ch{k}_pending")
             m.d.comb += [
-                core.ctrl.eq(cv),
+                core.ctrl.eq(cv), core.filt_next.eq(ctrl["filt"].next),
                 core.max.eq(r("max")["value"].data),
                 core.ut_period.eq(r("ut_period")["value"].data),
                 core.wd_timeout.eq(r("wd_timeout")["value"].data),

@@ -17,7 +17,9 @@ access action through :data:`ACTION_LOGIC` (one small function per action):
 ====== =========================================================================
 R      the logic drives ``port.r_data``.
 RW     storage ``port.data``; ``port.w_stb`` pulses for one cycle when software
-       writes the field (one of its byte lanes enabled).
+       writes the field (one of its byte lanes enabled); ``port.next`` is the
+       value ``data`` takes at this edge (a write merged in; reset aside),
+       for logic that must see the configuration one cycle ahead.
 RW1C   status flag ``port.data``: the logic pulses ``port.set`` (bit-wise),
        software clears bits by writing 1. Set wins over clear.
 W1S    ``port.data``: software sets bits by writing 1, the logic clears them
@@ -84,9 +86,10 @@ def _r_logic(m, fp, wr, fw, fm, lanes):
 
 
 def _rw_logic(m, fp, wr, fw, fm, lanes):
-    m.d.comb += fp.w_stb.eq(wr & fm.any())
-    m.d.sync += fp.data.eq(Cat(Mux(wr & enable, fw[bits], fp.data[bits])
-                               for bits, enable in lanes))
+    m.d.comb += [fp.w_stb.eq(wr & fm.any()),
+                 fp.next.eq(Cat(Mux(wr & enable, fw[bits], fp.data[bits])
+                                for bits, enable in lanes))]
+    m.d.sync += fp.data.eq(fp.next)
 
 
 def _rw1c_logic(m, fp, wr, fw, fm, lanes):
@@ -112,7 +115,7 @@ def _w_logic(m, fp, wr, fw, fm, lanes):
 #: access action class -> its RTL
 ACTION_LOGIC = {
     type(R): ActionLogic(("r_data",), "r_data", _r_logic),
-    type(RW): ActionLogic(("data", "w_stb"), "data", _rw_logic),
+    type(RW): ActionLogic(("data", "w_stb", "next"), "data", _rw_logic),
     type(RW1C): ActionLogic(("data", "set"), "data", _rw1c_logic),
     type(W1S): ActionLogic(("data", "clr"), "data", _w1s_logic),
     type(W): ActionLogic(("w_stb", "w_data"), None, _w_logic),
@@ -130,7 +133,7 @@ def _logic_of(action) -> ActionLogic:
 class FieldPort:
     """The logic-side signals of one field (which exist depends on its access
     action, see :data:`ACTION_LOGIC`): ``r_data``, ``data``, ``w_stb``,
-    ``w_data``, ``set``, ``clr``."""
+    ``w_data``, ``set``, ``clr``, ``next``."""
 
     def __init__(self, reg_name, fld):
         self.field = fld
