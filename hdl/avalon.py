@@ -27,9 +27,11 @@ Conventions of this fabric
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
+from functools import reduce
 
-from amaranth.hdl import Module, Signal, Cat, Const, Elaboratable
+from amaranth.hdl import Module, Signal, Cat, Const, Elaboratable, Mux
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
@@ -238,35 +240,31 @@ class Decoder(wiring.Component):
         ]
         # The agent that answered the last read keeps driving readdata until the
         # next read, so hosts that sample one cycle late (readLatency = 1 BFMs,
-        # e.g. cocotb-bus's AvalonMaster) see the same value.
-        last = Signal(range(len(hits) + 1))     # 0: error responder, i + 1: agent i
+        # e.g. cocotb-bus's AvalonMaster) see the same value. ``last`` is one-hot
+        # (bit i: agent i; none: the error responder, which reads 0), and the
+        # read data is an AND-OR of the agents' readdata under the one-hot of
+        # this cycle's hits (reads) or ``last``: one gate input per bit and agent.
+        last = Signal(len(hits))
+        hit_vec = Cat(h for h, _ in hits)
+        sel = Signal(len(hits))
+        m.d.comb += sel.eq(Mux(bus.read, hit_vec, last))
+        with m.If(bus.read):
+            m.d.sync += last.eq(hit_vec)
         with m.If(~hit_any):
             m.d.comb += [
                 bus.waitrequest.eq(error.bus.waitrequest),
                 bus.response.eq(error.bus.response),
             ]
-            with m.If(bus.read):
-                m.d.sync += last.eq(0)
-        for i, (hit, sub) in enumerate(hits):
+        for hit, sub in hits:
             with m.If(hit):
                 m.d.comb += [
                     bus.waitrequest.eq(sub.waitrequest),
                     bus.response.eq(sub.response),
                 ]
-                with m.If(bus.read):
-                    m.d.sync += last.eq(i + 1)
-        with m.If(bus.read):
-            m.d.comb += bus.readdata.eq(error.bus.readdata)
-            for hit, sub in hits:
-                with m.If(hit):
-                    m.d.comb += bus.readdata.eq(sub.readdata)
-        with m.Else():
-            with m.Switch(last):
-                for i, (hit, sub) in enumerate(hits):
-                    with m.Case(i + 1):
-                        m.d.comb += bus.readdata.eq(sub.readdata)
-                with m.Default():           # 0: the error responder
-                    m.d.comb += bus.readdata.eq(error.bus.readdata)
+        width = len(bus.readdata)
+        data = [sub.readdata & sel[i].replicate(width) for i, (_, sub) in enumerate(hits)]
+        data.append(error.bus.readdata & (~sel.any()).replicate(width))
+        m.d.comb += bus.readdata.eq(reduce(operator.or_, data))
         return m
 
 
