@@ -130,16 +130,17 @@ class QEPChannel(wiring.Component):
         return self.ctrl[f.shift:f.shift + f.width]
 
     @staticmethod
-    def _filter(m, pin, n_next, name):
+    def _filter(m, pin, n_less, name):
         """Synchronizer and glitch filter of one input; returns its output
         ``out`` and ``nxt``, the output after this cycle's edge.
 
         A change of the synchronized input ``s2`` is accepted when
         ``cnt + 1 >= n`` (``n`` = ``ctrl.filt`` of the cycle). ``nxt`` is a
         flip-flop that makes that decision a cycle ahead, from what ``s2``,
-        ``out``, ``cnt`` and ``n`` (``n_next``: the field with this edge's write)
-        become at this edge, so the decoder and the 32-bit adders behind it
-        start from flip-flops, not from the filter's compare.
+        ``out`` and ``cnt`` become at this edge and ``n_less`` = max(n - 1, 0)
+        of the next cycle's ``n`` (``cnt + 1 >= n`` is ``cnt >= n_less``), so the
+        decoder and the 32-bit adders behind it start from flip-flops, not from
+        the filter's compare.
         """
         s1 = Signal(name=f"{name}_s1")
         s2 = Signal(name=f"{name}_s2")
@@ -150,7 +151,7 @@ class QEPChannel(wiring.Component):
         # the count restarts when the input equals the output or the change is accepted
         m.d.comb += cnt_next.eq(Mux((s2 == out) | (nxt != out), 0, cnt + 1))
         m.d.sync += [s1.eq(pin), s2.eq(s1), out.eq(nxt), cnt.eq(cnt_next),
-                     nxt.eq(Mux((s1 != nxt) & (cnt_next + 1 >= n_next), s1, nxt))]
+                     nxt.eq(Mux((s1 != nxt) & (cnt_next >= n_less), s1, nxt))]
         return out, nxt
 
     def elaborate(self, platform):
@@ -160,9 +161,12 @@ class QEPChannel(wiring.Component):
 
         mode = self._ctrl("mode")
         inv = self._ctrl("inv")
-        fa, na = self._filter(m, self.a, self.filt_next, "a")
-        fb, nb = self._filter(m, self.b, self.filt_next, "b")
-        fi, ni = self._filter(m, self.index, self.filt_next, "i")
+        # the next cycle's filter length less one (0 and 1: no filtering), for all three
+        n_less = Signal(FILT_W, name="filt_less")
+        m.d.comb += n_less.eq(Mux(self.filt_next == 0, 0, self.filt_next - 1))
+        fa, na = self._filter(m, self.a, n_less, "a")
+        fb, nb = self._filter(m, self.b, n_less, "b")
+        fi, ni = self._filter(m, self.index, n_less, "i")
         ca, cb = Signal(), Signal()
         m.d.comb += [ca.eq(na != fa), cb.eq(nb != fb)]
 
