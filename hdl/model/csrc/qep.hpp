@@ -45,7 +45,10 @@ namespace qep {
 
 // Two-flop synchronizer and digital glitch filter of one input
 // (hdl/qep.py QEPChannel._filter): `s1`, `s2` the synchronizer flops, `out`
-// the filtered value, `cnt` the count of samples that differ from it.
+// the filtered value, `cnt` the count of samples that differ from it. The RTL
+// also holds the filter's next output (next_out() in qep.cpp) in a flip-flop
+// `nxt`, decided a cycle ahead; it is a function of this state and ctrl.filt,
+// so the model derives it instead of storing it.
 struct Filter {
     uint32_t s1 = 0, s2 = 0, out = 0, cnt = 0;
 
