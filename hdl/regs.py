@@ -71,10 +71,11 @@ class ActionLogic(NamedTuple):
     ``wmask`` the field's slices of the write data and byte-lane mask, and
     ``lanes`` the field's bits by byte lane: ``(bits, enable)`` pairs, ``bits``
     a slice of the field and ``enable`` its lane's ``byteenable`` bit. RW
-    storage takes each lane as ``Mux(wr & enable, write data, data)``, which
-    maps to the flip-flops' clock enable (a merge ``(data & ~wmask) | (wdata &
-    wmask)`` cost a LUT per bit) and stays one expression per field for
-    Verilator (a slice assignment per lane ran its model 35 % slower).
+    storage is written under ``wr`` with each lane ``Mux(enable, write data,
+    data)``: that maps to the flip-flops' clock enable (a merge ``(data &
+    ~wmask) | (wdata & wmask)`` cost a LUT per bit), and under the ``If`` the
+    Verilator model evaluates it in a write's cycle only (a ``Mux(wr & enable,
+    ...)`` outside it cost the model ~575 instructions per cycle).
     """
     ports: tuple
     readback: str | None
@@ -86,10 +87,10 @@ def _r_logic(m, fp, wr, fw, fm, lanes):
 
 
 def _rw_logic(m, fp, wr, fw, fm, lanes):
-    m.d.comb += [fp.w_stb.eq(wr & fm.any()),
-                 fp.next.eq(Cat(Mux(wr & enable, fw[bits], fp.data[bits])
-                                for bits, enable in lanes))]
-    m.d.sync += fp.data.eq(fp.next)
+    merged = Cat(Mux(enable, fw[bits], fp.data[bits]) for bits, enable in lanes)
+    m.d.comb += [fp.w_stb.eq(wr & fm.any()), fp.next.eq(Mux(wr, merged, fp.data))]
+    with m.If(wr):
+        m.d.sync += fp.data.eq(merged)
 
 
 def _rw1c_logic(m, fp, wr, fw, fm, lanes):
