@@ -17,7 +17,9 @@ access action through :data:`ACTION_LOGIC` (one small function per action):
 ====== =========================================================================
 R      the logic drives ``port.r_data``.
 RW     storage ``port.data``; ``port.w_stb`` pulses for one cycle when software
-       writes the field (one of its byte lanes enabled).
+       writes the field (one of its byte lanes enabled); ``port.next`` is the
+       value ``data`` takes at this edge (a write merged in; reset aside),
+       for logic that must see the configuration one cycle ahead.
 RW1C   status flag ``port.data``: the logic pulses ``port.set`` (bit-wise),
        software clears bits by writing 1. Set wins over clear.
 W1S    ``port.data``: software sets bits by writing 1, the logic clears them
@@ -64,26 +66,34 @@ class ActionLogic(NamedTuple):
     """How the bank implements one access action.
 
     ``ports``: names of the field port's signals; ``readback``: the one a read
-    returns (``None``: reads 0); ``elaborate(m, port, wr, wdata, wmask)``: the
-    write-side logic, with ``wr`` the register's write strobe and ``wdata`` /
-    ``wmask`` the field's slices of the write data and byte-lane mask.
+    returns (``None``: reads 0); ``elaborate(m, port, wr, wdata, wmask, lanes)``:
+    the write-side logic, with ``wr`` the register's write strobe, ``wdata`` /
+    ``wmask`` the field's slices of the write data and byte-lane mask, and
+    ``lanes`` the field's bits by byte lane: ``(bits, enable)`` pairs, ``bits``
+    a slice of the field and ``enable`` its lane's ``byteenable`` bit. RW
+    storage is written under ``wr`` with each lane ``Mux(enable, write data,
+    data)``: that maps to the flip-flops' clock enable (a merge ``(data &
+    ~wmask) | (wdata & wmask)`` cost a LUT per bit), and under the ``If`` the
+    Verilator model evaluates it in a write's cycle only (a ``Mux(wr & enable,
+    ...)`` outside it cost the model ~575 instructions per cycle).
     """
     ports: tuple
     readback: str | None
     elaborate: Callable
 
 
-def _r_logic(m, fp, wr, fw, fm):
+def _r_logic(m, fp, wr, fw, fm, lanes):
     """R: nothing to write; the core logic drives ``r_data``."""
 
 
-def _rw_logic(m, fp, wr, fw, fm):
-    m.d.comb += fp.w_stb.eq(wr & fm.any())
+def _rw_logic(m, fp, wr, fw, fm, lanes):
+    merged = Cat(Mux(enable, fw[bits], fp.data[bits]) for bits, enable in lanes)
+    m.d.comb += [fp.w_stb.eq(wr & fm.any()), fp.next.eq(Mux(wr, merged, fp.data))]
     with m.If(wr):
-        m.d.sync += fp.data.eq((fp.data & ~fm) | (fw & fm))
+        m.d.sync += fp.data.eq(merged)
 
 
-def _rw1c_logic(m, fp, wr, fw, fm):
+def _rw1c_logic(m, fp, wr, fw, fm, lanes):
     width = len(fp.data)
     clear = Signal(width, name=f"{fp.name}__clear")
     m.d.comb += clear.eq(Const(0, width))
@@ -92,21 +102,21 @@ def _rw1c_logic(m, fp, wr, fw, fm):
     m.d.sync += fp.data.eq((fp.data & ~clear) | fp.set)
 
 
-def _w1s_logic(m, fp, wr, fw, fm):
+def _w1s_logic(m, fp, wr, fw, fm, lanes):
     setb = Signal(len(fp.data), name=f"{fp.name}__setb")
     with m.If(wr):
         m.d.comb += setb.eq(fw & fm)
     m.d.sync += fp.data.eq((fp.data & ~fp.clr) | setb)
 
 
-def _w_logic(m, fp, wr, fw, fm):
+def _w_logic(m, fp, wr, fw, fm, lanes):
     m.d.comb += [fp.w_stb.eq(wr & fm.any()), fp.w_data.eq(fw & fm)]
 
 
 #: access action class -> its RTL
 ACTION_LOGIC = {
     type(R): ActionLogic(("r_data",), "r_data", _r_logic),
-    type(RW): ActionLogic(("data", "w_stb"), "data", _rw_logic),
+    type(RW): ActionLogic(("data", "w_stb", "next"), "data", _rw_logic),
     type(RW1C): ActionLogic(("data", "set"), "data", _rw1c_logic),
     type(W1S): ActionLogic(("data", "clr"), "data", _w1s_logic),
     type(W): ActionLogic(("w_stb", "w_data"), None, _w_logic),
@@ -124,7 +134,7 @@ def _logic_of(action) -> ActionLogic:
 class FieldPort:
     """The logic-side signals of one field (which exist depends on its access
     action, see :data:`ACTION_LOGIC`): ``r_data``, ``data``, ``w_stb``,
-    ``w_data``, ``set``, ``clr``."""
+    ``w_data``, ``set``, ``clr``, ``next``."""
 
     def __init__(self, reg_name, fld):
         self.field = fld
@@ -183,6 +193,18 @@ def _check_placed(name, registers):
     # registers it changes nothing.
     placed, _ = place(name, registers)
     return tuple(placed)
+
+
+def _lanes(fld, lane, bus):
+    """A field's bits by byte lane: ``(slice of the field, byteenable bit)`` pairs."""
+    out = []
+    at = fld.shift
+    while at < fld.shift + fld.width:
+        k = at // lane
+        stop = min(fld.shift + fld.width, (k + 1) * lane)
+        out.append((slice(at - fld.shift, stop - fld.shift), bus.byteenable[k]))
+        at = stop
+    return tuple(out)
 
 
 class RegisterBank(wiring.Component):
@@ -282,7 +304,7 @@ class RegisterBank(wiring.Component):
                 sl = slice(f.shift, f.shift + f.width)
                 if fp.readback is not None:
                     m.d.comb += value[sl].eq(fp.readback)
-                fp.logic.elaborate(m, fp, wr, wdata[sl], wmask[sl])
+                fp.logic.elaborate(m, fp, wr, wdata[sl], wmask[sl], _lanes(f, lane, bus))
             if reg.name in shadows:
                 # A shadow register returns what was latched by its partner's read.
                 m.d.comb += value.eq(shadows[reg.name])
