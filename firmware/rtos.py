@@ -1011,12 +1011,22 @@ class Kernel:
         """Whether ``prio`` is a priority a task may have (0 .. OS_LOWEST_PRIO - 1)."""
         return not isinstance(prio, bool) and isinstance(prio, int) and 0 <= prio < self.lowest_prio
 
-    def _task_at(self, prio: int) -> "_TCB | None | Mutex":
-        """The task running at priority ``prio`` (a mutex that reserves it; None)."""
+    def _task_of(self, prio: object, missing: Err, reserved: Err, *,
+                 self_ok: bool = True) -> "_TCB | Err":
+        """The task at priority ``prio`` (``OS_PRIO_SELF``: the caller, if
+        ``self_ok``), or the error code a service returns instead:
+        ``OS_ERR_PRIO_INVALID``, ``missing`` (no task there) or ``reserved`` (a
+        mutex's reserved priority)."""
+        if self_ok and prio == OS_PRIO_SELF:
+            return missing if self._cur is None else self._cur
+        if not self._task_prio(prio):
+            return OS_ERR_PRIO_INVALID
         t = self._at.get(prio)
         if t is None:
             t = self._prio.get(prio)
-        return t
+        if t is None:
+            return missing
+        return t if isinstance(t, _TCB) else reserved
 
     def OSTaskSuspend(self, prio: int = OS_PRIO_SELF) -> Err:
         """``OSTaskSuspend``: take the task at ``prio`` (``OS_PRIO_SELF``: the
@@ -1024,20 +1034,13 @@ class Kernel:
         for meanwhile (a delay or pend still runs out; the task is then ready
         but stays suspended). ``yield`` it to suspend the caller at once."""
         self._charge(self._os_call)
-        if prio == OS_PRIO_SELF:
-            if self._cur is None:
-                raise OSUsageError("OSTaskSuspend(OS_PRIO_SELF) before OSStart()")
-            t = self._cur
-        elif prio == self.lowest_prio:
+        if prio == OS_PRIO_SELF and self._cur is None:
+            raise OSUsageError("OSTaskSuspend(OS_PRIO_SELF) before OSStart()")
+        if prio == self.lowest_prio:
             return OS_ERR_TASK_SUSPEND_IDLE
-        elif not self._task_prio(prio):
-            return OS_ERR_PRIO_INVALID
-        else:
-            t = self._task_at(prio)
-            if t is None:
-                return OS_ERR_TASK_SUSPEND_PRIO
-            if not isinstance(t, _TCB):
-                return OS_ERR_TASK_NOT_EXIST        # a mutex's reserved priority
+        t = self._task_of(prio, OS_ERR_TASK_SUSPEND_PRIO, OS_ERR_TASK_NOT_EXIST)
+        if t.__class__ is Err:
+            return t
         if t is self._idle:
             return OS_ERR_TASK_SUSPEND_IDLE
         if not t.suspended:
@@ -1053,13 +1056,9 @@ class Kernel:
         """``OSTaskResume``: undo :meth:`OSTaskSuspend`; the task is ready again
         if it no longer waits for anything. A scheduling point when yielded."""
         self._charge(self._os_call)
-        if not self._task_prio(prio):
-            return OS_ERR_PRIO_INVALID
-        t = self._task_at(prio)
-        if t is None:
-            return OS_ERR_TASK_RESUME_PRIO
-        if not isinstance(t, _TCB):
-            return OS_ERR_TASK_NOT_EXIST
+        t = self._task_of(prio, OS_ERR_TASK_RESUME_PRIO, OS_ERR_TASK_NOT_EXIST, self_ok=False)
+        if t.__class__ is Err:
+            return t
         if not t.suspended:
             return OS_ERR_TASK_NOT_SUSPENDED
         t.suspended = False
@@ -1075,11 +1074,9 @@ class Kernel:
         a timeout gets ``OS_ERR_TIMEOUT`` (uC/OS-II V2.9x), and a post before it
         runs still reaches it."""
         self._charge(self._os_call)
-        if not self._task_prio(prio):
-            return OS_ERR_PRIO_INVALID
-        t = self._task_at(prio)
-        if not isinstance(t, _TCB):
-            return OS_ERR_TASK_NOT_EXIST
+        t = self._task_of(prio, OS_ERR_TASK_NOT_EXIST, OS_ERR_TASK_NOT_EXIST, self_ok=False)
+        if t.__class__ is Err:
+            return t
         if not t.dly:
             return OS_ERR_TIME_NOT_DLY
         t.dly = 0
@@ -1102,11 +1099,9 @@ class Kernel:
             return OS_ERR_PRIO_INVALID
         if newprio in self._prio:
             return OS_ERR_PRIO_EXIST
-        t = self._cur if oldprio == OS_PRIO_SELF else self._task_at(oldprio)
-        if t is None:
-            return OS_ERR_PRIO
-        if not isinstance(t, _TCB):
-            return OS_ERR_TASK_NOT_EXIST
+        t = self._task_of(oldprio, OS_ERR_PRIO, OS_ERR_TASK_NOT_EXIST)
+        if t.__class__ is Err:
+            return t
         del self._prio[t.base_prio]
         self._prio[newprio] = t
         inherited = t.prio != t.base_prio
@@ -1126,16 +1121,9 @@ class Kernel:
         self._charge(self._os_call)
         if prio == self.lowest_prio:
             return OS_ERR_TASK_DEL_IDLE
-        if prio == OS_PRIO_SELF:
-            t = self._cur
-        elif not self._task_prio(prio):
-            return OS_ERR_PRIO_INVALID
-        else:
-            t = self._task_at(prio)
-        if t is None:
-            return OS_ERR_TASK_NOT_EXIST
-        if not isinstance(t, _TCB):
-            return OS_ERR_TASK_DEL
+        t = self._task_of(prio, OS_ERR_TASK_NOT_EXIST, OS_ERR_TASK_DEL)
+        if t.__class__ is Err:
+            return t
         self._kill(t)
         if t is not self._cur and t.gen is not None:
             t.gen.close()                   # the caller's generator closes when it leaves
