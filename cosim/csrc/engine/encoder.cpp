@@ -292,7 +292,7 @@ void EncoderBank::check_cycles(int64_t c0, int64_t c1) const {
                                     std::to_string(cycle_));
 }
 
-void EncoderBank::start(int64_t c0, int64_t c1, const double* a0, const double* r0,
+void EncoderBank::begin(int64_t c0, int64_t c1, const double* a0, const double* r0,
                         const double* a1, const double* r1) {
     check_cycles(c0, c1);
     const int64_t N = c1 - c0;
@@ -465,14 +465,9 @@ bool EncoderBank::complete() const {
     return true;
 }
 
-void EncoderBank::begin(int64_t c0, int64_t c1, const double* a0, const double* r0,
-                        const double* a1, const double* r1) {
-    start(c0, c1, a0, r0, a1, r1);
-}
-
 void EncoderBank::edges(int64_t c0, int64_t c1, const double* a0, const double* r0,
                         const double* a1, const double* r1, std::vector<EncoderEvent>& out) {
-    start(c0, c1, a0, r0, a1, r1);
+    begin(c0, c1, a0, r0, a1, r1);
     run_all();
     merge(INT64_MAX, [&out](const EncoderEvent& e) { out.push_back(e); });
 }
@@ -536,7 +531,7 @@ void EncoderBank::extend(int64_t end, std::vector<PinEvent>& out) {
 
 void EncoderBank::pin_events(int64_t c0, int64_t c1, const double* a0, const double* r0,
                              const double* a1, const double* r1, std::vector<PinEvent>& out) {
-    start(c0, c1, a0, r0, a1, r1);
+    begin(c0, c1, a0, r0, a1, r1);
     extend(INT64_MAX, out);
 }
 

@@ -166,10 +166,6 @@ private:
         Merger g;
     };
 
-    // check the cycles and set up every channel's cursor (nothing changes if
-    // it throws); advance the state to c1
-    void start(int64_t c0, int64_t c1, const double* a0, const double* r0, const double* a1,
-               const double* r1);
     // the levels of piece ``pi`` of cursor ``u``
     static void open_piece(Cursor& u);
     // solve channel ch's crossings until every group below offset k is closed
