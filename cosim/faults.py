@@ -94,7 +94,9 @@ class Fault:
     firmware : str or None
         Firmware fault: ``overrun``, ``stall``, ``crash``, ``missed_tick``, ``unmapped``.
     plant : dict
-        Scenario overrides (dotted keys) of a mechanics fault.
+        Scenario overrides (dotted keys) of a mechanics fault; a value may be a
+        function ``(scenario, at) -> value`` of the loaded scenario and the
+        injection time (s).
     max_error_m : float
         Tolerated faults: the largest tracking error after the injection may
         exceed the baseline's by at most this much (m).
@@ -186,7 +188,15 @@ FAULTS: tuple[Fault, ...] = (
           plant={"plant.slip": True, "plant.mu_traction": 0.3}, max_error_m=0.25),
     Fault("payload_step", "mechanics", "payload step to 100 kg (beyond the improved law's "
           "m_bounds of 20..80 kg)", "- (the adaptation saturates at its bound)", None, None,
-          "tolerate", "degrade: m_hat held at its bound, tracking goes on", max_error_m=0.05),
+          "tolerate", "degrade: m_hat held at its bound, tracking goes on", max_error_m=0.05,
+          plant={"plant.payload": lambda sc, at: [dict(t=e.t, m=e.m) for e in sc.plant.payload
+                                                  if e.t < at] + [dict(t=at, m=100.0)]}),
+    Fault("stalled_wheel", "mechanics", "wheel 1 locks (a jammed gearbox): its rotor stops "
+          "at once and stays stopped, the robot drags over it (the plant's slip model, "
+          "mu 0.6, whole run)", "QEP stall watchdog (wd flag, IRQ) after "
+          "qep_watchdog_periods", "qep_watchdog", 60.0, "stop", _STOP,
+          plant={"plant.slip": True,
+                 "plant.stall": lambda sc, at: [dict(t=at, wheel=CHANNEL + 1)]}),
     # -- drive (wheel 1's channel) ----------------------------------------------------------
     Fault("dac_stuck", "drive", "wheel 1's converter code stuck from the injection on",
           _STALL, "implausible", 1500.0, "stop",
@@ -336,10 +346,8 @@ def _scenario(cfg: CampaignConfig, fault: Fault | None):
     from .scenario import load_scenario
     from .sweep import scenario_with
     sc = load_scenario(cfg.scenario)
-    over = dict(fault.plant) if fault is not None else {}
-    if fault is not None and fault.name == "payload_step":
-        pay = [dict(t=e.t, m=e.m) for e in sc.plant.payload if e.t < cfg.at]
-        over["plant.payload"] = pay + [dict(t=cfg.at, m=100.0)]
+    over = {k: v(sc, cfg.at) if callable(v) else v
+            for k, v in (fault.plant.items() if fault is not None else ())}
     return scenario_with(sc.raw["_text"], over, cfg.scenario) if over else sc
 
 

@@ -120,6 +120,7 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
                                        np.asarray(sd, dtype=float)])
 
             from scipy.integrate import solve_ivp
+            y = np.concatenate([pl.enter(y[:pl.N_STATES], a, sc.plant), y[pl.N_STATES:]])
             sol = solve_ivp(rhs, (a, b), y, method="RK45", rtol=1e-7, atol=1e-9,
                             max_step=10 * dt, dense_output=True)
             if not sol.success:

@@ -20,6 +20,13 @@ Payload events change ``m`` (and optionally ``J``) at given times; the
 velocity is continuous across an event (the payload leaves or lands with the
 robot's velocity).
 
+A stalled wheel (``stall``, a :class:`WheelStall`; needs ``slip``): from its
+time on the wheel's rotor is locked (a jammed gear or a seized bearing).  Its
+rim speed is 0 from that instant (:func:`enter`: the state jumps there, as the
+jam stops the rotor at once) and stays 0, whatever its motor does; the ground
+still drags on the locked wheel through the traction law below, so the robot
+slides over it.
+
 Wheel slip (``slip=True``): every wheel gets its own rim-speed state ``w_i``
 with an effective rim mass ``m_w`` (motor + gear + wheel inertia reflected to
 the rim).  The motor drives the wheel, ``m_w w_i' = alpha U_i - beta w_i -
@@ -51,8 +58,8 @@ import numpy as np
 from firmware import kinematics as kin
 
 __all__ = [
-    "N_STATES", "STATE_LABELS", "PayloadEvent", "PlantParams",
-    "P_matrix", "dP_dtheta", "inertia_at", "f", "rk4_step", "step",
+    "N_STATES", "STATE_LABELS", "PayloadEvent", "WheelStall", "PlantParams",
+    "P_matrix", "dP_dtheta", "inertia_at", "enter", "f", "rk4_step", "step",
     "simulate", "initial_state", "wheel_angles", "wheel_speed", "ground_wheel_speed",
 ]
 
@@ -74,6 +81,20 @@ class PayloadEvent:
             raise ValueError(f"payload mass {self.m!r}, expected > 0 kg")
         if self.J is not None and not (self.J > 0.0):
             raise ValueError(f"payload inertia {self.J!r}, expected > 0 kg m^2")
+
+
+@dataclass(frozen=True)
+class WheelStall:
+    """From time ``t`` (s) on, wheel ``wheel`` (1, 2 or 3) is locked: its rim
+    speed is 0 (module docstring)."""
+    t: float
+    wheel: int
+
+    def __post_init__(self):
+        if not (isinstance(self.t, (int, float)) and math.isfinite(self.t) and self.t >= 0.0):
+            raise ValueError(f"stall time {self.t!r}, expected a finite number >= 0 s")
+        if isinstance(self.wheel, bool) or self.wheel not in (1, 2, 3):
+            raise ValueError(f"stall wheel {self.wheel!r}, expected 1, 2 or 3")
 
 
 @dataclass(frozen=True)
@@ -117,6 +138,9 @@ class PlantParams:
         Traction slope ``k_s`` at zero slip, N s/m.
     max_substep : float
         Largest RK4 sub-step used by :func:`step` when ``slip`` is on, s.
+    stall : tuple of WheelStall
+        Wheels that lock at given times (needs ``slip``: a locked wheel slides
+        on the ground).
     """
     L: float = 0.23
     R: float = 0.0508
@@ -135,6 +159,7 @@ class PlantParams:
     wheel_mass: float = 0.5
     slip_stiffness: float = 500.0
     max_substep: float = 2.5e-4
+    stall: tuple[WheelStall, ...] = field(default_factory=tuple)
 
     def __post_init__(self):
         for name in ("L", "R", "m", "J", "alpha", "friction_v_eps", "g",
@@ -152,11 +177,28 @@ class PlantParams:
         times = [e.t for e in self.payload]
         if times != sorted(times):
             raise ValueError(f"PlantParams.payload times {times!r}, expected sorted ascending")
+        if self.stall and not self.slip:
+            raise ValueError("PlantParams.stall needs slip = True: a locked wheel slides on "
+                             "the ground through the traction law")
 
     @property
     def breakpoints(self) -> tuple[float, ...]:
-        """Times (s) at which the dynamics change discontinuously."""
-        return tuple(e.t for e in self.payload)
+        """Times (s) at which the dynamics change discontinuously, ascending."""
+        if not self.stall:
+            return tuple(e.t for e in self.payload)
+        return tuple(sorted({e.t for e in self.payload} | {s.t for s in self.stall}))
+
+
+def enter(x: np.ndarray, t: float, params: PlantParams) -> np.ndarray:
+    """The state at the start of an interval that begins at ``t`` (s): the
+    rim speed of every wheel stalled by ``t`` is 0 (a copy when that changes
+    ``x``).  :func:`step`, :func:`simulate` and the continuous ideal mode call
+    it at every cut."""
+    for s in params.stall:
+        if t >= s.t and x[8 + s.wheel] != 0.0:
+            x = np.array(x, dtype=float)
+            x[8 + s.wheel] = 0.0
+    return x
 
 
 def inertia_at(t: float, params: PlantParams) -> tuple[float, float]:
@@ -293,6 +335,9 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: PlantParams) -> np.ndarray
         dx[9] = (a * u1 - b * w1 - fw * sg(w1) - C1) / mw
         dx[10] = (a * u2 - b * w2 - fw * sg(w2) - C2) / mw
         dx[11] = (a * u3 - b * w3 - fw * sg(w3) - C3) / mw
+        for st in params.stall:
+            if t >= st.t:
+                dx[8 + st.wheel] = 0.0                       # locked: w_i stays 0
     return dx
 
 
@@ -332,6 +377,8 @@ def step(x: np.ndarray, u: np.ndarray, t: float, dt: float,
     t_end = t + dt
     cuts = [t] + [b for b in params.breakpoints if t < b < t_end] + [t_end]
     for a, b in zip(cuts[:-1], cuts[1:]):
+        if params.stall:
+            x = enter(x, a, params)
         h = b - a
         n = max(1, math.ceil(h / params.max_substep - 1e-9)) if params.slip else 1
         hs = h / n
@@ -372,7 +419,8 @@ def ground_wheel_speed(x: np.ndarray, params: PlantParams) -> np.ndarray:
 def simulate(x0: np.ndarray, u_of_t, t_span: tuple[float, float], params: PlantParams,
              *, t_eval=None, rtol: float = 1e-8, atol: float = 1e-10,
              method: str = "RK45", max_step: float = np.inf):
-    """Integrate with :func:`scipy.integrate.solve_ivp`, restarting at payload events.
+    """Integrate with :func:`scipy.integrate.solve_ivp`, restarting at payload
+    events and wheel stalls.
 
     Parameters
     ----------
@@ -405,6 +453,8 @@ def simulate(x0: np.ndarray, u_of_t, t_span: tuple[float, float], params: PlantP
         def rhs(t, y, _a=a):
             # the payload in force on [a, b): f depends on t only through it
             return f(_a, y, u_of_t(t, y), params)
+
+        x = enter(x, a, params)
 
         sol = solve_ivp(rhs, (a, b), x, t_eval=te, rtol=rtol, atol=atol,
                         method=method, max_step=max_step, dense_output=True)

@@ -18,6 +18,7 @@ Layout (all SI units; defaults are the paper's values)::
                      friction_model, friction_v_eps, slip, mu_traction,
                      wheel_mass, slip_stiffness
     [[plant.payload]] t (s), m (kg), J (kg m^2, optional)
+    [[plant.stall]]  t (s), wheel (1..3): the wheel locks at t (needs slip = true)
     [initial]        r (m), phi (rad, or "goal"), theta (rad)
     [reference]      kind = limacon | rose | archimedes | point, and its
                      parameters a, b, k, phi0, phi_rate, theta, r, phi
@@ -62,7 +63,7 @@ from firmware.control.params import toml_checks
 from hdl.spec.dac import BITS as DAC_BITS
 
 from .args import UserError
-from .plant import PayloadEvent, PlantParams
+from .plant import PayloadEvent, PlantParams, WheelStall
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
            "scenario_names", "parse_scenario", "scenario_from_text", "with_rates", "key_path",
@@ -157,6 +158,8 @@ def _controller_schema() -> dict:
 
 
 _PAYLOAD = {"t": _F(NONNEG, required=True), "m": _F(POS, required=True), "J": _F(POS)}
+_STALL = {"t": _F(NONNEG, required=True),
+          "wheel": _F(_int(lambda v: v in (1, 2, 3), "1, 2 or 3"), required=True)}
 
 _SCHEMA: dict = {
     "scenario": {
@@ -175,6 +178,7 @@ _SCHEMA: dict = {
         "slip": _F(_bool, _P.slip), "mu_traction": _F(POS, _P.mu_traction),
         "wheel_mass": _F(POS, _P.wheel_mass), "slip_stiffness": _F(POS, _P.slip_stiffness),
         "payload": [_PAYLOAD],
+        "stall": [_STALL],
     },
     "initial": {
         "r": _F(POS, required=True),
@@ -368,7 +372,11 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     times = [e.t for e in payload]
     if times != sorted(times):
         raise ScenarioError(f"plant.payload: expected events sorted by t, got times {times!r}")
-    plant = PlantParams(payload=payload, **pl)
+    stall = tuple(WheelStall(e["t"], e["wheel"]) for e in pl.pop("stall"))
+    if stall and not pl["slip"]:
+        raise ScenarioError("plant.stall: expected plant.slip = true (a locked wheel slides "
+                            "on the ground), got slip = false")
+    plant = PlantParams(payload=payload, stall=stall, **pl)
     _check_rates(hw["clock_hz"], hw["control_hz"])
     hardware = HardwareConfig(hw["clock_hz"], hw["control_hz"], hw["encoder"]["counts_per_rev"],
                               hw["encoder"]["gear_ratio"], hw["dac"]["bits"], hw["dac"]["vref"],

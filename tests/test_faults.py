@@ -138,6 +138,21 @@ def test_supervisor_stops_on_a_qep_watchdog_trip():
     assert np.all(volts_after(r, sup["stopped"][0] + 100_000) == 0.0)
 
 
+def test_a_stalled_wheel_trips_the_qep_watchdog_and_stops_the_robot():
+    r = run("stalled_wheel")
+    after = r["truth_t"] >= CFG.at
+    psi = r["truth_x"][after, 6]
+    assert np.all(psi == psi[0]) and np.all(r["truth_x"][after, 9] == 0.0)   # locked
+    sup = r["report"]["supervisor"]
+    assert sup["stopped"][1].startswith("QEP watchdog: no edge of wheel 1")
+    lat = (sup["qep_watchdog"][0] - r["at_cycle"]) / r["clock_hz"]
+    assert 0.049 <= lat < 0.052               # qep_watchdog_periods = 50
+    assert np.all(volts_after(r, sup["stopped"][0] + 100_000) == 0.0)
+    k = np.searchsorted(r["truth_t"], sup["stopped"][0] / r["clock_hz"])
+    speed = np.hypot(r["truth_x"][k:, 3], r["truth_x"][k:, 4])
+    assert speed[-1] < 0.5 * speed[0]         # braking (at rest within 10 s: make faults)
+
+
 def test_supervisor_stops_on_an_implausible_speed():
     r = run("amp_saturated")
     sup = r["report"]["supervisor"]

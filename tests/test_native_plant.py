@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cosim import _engine, plant
-from cosim.plant import PayloadEvent, PlantParams
+from cosim.plant import PayloadEvent, PlantParams, WheelStall
 
 N_SAMPLES = 2000
 
@@ -28,6 +28,10 @@ CONFIGS = {
                               friction_model="coulomb", payload=(PayloadEvent(0.01, 40),)),
     "int-params-slip": PlantParams(friction_w=5, friction_t=0, slip=True, wheel_mass=1,
                                    friction_model="coulomb"),
+    # a wheel locks (its rim speed jumps to 0 at a cut), one at a payload event's instant
+    "stall-slip": PlantParams(slip=True, stall=(WheelStall(0.0125, 1),)),
+    "stall-payload-slip": PlantParams(payload=_EVENTS, slip=True, friction_model="coulomb",
+                                      stall=(WheelStall(0.0125, 2), WheelStall(0.015, 3))),
 }
 
 

@@ -150,3 +150,46 @@ def test_params_validation_messages():
         plant.PlantParams(payload=(plant.PayloadEvent(2.0, 40.0), plant.PayloadEvent(1.0, 40.0)))
     with pytest.raises(ValueError, match=r"step dt 0\.0, expected > 0 s"):
         plant.step(plant.initial_state(), np.zeros(3), 0.0, 0.0, plant.PlantParams())
+
+
+def test_stalled_wheel_locks_and_the_robot_slides_over_it():
+    # wheel 1 locks at 0.2 s: from then on its angle and rim speed hold, and
+    # the ground drags on it: with the motors off the robot comes to rest sooner
+    # than when it coasts on three free wheels
+    stall = plant.WheelStall(0.2, 1)
+    p = plant.PlantParams(slip=True, stall=(stall,))
+    free = plant.PlantParams(slip=True)
+    u = np.array([60.0, -30.0, -30.0])
+    x = plant.initial_state(params=p)
+    xf = x.copy()
+    for k in range(200):                       # 0.2 s, the last step ends on the stall
+        x = plant.step(x, u, k * 1e-3, 1e-3, p)
+        xf = plant.step(xf, u, k * 1e-3, 1e-3, free)
+    assert np.array_equal(x, xf)               # nothing changes before the stall
+    assert plant.wheel_speed(x)[0] > 0.1
+    psi = plant.wheel_angles(x)[0]
+    v_before = np.hypot(*x[3:5])
+    for k in range(200, 300):
+        x = plant.step(x, np.zeros(3), k * 1e-3, 1e-3, p)
+        xf = plant.step(xf, np.zeros(3), k * 1e-3, 1e-3, free)
+        assert plant.wheel_speed(x)[0] == 0.0
+        assert plant.wheel_angles(x)[0] == psi
+    assert np.hypot(*x[3:5]) < 0.6 * np.hypot(*xf[3:5]) < 0.6 * v_before
+    # a step that contains the stall instant: the same jump at the cut
+    y = plant.initial_state(params=p)
+    y[9] = 0.3
+    z = plant.step(y, u, 0.1995, 1e-3, p)
+    assert z[9] == 0.0
+    # the continuous (solve_ivp) path restarts there too
+    t, xs = plant.simulate(plant.initial_state(params=p), lambda t, x: u, (0.0, 0.3), p,
+                           t_eval=np.linspace(0.0, 0.3, 31))
+    assert np.all(xs[t >= 0.2, 9] == 0.0) and xs[t < 0.2, 9][-1] > 0.1
+
+
+def test_stall_validation_messages():
+    with pytest.raises(ValueError, match=r"stall needs slip = True"):
+        plant.PlantParams(stall=(plant.WheelStall(1.0, 1),))
+    with pytest.raises(ValueError, match=r"stall wheel 4, expected 1, 2 or 3"):
+        plant.WheelStall(1.0, 4)
+    with pytest.raises(ValueError, match=r"stall time -1.0, expected a finite number >= 0 s"):
+        plant.WheelStall(-1.0, 1)

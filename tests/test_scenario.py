@@ -121,6 +121,18 @@ def test_payload_validation():
         parse_scenario(d)
 
 
+def test_stall_validation():
+    d = shipped("limacon")
+    d["plant"]["stall"] = [{"t": 5.0, "wheel": 2}]
+    with pytest.raises(ScenarioError, match=r"^plant\.stall: expected plant\.slip = true"):
+        parse_scenario(d)
+    d["plant"]["slip"] = True
+    assert [(s.t, s.wheel) for s in parse_scenario(d).plant.stall] == [(5.0, 2)]
+    d["plant"]["stall"] = [{"t": 5.0, "wheel": 4}]
+    with pytest.raises(ScenarioError, match=r"^plant\.stall\[0\]\.wheel: expected 1, 2 or 3"):
+        parse_scenario(d)
+
+
 def test_unknown_scenario_name():
     with pytest.raises(ScenarioError, match=r"scenario 'nowhere' not found, expected a path or one of \["):
         load_scenario("nowhere")

@@ -83,6 +83,8 @@ cosim::PlantParams cosim::plant_params_from(const py::handle& obj) {
     p.wheel_mass = num(obj, "wheel_mass");
     p.slip_stiffness = num(obj, "slip_stiffness");
     p.max_substep = num(obj, "max_substep");
+    for (const py::handle s : obj.attr("stall"))
+        p.stall.push_back({num(s, "t"), py::cast<int>(s.attr("wheel"))});
     return p;
 }
 

@@ -3,6 +3,7 @@
 // block transcribes.
 #include "plant.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -42,6 +43,12 @@ void inertia_at(double t, const PlantParams& p, double& m, double& J) {
             break;
         }
     }
+}
+
+void enter(State& x, double t, const PlantParams& p) {
+    // for s in params.stall: if t >= s.t and x[8 + s.wheel] != 0.0: x[8 + s.wheel] = 0.0
+    for (const WheelStall& s : p.stall)
+        if (t >= s.t && x[8 + s.wheel] != 0.0) x[8 + s.wheel] = 0.0;
 }
 
 State f(double t, const State& x, const double* u, const PlantParams& p) {
@@ -121,6 +128,8 @@ State f(double t, const State& x, const double* u, const PlantParams& p) {
         dx[9] = (a * u1 - b * w1 - fsg(fw, fw_int, w1) - C1) / mw;
         dx[10] = (a * u2 - b * w2 - fsg(fw, fw_int, w2) - C2) / mw;
         dx[11] = (a * u3 - b * w3 - fsg(fw, fw_int, w3) - C3) / mw;
+        for (const WheelStall& st : p.stall)
+            if (t >= st.t) dx[8 + st.wheel] = 0.0;  // locked: w_i stays 0
     }
     return dx;
 }
@@ -150,6 +159,7 @@ State step(const State& x0, const double* u, double t, double dt, const PlantPar
     const double t_end = t + dt;
     // cuts = [t] + [b for b in params.breakpoints if t < b < t_end] + [t_end]
     auto interval = [&](double a, double b) {
+        if (!p.stall.empty()) enter(x, a, p);
         const double h = b - a;
         int64_t n = 1;
         if (p.slip) {
@@ -165,10 +175,25 @@ State step(const State& x0, const double* u, double t, double dt, const PlantPar
         }
     };
     double a = t;
-    for (const PayloadEvent& e : p.payload) {
-        if (t < e.t && e.t < t_end) {
-            interval(a, e.t);
-            a = e.t;
+    if (p.stall.empty()) {
+        for (const PayloadEvent& e : p.payload) {
+            if (t < e.t && e.t < t_end) {
+                interval(a, e.t);
+                a = e.t;
+            }
+        }
+    } else {
+        // breakpoints = sorted({payload times} | {stall times})
+        std::vector<double> cuts;
+        for (const PayloadEvent& e : p.payload) cuts.push_back(e.t);
+        for (const WheelStall& s : p.stall) cuts.push_back(s.t);
+        std::sort(cuts.begin(), cuts.end());
+        cuts.erase(std::unique(cuts.begin(), cuts.end()), cuts.end());
+        for (double b : cuts) {
+            if (t < b && b < t_end) {
+                interval(a, b);
+                a = b;
+            }
         }
     }
     interval(a, t_end);

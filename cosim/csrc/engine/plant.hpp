@@ -30,6 +30,13 @@ struct PayloadEvent {
     bool has_J;
 };
 
+//! cosim.plant.WheelStall: from time ``t`` (s) on, wheel ``wheel`` (1..3) is
+//! locked (its rim speed 0).
+struct WheelStall {
+    double t;
+    int wheel;
+};
+
 //! The fields of cosim.plant.PlantParams the dynamics use (SI units).  The
 //! Python dataclass validates them; nothing is checked again here.
 struct PlantParams {
@@ -52,6 +59,8 @@ struct PlantParams {
     double wheel_mass = 0.5;
     double slip_stiffness = 500.0;
     double max_substep = 2.5e-4;
+    //! needs ``slip`` (the dataclass checks it)
+    std::vector<WheelStall> stall;
     //! The friction magnitude was a Python int.  Under the Coulomb law Python
     //! then multiplies two ints, ``5 * -1 == -5`` (exact, as the double
     //! product) but ``0 * -1 == 0``, a +0.0 where the double product is -0.0.
@@ -62,6 +71,9 @@ struct PlantParams {
 //! cosim.plant.inertia_at: mass (kg) and inertia (kg m^2) in force at ``t`` (s).
 void inertia_at(double t, const PlantParams& p, double& m, double& J);
 
+//! cosim.plant.enter: zero the rim speed of every wheel stalled by ``t`` (s).
+void enter(State& x, double t, const PlantParams& p);
+
 //! cosim.plant.f: the state derivative at ``x`` under the voltages ``u[0..2]`` (V).
 State f(double t, const State& x, const double* u, const PlantParams& p);
 
@@ -69,7 +81,7 @@ State f(double t, const State& x, const double* u, const PlantParams& p);
 State rk4_step(const State& x, const double* u, double t, double dt, const PlantParams& p);
 
 //! cosim.plant.step: from ``t`` to ``t + dt`` (s), split exactly at payload
-//! events and, with slip, into sub-steps of at most ``max_substep``.
+//! events and wheel stalls and, with slip, into sub-steps of at most ``max_substep``.
 //! Throws std::invalid_argument unless ``dt > 0``, std::domain_error /
 //! std::overflow_error where Python's ``math.ceil`` of the sub-step count
 //! would raise (NaN / infinite interval) or the count would not fit 63 bits.
