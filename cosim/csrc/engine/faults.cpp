@@ -1,15 +1,13 @@
 // The fault stage of faults.hpp.
 #include "faults.hpp"
 
+#include "encoder.hpp"
+
 #include <algorithm>
 #include <stdexcept>
 #include <string>
 
 namespace cosim {
-
-namespace {
-constexpr int PORT_A = 0, PORT_B = 1;
-}
 
 FaultStage::FaultStage(std::vector<PinFault> pins, std::vector<DriveFault> drive,
                        int64_t horizon)
@@ -21,7 +19,7 @@ FaultStage::FaultStage(std::vector<PinFault> pins, std::vector<DriveFault> drive
         const PinFault& p = pf_[f];
         if (p.kind < PinFault::XOR || p.kind > PinFault::DROP)
             throw std::invalid_argument("pin fault kind " + std::to_string(p.kind));
-        if (p.kind != PinFault::DROP && (p.port < 0 || p.port > 2))
+        if (p.kind != PinFault::DROP && (p.port < PORT_A || p.port > PORT_INDEX))
             throw std::invalid_argument("pin fault port " + std::to_string(p.port) +
                                         ", expected 0 (a), 1 (b) or 2 (index)");
         if (p.start < 1 || p.end <= p.start)
@@ -70,7 +68,7 @@ uint32_t FaultStage::faulted(int port, int64_t cycle) const {
     for (std::size_t f = 0; f < pf_.size(); ++f) {
         const PinFault& p = pf_[f];
         if (p.kind == PinFault::DROP) {
-            if (s_.dropping[f] && port != 2)
+            if (s_.dropping[f] && port != PORT_INDEX)
                 v = (v & ~p.mask) | s_.drop_held[f][port];
             continue;
         }
@@ -99,7 +97,7 @@ void FaultStage::on_true(const PinEvent& e, std::vector<PinEvent>& out) {
     const uint32_t changed = s_.tru[p] ^ e.value;
     s_.tru[p] = e.value;
     bool release = false;
-    if (p != 2) {
+    if (p != PORT_INDEX) {
         for (std::size_t f = 0; f < pf_.size(); ++f) {
             const PinFault& d = pf_[f];
             if (d.kind != PinFault::DROP || !(changed & d.mask)) continue;
