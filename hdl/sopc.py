@@ -30,6 +30,7 @@ from .timer import IntervalTimer
 from .watchdog import Watchdog
 from .dac import DAC
 from .qep import QEP
+from .link import Link
 
 __all__ = ["SoPCConfig", "Slot", "SoPC", "RTL", "build", "slots", "memory_map", "silence",
            "ADDR_WIDTH", "DESIGN_VERSION"]
@@ -42,6 +43,7 @@ RTL = {
     "watchdog": Watchdog,
     "dac": DAC,
     "qep": QEP,
+    "link": Link,
 }
 
 

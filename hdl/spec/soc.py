@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from . import dac, intc, qep, sysid, timer, watchdog
+from . import dac, intc, link, qep, sysid, timer, watchdog
 from .memmap import MemoryMap, PeripheralDesc
 
 __all__ = ["SoPCConfig", "Slot", "Connection", "System", "slots", "connections", "system",
@@ -31,6 +31,7 @@ KINDS = {
     "watchdog": watchdog.describe,
     "dac": dac.describe,
     "qep": qep.describe,
+    "link": link.describe,
 }
 
 
@@ -45,9 +46,13 @@ class SoPCConfig:
         to derive default timer periods.
     qep_channels : int
         Number of quadrature encoder channels of the ``qep`` block (1..8).
+    link : bool
+        The link core (the PC network interface's frame buffers) is on the
+        SoPC; a board without a MAC or the room for it leaves it out.
     """
     clock_hz: int = 50_000_000
     qep_channels: int = 3
+    link: bool = True
 
     def __post_init__(self):
         if isinstance(self.clock_hz, bool) or not isinstance(self.clock_hz, int) or \
@@ -58,6 +63,8 @@ class SoPCConfig:
                 or not 1 <= self.qep_channels <= qep.MAX_CHANNELS):
             raise ValueError(f"qep_channels must be an integer in 1..{qep.MAX_CHANNELS}, not "
                              f"{self.qep_channels!r}")
+        if not isinstance(self.link, bool):
+            raise ValueError(f"link must be a bool, not {self.link!r}")
 
 
 @dataclass(frozen=True)
@@ -101,9 +108,11 @@ class Connection:
 
 
 def slots(config: SoPCConfig):
-    """The SoPC's IP cores, in address order."""
+    """The SoPC's IP cores: the robot's in address order, then the link core
+    (last, so that the ports and indices of the others are the same with it or
+    without it)."""
     c = config
-    return [
+    out = [
         Slot("sysid", 0x0000, "sysid", dict(version=DESIGN_VERSION, clock_hz=c.clock_hz)),
         Slot("intc", 0x0100, "interrupt_controller", dict(lines=32)),
         # 1 kHz control tick; the Intel timer's period register holds cycles - 1.
@@ -113,6 +122,10 @@ def slots(config: SoPCConfig):
         Slot("dac", 0x0400, "dac", dict(channels=3, clock_hz=c.clock_hz)),
         Slot("qep", 0x1000, "qep", dict(channels=c.qep_channels), irq=2),
     ]
+    if c.link:
+        # a free window between the DAC and the QEP block (none of the others moves)
+        out.append(Slot("link", 0x0500, "link", {}, irq=3))
+    return out
 
 
 def connections(config: SoPCConfig):

@@ -9,6 +9,7 @@ void bind_timer(py::module_&);
 void bind_watchdog(py::module_&);
 void bind_dac(py::module_&);
 void bind_qep(py::module_&);
+void bind_link(py::module_&);
 void bind_sopc(py::module_&);
 
 PYBIND11_MODULE(_cores, m) {
@@ -19,5 +20,6 @@ PYBIND11_MODULE(_cores, m) {
     bind_watchdog(m);
     bind_dac(m);
     bind_qep(m);
+    bind_link(m);
     bind_sopc(m);
 }

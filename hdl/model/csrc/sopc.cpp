@@ -6,6 +6,7 @@
 
 #include "dac.hpp"
 #include "intc.hpp"
+#include "link.hpp"
 #include "qep.hpp"
 #include "sysid.hpp"
 #include "timer.hpp"
@@ -52,6 +53,9 @@ const std::map<std::string, Factory>& kinds() {
          }},
         {"qep", [](const std::string& k, const Params& p) -> std::unique_ptr<CoreModel> {
              return std::make_unique<QepModel>(param(k, p, "channels"));
+         }},
+        {"link", [](const std::string&, const Params&) -> std::unique_ptr<CoreModel> {
+             return std::make_unique<LinkModel>();
          }},
     };
     return table;
