@@ -13,6 +13,11 @@ operations, all in integer clock cycles (DESIGN.md decisions 1 and 3):
 ``irq`` / ``outputs`` / ``take_output_events()``
     the IRQ line and the output pins now, and every output change since the
     last call.
+``push_rx_frame(frame)`` / ``pop_tx_frame()``
+    the link core's frame stream (:mod:`hdl.link`), when the SoPC has one: a
+    frame queued for its RX stream goes in one byte per cycle from the next
+    operation on (merged with the operations' own pin changes); a frame the
+    core sent, reassembled from its TX output events.
 
 Cycle conventions (the same on every backend, and tested):
 
@@ -31,10 +36,11 @@ Verilog (``qep__a``); inputs not mentioned keep their value.
 
 from __future__ import annotations
 
+import heapq
 import queue
 import threading
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from hdl.spec.bus import Response
 from hdl.sim import BusTimeout, _transfer
@@ -62,12 +68,62 @@ class AdvanceResult:
     pins_used: int
 
 
+#: the kind of the link core (hdl.spec.link) and its stream pins by role
+LINK_KIND = "link"
+_RX = ("rx_data", "rx_valid", "rx_last", "rx_err")
+_TX = ("tx_data", "tx_valid", "tx_last")
+
+
+class _TxFrames:
+    """The link core's TX frames, reassembled from the output events of its
+    stream pins: an event ``(c, port, v)`` holds from cycle ``c`` on, and
+    every cycle with ``tx_valid`` carries one byte, the frame's last with
+    ``tx_last`` (one cycle: a frame is followed by at least one idle cycle)."""
+
+    def __init__(self, ports):
+        self.role = dict(zip(ports, _TX))      # port name -> role
+        self.vals = dict.fromkeys(_TX, 0)
+        self.at = 0                            # first cycle not yet taken
+        self.current = bytearray()
+        self.frames = []                       # (cycle of the last byte, bytes)
+
+    def _take(self, until):
+        """The bytes of cycles ``at .. until - 1`` under the current values."""
+        n = until - self.at
+        if n > 0 and self.vals["tx_valid"]:
+            if self.vals["tx_last"]:
+                self.current.append(self.vals["tx_data"])
+                self.frames.append((self.at, bytes(self.current)))
+                self.current = bytearray()
+                n -= 1
+                if n and self.vals["tx_valid"]:
+                    self.current += bytes([self.vals["tx_data"]]) * n
+            else:
+                self.current += bytes([self.vals["tx_data"]]) * n
+        self.at = max(self.at, until)
+
+    def feed(self, events):
+        role = self.role
+        for c, port, v in events:
+            r = role.get(port)
+            if r is not None:
+                self._take(c)
+                self.vals[r] = v
+
+    def flush(self, now):
+        """Take the bytes up to and including cycle ``now`` (the outputs now)."""
+        self._take(now + 1)
+
+
 class HardwareBackend(ABC):
     """What the engine needs from a simulated SoPC.
 
-    Subclasses set ``_in_w`` / ``_out_w`` (port name -> width) and keep the
-    IRQ level in ``_irq``, the output pins in ``_out_val`` and the output
-    changes not yet taken in ``_events``; the accessors below read those.
+    Subclasses implement ``_advance``, ``_read`` and ``_write`` (the public
+    methods add the link core's queued RX stream to the pin changes they are
+    given), set ``_in_w`` / ``_out_w`` (port name -> width) and keep the IRQ
+    level in ``_irq``, the output pins in ``_out_val`` and the output changes
+    not yet taken in ``_events`` (or override ``_take_raw_events``); the
+    accessors below read those.
     """
 
     name = "abstract"
@@ -82,6 +138,11 @@ class HardwareBackend(ABC):
         self._irq = False
         self._out_val = {}
         self._events = []
+        self._rx_queue = []        # (cycle, port, value) of frames pushed, not yet driven
+        self._rx_free = 0          # first cycle after the frames queued
+        self._held = []            # output events drained for the TX frames, not yet taken
+        self._link = next((p for p in memory_map.peripherals if p.kind == LINK_KIND), None)
+        self._tx = _TxFrames(self._link_ports(_TX)) if self._link is not None else None
 
     @property
     def input_ports(self) -> dict:
@@ -93,15 +154,39 @@ class HardwareBackend(ABC):
         """Output pin ports, name -> width."""
         return self._out_w
 
-    @abstractmethod
     def advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False) -> AdvanceResult:
-        ...
+        """Run up to ``n`` cycles with the pin changes ``pins`` (see the module)."""
+        if not self._rx_queue:
+            return self._advance(n, pins, stop_on_irq=stop_on_irq,
+                                 stop_on_output=stop_on_output)
+        merged, tags = self._merge_rx(pins)
+        r = self._advance(n, merged, stop_on_irq=stop_on_irq, stop_on_output=stop_on_output)
+        return replace(r, pins_used=self._rx_used(tags, r.pins_used))
+
+    def read(self, address, pins=()) -> BusResult:
+        """One bus read of ``address`` (see the module)."""
+        if not self._rx_queue:
+            return self._read(address, pins)
+        merged, tags = self._merge_rx(pins)
+        r = self._read(address, merged)
+        return replace(r, pins_used=self._rx_used(tags, r.pins_used))
+
+    def write(self, address, data, byteenable=0xF, pins=()) -> BusResult:
+        """One bus write of ``data`` to ``address`` (see the module)."""
+        if not self._rx_queue:
+            return self._write(address, data, byteenable, pins)
+        merged, tags = self._merge_rx(pins)
+        r = self._write(address, data, byteenable, merged)
+        return replace(r, pins_used=self._rx_used(tags, r.pins_used))
 
     @abstractmethod
-    def read(self, address, pins=()) -> BusResult: ...
+    def _advance(self, n, pins, *, stop_on_irq, stop_on_output) -> AdvanceResult: ...
 
     @abstractmethod
-    def write(self, address, data, byteenable=0xF, pins=()) -> BusResult: ...
+    def _read(self, address, pins) -> BusResult: ...
+
+    @abstractmethod
+    def _write(self, address, data, byteenable, pins) -> BusResult: ...
 
     @property
     def irq(self) -> bool:
@@ -115,11 +200,78 @@ class HardwareBackend(ABC):
 
     def take_output_events(self) -> list:
         """Every output change ``(cycle, port, value)`` since the last call."""
+        ev = self._drain()
+        if self._held:
+            ev, self._held = self._held + ev, []
+        return ev
+
+    def _take_raw_events(self) -> list:
         ev, self._events = self._events, []
+        return ev
+
+    def _drain(self):
+        ev = self._take_raw_events()
+        if self._tx is not None:
+            self._tx.feed(ev)
         return ev
 
     def close(self):
         pass
+
+    # -- the link core's frame stream ---------------------------------------------
+    def _link_ports(self, roles):
+        if self._link is None:
+            raise BackendError("the SoPC has no link core (SoPCConfig(link=True))")
+        return [f"{self._link.name}__{r}" for r in roles]
+
+    def push_rx_frame(self, frame, *, err_at=None) -> int:
+        """Queue ``frame`` (1..FRAME_BYTES bytes, longer ones to test the core's
+        limit) for the link core's RX stream: one byte per cycle from the
+        current cycle, or from the cycle after the frames queued before it (one
+        idle cycle between frames), the last with ``rx_last``; byte ``err_at``
+        (if given) with ``rx_err``. The bytes go in with the next operations;
+        returns the cycle of the first byte."""
+        frame = bytes(frame)
+        if not frame:
+            raise BackendError("push_rx_frame: a frame has at least one byte")
+        if err_at is not None and not 0 <= err_at < len(frame):
+            raise BackendError(f"push_rx_frame: err_at {err_at!r} is not a byte of the "
+                               f"{len(frame)}-byte frame")
+        data, valid, last, err = self._link_ports(_RX)
+        c0 = max(self.cycle, self._rx_free)
+        ev = self._rx_queue
+        ev.append((c0, valid, 1))
+        for i, b in enumerate(frame):
+            ev.append((c0 + i, data, b))
+            if i == err_at:
+                ev += [(c0 + i, err, 1), (c0 + i + 1, err, 0)]
+        n = len(frame)
+        ev += [(c0 + n - 1, last, 1), (c0 + n, valid, 0), (c0 + n, last, 0)]
+        ev.sort(key=lambda e: e[0])
+        self._rx_free = c0 + n + 1
+        return c0
+
+    def pop_tx_frame(self):
+        """The oldest frame the link core has sent and not yet popped, as
+        ``bytes`` (its last byte on the stream by the current cycle), or None."""
+        self._link_ports(_TX)          # (the error without a link core)
+        self._held += self._drain()
+        self._tx.flush(self.cycle)
+        return self._tx.frames.pop(0)[1] if self._tx.frames else None
+
+    def _merge_rx(self, pins):
+        """The caller's pin changes merged with the queued RX stream (the caller's
+        first in a cycle), and the tags (0: caller's, 1: queued) in merged order."""
+        merged = list(heapq.merge(((c, p, v, 0) for c, p, v in pins),
+                                  ((c, p, v, 1) for c, p, v in self._rx_queue),
+                                  key=lambda e: e[0]))
+        return [e[:3] for e in merged], [e[3] for e in merged]
+
+    def _rx_used(self, tags, used):
+        """Drop the queued RX changes the operation used; the caller's count."""
+        taken = sum(tags[:used])
+        del self._rx_queue[:taken]
+        return used - taken
 
     # -- shared checks ---------------------------------------------------------
     def _check_pins(self, pins, n):
@@ -233,7 +385,7 @@ class PysimBackend(HardwareBackend):
                     self._observe(ctx)
                     result = None
                 elif cmd[0] == "advance":
-                    result = await self._advance(ctx, *cmd[1:])
+                    result = await self._sim_advance(ctx, *cmd[1:])
                 elif cmd[0] == "transfer":
                     result = await self._transfer(ctx, bus, *cmd[1:])
                 else:
@@ -265,7 +417,7 @@ class PysimBackend(HardwareBackend):
         self.cycle += 1
         return k, self._observe(ctx)
 
-    async def _advance(self, ctx, n, pins, stop_on_irq, stop_on_output):
+    async def _sim_advance(self, ctx, n, pins, stop_on_irq, stop_on_output):
         k = 0
         done = 0
         reason = "done"
@@ -308,20 +460,20 @@ class PysimBackend(HardwareBackend):
         return k
 
     # -- HardwareBackend -----------------------------------------------------------
-    def advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False):
+    def _advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False):
         if n <= 0:
             return AdvanceResult(0, "done", 0)
         end = self._check_pins(pins, n)
         pins = [p for p in pins if p[0] < end]
         return self._call(("advance", n, pins, stop_on_irq, stop_on_output))
 
-    def read(self, address, pins=()):
+    def _read(self, address, pins=()):
         self._check_pins(pins, 0)
         res, start = self._call(("transfer", False, address, 0, 0xF, list(pins)))
         self._record(start, "read", address, res.data, res.response)
         return res
 
-    def write(self, address, data, byteenable=0xF, pins=()):
+    def _write(self, address, data, byteenable=0xF, pins=()):
         self._check_pins(pins, 0)
         res, start = self._call(("transfer", True, address, data, byteenable, list(pins)))
         self._record(start, "write", address, data, res.response)

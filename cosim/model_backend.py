@@ -109,7 +109,7 @@ class ModelBackend(HardwareBackend):
     def outputs(self) -> dict:
         return dict(zip(self._out_names, self._soc.outputs()))
 
-    def take_output_events(self) -> list:
+    def _take_raw_events(self) -> list:
         return self._soc.take_output_events()
 
     def peek(self, address: int) -> int:
@@ -122,7 +122,7 @@ class ModelBackend(HardwareBackend):
         self._check_pins(pins, n)           # raises the precise BackendError
         raise BackendError(f"internal: the native model refused the pin events {pins!r}")
 
-    def advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False):
+    def _advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False):
         if n <= 0:
             return AdvanceResult(0, "done", 0)
         r = self._soc.advance(n, pins, stop_on_irq, stop_on_output)
@@ -131,7 +131,7 @@ class ModelBackend(HardwareBackend):
         cycles, reason, used, self.cycle, self._irq = r
         return AdvanceResult(cycles, reason, used)
 
-    def read(self, address, pins=()):
+    def _read(self, address, pins=()):
         start = self.cycle
         r = self._soc.transfer(False, address, 0, 0xF, pins)
         if r is None:
@@ -141,7 +141,7 @@ class ModelBackend(HardwareBackend):
             self.transfers.append((start, "read", address, data, resp))
         return BusResult(data, _RESPONSES[resp], cycles, used)
 
-    def write(self, address, data, byteenable=0xF, pins=()):
+    def _write(self, address, data, byteenable=0xF, pins=()):
         start = self.cycle
         r = self._soc.transfer(True, address, data & 0xFFFF_FFFF, byteenable & 0xF, pins)
         if r is None:

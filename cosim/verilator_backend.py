@@ -500,7 +500,7 @@ class VerilatorBackend(HardwareBackend):
                 break
 
     # -- HardwareBackend ------------------------------------------------------------------------
-    def advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False):
+    def _advance(self, n, pins=(), *, stop_on_irq=False, stop_on_output=False):
         if n <= 0:
             return AdvanceResult(0, "done", 0)
         if self._h is None:
@@ -547,10 +547,10 @@ class VerilatorBackend(HardwareBackend):
                      data if write else rdata, res.response)
         return res
 
-    def read(self, address, pins=()):
+    def _read(self, address, pins=()):
         return self._transfer(False, address, 0, 0xF, pins)
 
-    def write(self, address, data, byteenable=0xF, pins=()):
+    def _write(self, address, data, byteenable=0xF, pins=()):
         return self._transfer(True, address, data, byteenable, pins)
 
 

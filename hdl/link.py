@@ -52,11 +52,16 @@ from amaranth.lib.memory import Memory
 from .peripheral import Peripheral
 from .regs import EventManager
 from .spec import link as spec
+from .spec.base import DATA_WIDTH
 from .spec.link import FRAME_BYTES, FRAME_WORDS, LEN_WIDTH, EVENTS
 
 __all__ = ["Link"]
 
+#: bits of a RAM word address, of a stream byte, byte lanes per word and their index bits
 _WORD_BITS = (FRAME_WORDS - 1).bit_length()
+_BYTE = spec.BYTE_BITS
+_LANES = DATA_WIDTH // _BYTE
+_LANE_BITS = (_LANES - 1).bit_length()
 
 
 class Link(Peripheral):
@@ -85,7 +90,7 @@ class Link(Peripheral):
         ev = {s.name: Signal(name=f"ev_{s.name}") for s in EVENTS}
 
         # -- RX ----------------------------------------------------------------
-        m.submodules.rx_mem = rx_mem = Memory(shape=32, depth=FRAME_WORDS, init=[])
+        m.submodules.rx_mem = rx_mem = Memory(shape=DATA_WIDTH, depth=FRAME_WORDS, init=[])
         rx_wp = rx_mem.write_port()
         rx_rp = rx_mem.read_port()
         rx_full = Signal()
@@ -93,21 +98,22 @@ class Link(Peripheral):
         rx_cnt = Signal(LEN_WIDTH)          # bytes of the arriving frame so far (saturates)
         rx_drop = Signal()                  # the arriving frame found the buffer full
         rx_bad = Signal()                   # the arriving frame had rx_err or is too long
-        rx_asm = Signal(24)                 # lanes 0..2 of the word being assembled
+        rx_asm = Signal((_LANES - 1) * _BYTE)   # the lanes before the last of the word
         rd_ptr = Signal(_WORD_BITS)
 
         first = rx_cnt == 0
         drop = Mux(first, rx_full, rx_drop)
         too_long = rx_cnt[LEN_WIDTH - 1]    # rx_cnt == FRAME_BYTES
         bad = (~first & rx_bad) | pins.rx_err | too_long
-        lane = rx_cnt[:2]
+        lane = rx_cnt[:_LANE_BITS]
+        top = _LANES - 1
         byte = pins.rx_data
-        word = Cat(*(Mux(lane == i, byte, Mux(lane > i, rx_asm[8 * i:8 * i + 8], 0))
-                     for i in range(3)), Mux(lane == 3, byte, 0))
+        word = Cat(*(Mux(lane == i, byte, Mux(lane > i, rx_asm.word_select(i, _BYTE), 0))
+                     for i in range(top)), Mux(lane == top, byte, 0))
         m.d.comb += [
-            rx_wp.addr.eq(rx_cnt[2:2 + _WORD_BITS]),
+            rx_wp.addr.eq(rx_cnt[_LANE_BITS:_LANE_BITS + _WORD_BITS]),
             rx_wp.data.eq(word),
-            rx_wp.en.eq(pins.rx_valid & ~drop & ~too_long & ((lane == 3) | pins.rx_last)),
+            rx_wp.en.eq(pins.rx_valid & ~drop & ~too_long & ((lane == top) | pins.rx_last)),
             rx_rp.addr.eq(rd_ptr),
         ]
         with m.If(r["rx_data"].r_stb):
@@ -117,9 +123,9 @@ class Link(Peripheral):
             m.d.sync += [rx_full.eq(0), rd_ptr.eq(0)]
         with m.If(pins.rx_valid):
             with m.If(~drop):
-                for i in range(3):
+                for i in range(top):
                     with m.If(lane == i):
-                        m.d.sync += rx_asm[8 * i:8 * i + 8].eq(byte)
+                        m.d.sync += rx_asm.word_select(i, _BYTE).eq(byte)
             with m.If(pins.rx_last):
                 m.d.sync += [rx_cnt.eq(0), rx_drop.eq(0), rx_bad.eq(0)]
                 with m.If(drop):
@@ -135,7 +141,7 @@ class Link(Peripheral):
                     m.d.sync += rx_cnt.eq(rx_cnt + 1)
 
         # -- TX ----------------------------------------------------------------
-        m.submodules.tx_mem = tx_mem = Memory(shape=32, depth=FRAME_WORDS, init=[])
+        m.submodules.tx_mem = tx_mem = Memory(shape=DATA_WIDTH, depth=FRAME_WORDS, init=[])
         tx_wp = tx_mem.write_port()
         tx_rp = tx_mem.read_port()
         tx_busy = Signal()
@@ -143,7 +149,7 @@ class Link(Peripheral):
         wr_ptr = Signal(_WORD_BITS)
         out_valid = Signal()
         out_last = Signal()
-        out_lane = Signal(2)
+        out_lane = Signal(_LANE_BITS)
         tx_len = r["tx_len"]["value"].data
         wdata = r["tx_data"]["value"]
         send = r["tx_ctrl"]["send"]
@@ -151,7 +157,7 @@ class Link(Peripheral):
             tx_wp.addr.eq(wr_ptr),
             tx_wp.data.eq(wdata.w_data),
             tx_wp.en.eq(wdata.w_stb & ~tx_busy),
-            tx_rp.addr.eq(tx_cnt[2:2 + _WORD_BITS]),
+            tx_rp.addr.eq(tx_cnt[_LANE_BITS:_LANE_BITS + _WORD_BITS]),
         ]
         with m.If(wdata.w_stb):
             with m.If(tx_busy):
@@ -160,7 +166,7 @@ class Link(Peripheral):
                 m.d.sync += wr_ptr.eq(wr_ptr + 1)
         m.d.sync += out_valid.eq(tx_busy)
         with m.If(tx_busy):
-            m.d.sync += [out_lane.eq(tx_cnt[:2]), out_last.eq(tx_cnt == tx_len - 1),
+            m.d.sync += [out_lane.eq(tx_cnt[:_LANE_BITS]), out_last.eq(tx_cnt == tx_len - 1),
                          tx_cnt.eq(tx_cnt + 1)]
             with m.If(tx_cnt == tx_len - 1):
                 m.d.sync += tx_busy.eq(0)
@@ -172,9 +178,8 @@ class Link(Peripheral):
                 m.d.comb += ev["tx_error"].eq(1)
             with m.Else():
                 m.d.sync += [tx_busy.eq(1), tx_cnt.eq(0), wr_ptr.eq(0)]
-        lanes = [tx_rp.data[8 * i:8 * i + 8] for i in range(4)]
         m.d.comb += [
-            pins.tx_data.eq(Mux(out_valid, Cat(lanes).word_select(out_lane, 8), 0)),
+            pins.tx_data.eq(Mux(out_valid, tx_rp.data.word_select(out_lane, _BYTE), 0)),
             pins.tx_valid.eq(out_valid),
             pins.tx_last.eq(out_last),
         ]

@@ -14,14 +14,17 @@ cycle: :mod:`hdl.link`; the frame format the firmware puts in the buffers:
 
 from __future__ import annotations
 
-from .base import (EventSource, Field, Pin, Register, core, event_registers, R, RW, W)
+from .base import (DATA_WIDTH, EventSource, Field, Pin, Register, core, event_registers,
+                   R, RW, W)
 
-__all__ = ["describe", "FRAME_BYTES", "FRAME_WORDS", "LEN_WIDTH", "EVENTS"]
+__all__ = ["describe", "FRAME_BYTES", "BYTE_BITS", "FRAME_WORDS", "LEN_WIDTH", "EVENTS"]
 
 #: Bytes of one frame buffer: the longest frame the link carries.
 FRAME_BYTES = 1024
-#: 32-bit words of one frame buffer (the depth of each block RAM).
-FRAME_WORDS = FRAME_BYTES // 4
+#: Bits of a stream byte.
+BYTE_BITS = 8
+#: Bus words of one frame buffer (the depth of each block RAM).
+FRAME_WORDS = FRAME_BYTES * BYTE_BITS // DATA_WIDTH
 #: Bits of a frame length (0..FRAME_BYTES).
 LEN_WIDTH = FRAME_BYTES.bit_length()
 
@@ -70,12 +73,12 @@ def describe():
     ]
     return core("link", "Frame link: RX and TX frame buffers in block RAM on a byte stream "
                 "of frames (the on-chip end of the PC network interface)", {}, items,
-                pins=(Pin("rx_data", 8, "in", "RX stream byte"),
+                pins=(Pin("rx_data", BYTE_BITS, "in", "RX stream byte"),
                       Pin("rx_valid", 1, "in", "RX stream: rx_data holds a byte this cycle"),
                       Pin("rx_last", 1, "in", "RX stream: the byte is the frame's last"),
                       Pin("rx_err", 1, "in", "RX stream: the byte is bad (the frame is "
                           "dropped)"),
-                      Pin("tx_data", 8, "out", "TX stream byte (0 while not valid)"),
+                      Pin("tx_data", BYTE_BITS, "out", "TX stream byte (0 while not valid)"),
                       Pin("tx_valid", 1, "out", "TX stream: tx_data holds a byte this cycle"),
                       Pin("tx_last", 1, "out", "TX stream: the byte is the frame's last")),
                 irq=True, events=EVENTS,

@@ -38,6 +38,11 @@ namespace lay_link = layout::link;
 
 class LinkModel : public CoreModel {
     static constexpr int WORDS = lay_link::FRAME_WORDS;
+    // a stream byte, the byte lanes of a word, the bits of a lane index
+    static constexpr int BYTE = lay_link::BYTE_BITS;
+    static constexpr uint32_t BYTE_MASK = (1u << BYTE) - 1u;
+    static constexpr uint32_t LANES = 8 * layout::WORD_BYTES / BYTE;
+    static constexpr int LANE_BITS = LANES == 4 ? 2 : LANES == 2 ? 1 : 0;
     static constexpr uint32_t CNT_MASK = (1u << lay_link::LEN_WIDTH) - 1u;
     static constexpr FieldPos RELEASE{lay_link::RX_CTRL_RELEASE_SHIFT,
                                       lay_link::RX_CTRL_RELEASE_WIDTH};
@@ -106,7 +111,7 @@ public:
 
     void set_pin(int index, uint32_t value) override {
         switch (index) {
-            case lay_link::PIN_RX_DATA: in_data = value & 0xFFu; break;
+            case lay_link::PIN_RX_DATA: in_data = value & BYTE_MASK; break;
             case lay_link::PIN_RX_VALID: in_valid = value & 1u; break;
             case lay_link::PIN_RX_LAST: in_last = value & 1u; break;
             case lay_link::PIN_RX_ERR: in_err = value & 1u; break;
@@ -120,7 +125,7 @@ public:
             case lay_link::PIN_RX_VALID: return in_valid;
             case lay_link::PIN_RX_LAST: return in_last;
             case lay_link::PIN_RX_ERR: return in_err;
-            case lay_link::PIN_TX_DATA: return out_valid ? (tx_q >> (8 * out_lane)) & 0xFFu : 0;
+            case lay_link::PIN_TX_DATA: return out_valid ? (tx_q >> (BYTE * out_lane)) & BYTE_MASK : 0;
             case lay_link::PIN_TX_VALID: return out_valid;
             case lay_link::PIN_TX_LAST: return out_last;
             default: return 0;
@@ -212,13 +217,13 @@ public:
             const bool drop = first ? full : rx_drop;
             const bool too_long = rx_cnt >> (lay_link::LEN_WIDTH - 1) & 1u;
             const bool bad = (!first && rx_bad) || in_err || too_long;
-            const uint32_t lane = rx_cnt & 3u;
-            if (!drop && !too_long && (lane == 3 || in_last)) {
-                const uint32_t below = lane ? rx_asm & ((1u << (8 * lane)) - 1u) : 0;
-                rx_mem[(rx_cnt >> 2) % WORDS] = below | in_data << (8 * lane);
+            const uint32_t lane = rx_cnt & (LANES - 1);
+            if (!drop && !too_long && (lane == LANES - 1 || in_last)) {
+                const uint32_t below = lane ? rx_asm & ((1u << (BYTE * lane)) - 1u) : 0;
+                rx_mem[(rx_cnt >> LANE_BITS) % WORDS] = below | in_data << (BYTE * lane);
             }
-            if (!drop && lane < 3)
-                rx_asm = (rx_asm & ~(0xFFu << (8 * lane))) | in_data << (8 * lane);
+            if (!drop && lane < LANES - 1)
+                rx_asm = (rx_asm & ~(BYTE_MASK << (BYTE * lane))) | in_data << (BYTE * lane);
             if (in_last) {
                 rx_cnt = 0;
                 rx_drop = rx_bad = false;
@@ -251,7 +256,7 @@ public:
         out_valid = busy;
         if (busy) {
             const bool last = int64_t(tx_cnt) == int64_t(len) - 1;
-            out_lane = tx_cnt & 3u;
+            out_lane = tx_cnt & (LANES - 1);
             out_last = last;
             tx_cnt = (tx_cnt + 1) & CNT_MASK;
             if (last) {
@@ -277,7 +282,7 @@ public:
     }
 
 private:
-    uint32_t tx_word() const { return (tx_cnt >> 2) % WORDS; }
+    uint32_t tx_word() const { return (tx_cnt >> LANE_BITS) % WORDS; }
 
     uint64_t outputs() const {
         return uint64_t(pin(lay_link::PIN_TX_DATA)) | uint64_t(out_valid) << 8 |
