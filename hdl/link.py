@@ -178,8 +178,13 @@ class Link(Peripheral):
                 m.d.comb += ev["tx_error"].eq(1)
             with m.Else():
                 m.d.sync += [tx_busy.eq(1), tx_cnt.eq(0), wr_ptr.eq(0)]
+        out_byte = Signal(_BYTE)
+        with m.Switch(out_lane):            # (a case per lane: no shifter)
+            for i in range(_LANES):
+                with m.Case(i):
+                    m.d.comb += out_byte.eq(tx_rp.data.word_select(i, _BYTE))
         m.d.comb += [
-            pins.tx_data.eq(Mux(out_valid, tx_rp.data.word_select(out_lane, _BYTE), 0)),
+            pins.tx_data.eq(Mux(out_valid, out_byte, 0)),
             pins.tx_valid.eq(out_valid),
             pins.tx_last.eq(out_last),
         ]

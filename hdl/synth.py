@@ -14,14 +14,16 @@ design for three targets and writes ``build/synth/report.md`` and
   Quartus's fitter gives the real count.
 
 Designs: each IP core alone (as ``omnisopc generate`` writes it), the UART
-bridge, the SoPC (``sopc``: every core behind the decoder, no host) and the
-SoPC with the bridge (``sopc_bridge``: what a board top holds, at 50 MHz /
+bridge, the SoPC (``sopc``: every core behind the decoder, no host), the SoPC
+without the link core (``sopc_nolink``: ``SoPCConfig(link=False)``, what the
+board tops carry) and the SoPC with the bridge (``sopc_bridge``, at 50 MHz /
 1 Mbaud).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import re
 import subprocess
@@ -60,7 +62,8 @@ def designs(config=None, *, only=None):
     out = {}
     want = (lambda n: True) if only is None else (lambda n: n in only)
     ips = {k: v for k, v in ip_verilog(config).items() if want(k)} if (
-        only is None or set(only) - {"uart_bridge", "sopc", "sopc_bridge"}) else {}
+        only is None or set(only) - {"uart_bridge", "sopc", "sopc_nolink", "sopc_bridge"}) \
+        else {}
     for name, text in ips.items():
         out[name] = (name, text)
     div = divider_for(config.clock_hz, 1_000_000)
@@ -71,6 +74,9 @@ def designs(config=None, *, only=None):
             emit_src=False)))
     if want("sopc"):
         out["sopc"] = ("sopc", sopc_verilog(config)[0])
+    if want("sopc_nolink") and config.link:
+        nolink = dataclasses.replace(config, link=False)
+        out["sopc_nolink"] = ("sopc_nolink", sopc_verilog(nolink, name="sopc_nolink")[0])
     if want("sopc_bridge"):
         out["sopc_bridge"] = ("sopc_bridge", _clean(verilog.convert(
             BridgedSoPC(config, divider=div, frame_timeout=timeout), name="sopc_bridge",
@@ -261,7 +267,7 @@ def add_parser(sub):
     p.add_argument("--out", default="build/synth", help="output folder (default: build/synth)")
     p.add_argument("--design", action="append", dest="only", metavar="NAME",
                    help="only this design (repeatable): an IP name, uart_bridge, sopc, "
-                        "sopc_bridge")
+                        "sopc_nolink, sopc_bridge")
     p.add_argument("--target", action="append", dest="targets", choices=sorted(TARGETS),
                    help="only this target (repeatable; default: all)")
     p.add_argument("--jobs", type=int, default=2, help="parallel yosys runs (default: 2)")

@@ -44,6 +44,10 @@ class Board:
     qep_channels : int
         Encoder channels of the SoPC on this board (3 for the robot; fewer where
         the FPGA is too small).
+    link : bool
+        The link core on this board's SoPC (``SoPCConfig.link``). Off on every
+        board so far: none has a MAC for its frame stream (its board pins would
+        be unconnected and the core trimmed away); ``make synth`` gives its cost.
     nextpnr_opts : str
         Extra nextpnr options of this board's build (e.g. ``--opt-timing``).
     pll : callable or None
@@ -61,12 +65,13 @@ class Board:
     led: tuple = ("led", 0)
     heartbeat_led: tuple | None = ("led", 1)
     qep_channels: int = 3
+    link: bool = False
     pll: Callable | None = None
     nextpnr_opts: str = ""
     notes: str = ""
 
     def config(self, **kwargs):
-        kwargs.setdefault("qep_channels", self.qep_channels)
+        kwargs = dict(qep_channels=self.qep_channels, link=self.link) | kwargs
         return SoPCConfig(clock_hz=self.clock_hz, **kwargs)
 
     def system(self):
