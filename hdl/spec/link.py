@@ -52,7 +52,8 @@ def describe():
                  [Field("value", LEN_WIDTH, R, desc=f"Bytes (1..{FRAME_BYTES})")], offset=1),
         Register("rx_data", "RX buffer, 4 bytes per read, little-endian (byte 4k in bits "
                  "7:0); each read advances to the next word (the read pointer is 0 when a "
-                 "frame is taken and after release)",
+                 "frame is taken and after release; undefined while no frame is held "
+                 "and in the cycle one is taken)",
                  [Field("value", 32, R, desc="Next 4 bytes of the frame")], offset=2),
         Register("rx_ctrl", "RX buffer control",
                  [Field("release", 1, W, desc="Write 1: free the RX buffer for the next "
