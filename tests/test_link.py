@@ -2,6 +2,7 @@
 golden model cycle for cycle against the RTL."""
 
 import random
+from dataclasses import replace
 
 import pytest
 
@@ -78,6 +79,21 @@ def test_description_registers_and_window():
     assert c.span == 64 and c.irq and [e.name for e in c.events] == [e.name for e in spec.EVENTS]
     assert c.register("geometry")["frame_bytes"].reset == spec.FRAME_BYTES
     assert (1 << spec.LEN_WIDTH) > spec.FRAME_BYTES
+
+
+def test_the_link_core_moves_nothing_else():
+    """With the link core the SoPC is the one without it plus a window in a free
+    slot: every other peripheral, register, port and IRQ number is unchanged."""
+    from hdl.spec.soc import SoPCConfig, system
+    for config in (SoPCConfig(), SoPCConfig(clock_hz=12_000_000, qep_channels=1)):
+        on, off = system(config), system(replace(config, link=False))
+        assert [p for p in on.memory_map.peripherals if p.kind != "link"] == \
+            list(off.memory_map.peripherals)
+        for direction in ("in", "out"):
+            ports = on.pins(direction)
+            assert {k: v for k, v in ports.items() if not k.startswith("link__")} == \
+                off.pins(direction)
+            assert list(ports)[:len(off.pins(direction))] == list(off.pins(direction))
 
 
 def test_protocol_frames_fit_the_buffer():
