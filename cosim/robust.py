@@ -13,7 +13,11 @@ and every controller runs the same draws (draw i is a function of the seed
 and i only). The figures: per controller, the distribution of the settled
 RMS position error and of the rail-hit fraction, and for the adaptive laws
 how close the final mass estimate is to the true final mass (the fraction
-within 10 %).
+within 10 %), and to the mass the loop can identify: a controller that assumes
+the force per volt ``alpha_hat`` while the motors give ``alpha`` tracks with
+``m_hat = m alpha_hat / alpha`` (the force it commands, ``m_hat a / alpha_hat``
+volts, must give ``m a``), so with a 20 % error in alpha no law can learn
+the true mass to within 10 %.
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ def study(out, controllers, *, draws=200, mode="ideal", duration=25.0, seed=0, e
     from .sweep import execute, plan, write_table
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    from .scenario import load_scenario
+    alpha = load_scenario(SCENARIO).plant.alpha
     tasks = plan(SCENARIO, mode=mode, controllers=list(controllers), random=list(DRAWS),
                  samples=int(draws), seed=seed, duration=duration)
     rows = execute(tasks, out / "runs", executor=executor, resume=resume, progress=progress,
@@ -56,7 +62,7 @@ def study(out, controllers, *, draws=200, mode="ideal", duration=25.0, seed=0, e
     per = {}
     for t, r in zip(tasks, rows):
         d = per.setdefault(t["controller"], {"runs": 0, "failed": 0, "err": [], "rail": [],
-                                             "mass": []})
+                                             "mass": [], "ident": []})
         d["runs"] += 1
         if r.get("error") is not None:
             d["failed"] += 1
@@ -69,6 +75,8 @@ def study(out, controllers, *, draws=200, mode="ideal", duration=25.0, seed=0, e
         if m_hat is not None:
             m_true = t["overrides"]["plant.payload"][-1]["m"]
             d["mass"].append(abs(m_hat - m_true) / m_true)
+            m_id = m_true * t["overrides"]["controller.model.alpha"] / alpha
+            d["ident"].append(abs(m_hat - m_id) / m_id)
     summary = {"scenario": SCENARIO, "mode": mode, "duration": duration, "draws": int(draws),
                "seed": seed, "distributions": [[k, list(v)] for k, v in DRAWS],
                "controllers": {}}
@@ -81,6 +89,9 @@ def study(out, controllers, *, draws=200, mode="ideal", duration=25.0, seed=0, e
             "mass_within_10pct": (sum(1 for x in d["mass"] if x <= MASS_TOLERANCE) /
                                   len(d["mass"])) if d["mass"] else None,
             "mass_error_median": _q(d["mass"], 0.5),
+            "identifiable_within_10pct": (sum(1 for x in d["ident"] if x <= MASS_TOLERANCE) /
+                                          len(d["ident"])) if d["ident"] else None,
+            "identifiable_error_median": _q(d["ident"], 0.5),
         }
     from .plots import plot_sweep
     plot_sweep(rows, [k for k, _ in DRAWS], out, "steady_rms_pos_err")
@@ -100,14 +111,19 @@ def section(summary: dict, folder: str) -> list[str]:
           "U(20, 60) kg), rolling and transverse friction U(0, 10) N per wheel, and a U(±20 %) "
           "error in each of the α, β and L the controllers assume (`cosim/robust.py`).", "",
           "| controller | runs | failed | settled RMS median (mm) | p90 | max | rail-hit "
-          "median | max | m̂ within 10 % of the true mass |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "median | max | m̂ within 10 % of the true mass (median error) | of m α̂ / α "
+          "(median error) |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for c, d in sorted(summary["controllers"].items()):
-        s, r, w = d["settled_rms_mm"], d["rail_hit"], d["mass_within_10pct"]
-        mass = "–" if w is None else f"{w * 100:.0f} %"
+        s, r = d["settled_rms_mm"], d["rail_hit"]
+
+        def share(w, e):
+            return "–" if w is None else f"{w * 100:.0f} % ({e * 100:.1f} %)"
+        mass = share(d["mass_within_10pct"], d.get("mass_error_median"))
+        ident = share(d.get("identifiable_within_10pct"), d.get("identifiable_error_median"))
         md.append(f"| {c} | {d['runs']} | {d['failed']} | {f(s['median'])} | {f(s['p90'])} | "
                   f"{f(s['max'])} | {f(r['median'], 1, '.4f')} | {f(r['max'], 1, '.4f')} | "
-                  f"{mass} |")
+                  f"{mass} | {ident} |")
     md += ["", f"![settled error per controller]({folder}/errors.png) "
                f"![sensitivity]({folder}/sensitivity.png)", ""]
     return md

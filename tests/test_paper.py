@@ -182,6 +182,10 @@ def test_the_report_has_the_robustness_study(tmp_path):
     assert "| improved | 3 | 0 |" in text and "| polar | 3 | 0 |" in text
     data = json.loads((out / "report.json").read_text())["robustness"]
     assert data["draws"] == 3 and set(data["controllers"]) == {"improved", "polar"}
+    # the mass estimate against the true mass and the identifiable m alpha_hat / alpha
+    imp, pol = data["controllers"]["improved"], data["controllers"]["polar"]
+    assert 0.0 <= imp["identifiable_within_10pct"] <= 1.0 and imp["identifiable_error_median"] >= 0
+    assert pol["identifiable_within_10pct"] is None and pol["mass_within_10pct"] is None
     # the same draws for both controllers
     rows = list(csv.DictReader((out / "robustness" / "results.csv").open()))
     by = {}
