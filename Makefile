@@ -37,9 +37,11 @@ help:  ## list the targets
 
 setup: $(VENV)/.installed $(VENV)/.native  ## make .venv and install everything the tests need
 
-# The native extensions (hdl.model._cores, cosim._engine) are rebuilt in place
-# when their C++ or the core descriptions (hdl/spec, the generated layout) change.
-NATIVE_SRC := setup.py $(wildcard hdl/model/csrc/*.?pp cosim/csrc/engine/*.?pp hdl/spec/*.py)
+# The native extensions (hdl.model._cores, cosim._engine) and the C firmware
+# (firmware/c/libomnifw.so) are rebuilt in place when their C/C++ or the core
+# descriptions (hdl/spec, the generated layout) change.
+NATIVE_SRC := setup.py $(wildcard hdl/model/csrc/*.?pp cosim/csrc/engine/*.?pp hdl/spec/*.py \
+                                  firmware/c/*.[ch] firmware/c/build.py)
 $(VENV)/.native: $(VENV)/.installed $(NATIVE_SRC)
 	$(PY) setup.py --quiet build_ext --inplace
 	@touch $@

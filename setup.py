@@ -9,7 +9,9 @@ Two pybind11 extensions, compiled with the same flags:
   DAC board and the co-simulation engine, which embeds the same core models.
 
 (:data:`EXTENSIONS`; the Python bindings of each compile as one unit, see
-:class:`build_ext`.)
+:class:`build_ext`.) Beside them, a plain C shared library, loaded with
+ctypes: the control code in C (``firmware/c/``, built by
+:func:`firmware.c.build.build`, the host's C compiler, C99).
 
 The register layout the C++ reads is generated at build time from the core
 descriptions (:mod:`hdl.spec`, pure Python) into ``layout.hpp``; nothing of it
@@ -20,6 +22,7 @@ expression is evaluated as written, one IEEE operation at a time, exactly as
 the Python reference code evaluates it.
 """
 
+import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -78,6 +81,21 @@ class build_ext(_build_ext):
             if not path.exists() or path.read_text() != text:
                 path.write_text(text)
         super().run()
+        # the C firmware (ctypes, no Python API): beside its sources in place,
+        # else into the build tree the package is installed from
+        dest = ROOT / "firmware" / "c" if self.inplace else \
+            Path(self.build_lib) / "firmware" / "c"
+        _c_firmware_build().build(dest, src=ROOT / "firmware" / "c")
+
+
+def _c_firmware_build():
+    """``firmware/c/build.py`` loaded on its own (standard library only: the
+    package's ``__init__`` needs numpy, which a fresh build does not have yet)."""
+    spec = importlib.util.spec_from_file_location("_omnifw_build",
+                                                  ROOT / "firmware" / "c" / "build.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def _ext(name):

@@ -1,0 +1,330 @@
+"""The control code in C: the four controllers and the reference trajectory of
+``firmware/c/*.c``, loaded with :mod:`ctypes`, in place of the Python ones.
+
+Usage (what ``omnisopc run --firmware c`` does in :mod:`cosim.run`)::
+
+    py = make_controller("improved", reference, dt, u_max, float32=True, **params)
+    ctrl = CController(py)          # the same interface: ctrl.update(meas, t)
+
+:class:`CController` takes every gain, model parameter and derived constant
+from the Python controller it is given (nothing is typed twice: each C law
+lists, for each of its parameters, the path under the Python controller where
+the value lives, :func:`param_values`), and the reference pieces from its
+trajectory, when they are pieces the C has (the shipped ones; any other
+reference is evaluated by the Python, :attr:`CController.reference_in`).
+
+Why ctypes and not cffi: it is in the standard library (nothing to install;
+cffi is not a dependency of the project), and the interface is a handful of
+C functions over flat structs of doubles and floats, where ctypes needs no
+declarations beyond the structs. A call costs ~2 us, 0.2 % of a control
+period; the co-simulation makes one per period.
+
+The library is built by ``make setup`` (``setup.py``'s ``build_ext``) or on
+first use (:mod:`firmware.c.build`, the host's C compiler); a missing
+compiler is a :class:`~firmware.c.build.CBuildError` with one line that says
+so. ``libm="target"`` (default) calls ``sinf``, ``cosf``, ``atan2f``,
+``tanhf``, ``sqrtf`` as the firmware would; ``libm="host"`` the double
+functions rounded to float, as the Python float32 build does (then the C
+output is bit-identical to the Python's; ``docs/firmware.md`` gives the
+measured differences of the two).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import threading
+from pathlib import Path
+
+from firmware import kinematics
+from firmware.control.common import ControlOutput, Diagnostics, Measurement
+
+from .build import HERE, LIBRARY, CBuildError, build, source_hash
+
+__all__ = ["CController", "CTrajectory", "CBuildError", "library", "param_values",
+           "param_names", "libm_call", "LIBM_MODES", "LIBM_FUNCTIONS"]
+
+#: the libm tables of the C (omnifw_libm_get)
+LIBM_MODES = ("target", "host")
+#: the libm functions the laws call, and their arity
+LIBM_FUNCTIONS = {"sin": 1, "cos": 1, "atan2": 2, "tanh": 1, "sqrt": 1}
+
+_V3 = ctypes.c_double * 3
+_F3 = ctypes.c_float * 3
+
+
+class _Meas(ctypes.Structure):
+    _fields_ = [("pose", _V3), ("pose_rate", _V3), ("wheel_speed", _V3)]
+
+
+class _Ref(ctypes.Structure):
+    _fields_ = [("Zd", _V3), ("dZd", _V3), ("ddZd", _V3), ("pose", _V3), ("pose_rate", _V3)]
+
+
+class _Out(ctypes.Structure):
+    _fields_ = [("U", _F3), ("U_demand", _F3), ("est", _F3), ("Z", _F3), ("Zd", _F3),
+                ("Ze", _F3), ("eta", _F3), ("ref_pose", _F3), ("v_cmd", _F3),
+                ("clamped", ctypes.c_int)]
+
+
+_lock = threading.Lock()
+_lib = None
+
+
+def _declare(lib):
+    P, D, I, S = ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_char_p
+    sig = {
+        "omnifw_source_hash": (S, ()),
+        "omnifw_controllers": (S, ()),
+        "omnifw_param_names": (S, (S,)),
+        "omnifw_libm_call": (ctypes.c_float, (S, S, ctypes.c_float, ctypes.c_float)),
+        "omnifw_ctrl_new": (P, (S, D, I, S)),
+        "omnifw_ctrl_free": (None, (P,)),
+        "omnifw_ctrl_reset": (None, (P,)),
+        "omnifw_ctrl_update": (None, (P, ctypes.POINTER(_Ref), ctypes.POINTER(_Meas),
+                                      ctypes.POINTER(_Out))),
+        "omnifw_ctrl_state": (I, (P, D)),
+        "omnifw_ctrl_set_state": (I, (P, D, I)),
+        "omnifw_traj_new": (P, (S, D, I, S, D, I, S, D, I)),
+        "omnifw_traj_free": (None, (P,)),
+        "omnifw_traj_at": (None, (P, ctypes.c_double, ctypes.POINTER(_Ref))),
+        "omnifw_control_step": (None, (P, P, ctypes.c_double, ctypes.POINTER(_Meas),
+                                       ctypes.POINTER(_Out))),
+    }
+    for name, (res, args) in sig.items():
+        f = getattr(lib, name)
+        f.restype, f.argtypes = res, args
+    return lib
+
+
+def library():
+    """The loaded C library: built first if it is missing or not built from
+    the sources beside it (:func:`firmware.c.build.source_hash`).
+
+    Raises
+    ------
+    CBuildError
+        No C compiler, a compile error, or a stale library in a folder this
+        process may not write (the message says which).
+    """
+    global _lib
+    with _lock:
+        if _lib is not None:
+            return _lib
+        path = HERE / LIBRARY
+        want = source_hash()
+        if not path.exists() or _built_from(path) != want:
+            if not os.access(HERE, os.W_OK):
+                raise CBuildError(f"the C firmware library {str(path)!r} is missing or stale "
+                                  f"and {str(HERE)!r} is not writable; reinstall omnisopc "
+                                  f"(`make setup`)")
+            build()
+        lib = _declare(ctypes.CDLL(str(path)))
+        got = lib.omnifw_source_hash().decode()
+        if got != want:
+            raise CBuildError(f"the C firmware library {str(path)!r} was built from other "
+                              f"sources ({got}, expected {want})")
+        _lib = lib
+        return lib
+
+
+def _built_from(path: Path) -> str | None:
+    """The source hash a library file embeds (read without loading it)."""
+    m = re.search(rb'OMNIFW_SRC=([0-9a-f]{16})', path.read_bytes())
+    return m.group(1).decode() if m else None
+
+
+def param_names(name: str) -> list[str]:
+    """The parameter paths of a C controller or trajectory piece."""
+    s = library().omnifw_param_names(name.encode())
+    if s is None:
+        raise ValueError(f"no C counterpart of {name!r}, expected one of "
+                         f"{library().omnifw_controllers().decode().split(';')} or a "
+                         f"trajectory piece")
+    return [p for p in s.decode().split(";") if p]
+
+
+_TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
+
+
+def _resolve(root, path: str) -> float:
+    """The value at ``path`` under ``root`` (``a.b[1]``, ``kin.S3`` for
+    :mod:`firmware.kinematics`, ``x==word`` for a choice) as a float."""
+    expr, _, word = path.partition("==")
+    pos, obj = 0, root
+    first = True
+    while pos < len(expr):
+        m = _TOKEN.match(expr, pos)
+        if m is None:
+            raise ValueError(f"C parameter path {path!r}: cannot parse at {expr[pos:]!r}")
+        if m.group(1) is not None:
+            obj = kinematics if first and m.group(1) == "kin" else getattr(obj, m.group(1))
+        else:
+            obj = obj[int(m.group(2))]
+        first = False
+        pos = m.end()
+    if word:
+        return 1.0 if obj == word else 0.0
+    return float(obj)
+
+
+def param_values(name: str, root) -> list[float]:
+    """The values of C object ``name``'s parameters, looked up under ``root``
+    (a Python controller, or a trajectory piece)."""
+    return [_resolve(root, p) for p in param_names(name)]
+
+
+def libm_call(mode: str, name: str, a: float, b: float = 0.0) -> float:
+    """The C library's libm function ``name`` (:data:`LIBM_FUNCTIONS`) in
+    ``mode`` (:data:`LIBM_MODES`) of float arguments."""
+    if mode not in LIBM_MODES or name not in LIBM_FUNCTIONS:
+        raise ValueError(f"libm_call({mode!r}, {name!r}): expected a mode of {LIBM_MODES} "
+                         f"and a function of {sorted(LIBM_FUNCTIONS)}")
+    return library().omnifw_libm_call(mode.encode(), name.encode(), a, b)
+
+
+def _doubles(values):
+    return (ctypes.c_double * max(1, len(values)))(*values)
+
+
+class CTrajectory:
+    """The C reference (``trajectory.c``) of a :class:`firmware.trajectory.PolarTrajectory`
+    whose curve and time laws are pieces the C has; :meth:`supports` says
+    whether it can be built."""
+
+    def __init__(self, reference):
+        if not self.supports(reference):
+            raise ValueError(f"reference {reference!r}: the C trajectory has only the pieces "
+                             f"of firmware.trajectory (Limacon, Rose, ...), not callables")
+        lib = library()
+        args = []
+        for piece in (reference.curve, reference.phi, reference.theta):
+            name = type(piece).__name__
+            vals = param_values(name, piece)
+            args += [name.encode(), _doubles(vals), len(vals)]
+        self._lib = lib
+        self._p = lib.omnifw_traj_new(*args)
+        if not self._p:
+            raise ValueError(f"reference {reference!r}: the C trajectory refused its pieces")
+        self._ref = _Ref()
+
+    @staticmethod
+    def supports(reference) -> bool:
+        """Whether every piece of ``reference`` is a ``firmware.trajectory`` class the C has."""
+        pieces = [getattr(reference, k, None) for k in ("curve", "phi", "theta")]
+        lib = library()
+        return all(p is not None and type(p).__module__ == "firmware.trajectory"
+                   and lib.omnifw_param_names(type(p).__name__.encode()) is not None
+                   for p in pieces)
+
+    def at_scalar(self, t: float) -> tuple:
+        """As :meth:`firmware.trajectory.PolarTrajectory.at_scalar`."""
+        r = self._ref
+        self._lib.omnifw_traj_at(self._p, float(t), ctypes.byref(r))
+        return (tuple(r.Zd), tuple(r.dZd), tuple(r.ddZd), tuple(r.pose), tuple(r.pose_rate))
+
+    def __del__(self):
+        p, self._p = getattr(self, "_p", None), None
+        if p:
+            self._lib.omnifw_traj_free(p)
+
+
+class CController:
+    """A controller computed by the C library, with the interface of
+    :class:`firmware.control.common.Controller` (``update``, ``reset``,
+    ``state``, ``dt``, ``u_max``, ``name``, ``reference``).
+
+    Parameters
+    ----------
+    python : Controller
+        The Python controller, built with ``float32=True``: the source of every
+        parameter (and of the reference when the C has not its pieces).
+    libm : {"target", "host"}
+        The C's libm table (module docs).
+    reference : {"c", "python"}
+        Who evaluates the reference: the C trajectory (if it has the pieces;
+        else the Python) or always the Python.
+    """
+
+    def __init__(self, python, *, libm: str = "target", reference: str = "c"):
+        if not getattr(python, "float32", False):
+            raise ValueError(f"CController({python!r}): expected a controller built with "
+                             f"float32=True (the C computes in single precision)")
+        if libm not in LIBM_MODES:
+            raise ValueError(f"libm {libm!r}, expected one of {list(LIBM_MODES)}")
+        if reference not in ("c", "python"):
+            raise ValueError(f"reference {reference!r}, expected 'c' or 'python'")
+        lib = library()
+        self.python = python
+        self.name = python.name
+        self.dt = python.dt
+        self.u_max = python.u_max
+        self.float32 = True
+        self.reference = python.reference
+        self.libm = libm
+        vals = param_values(python.name, python)
+        self._lib = lib
+        self._p = lib.omnifw_ctrl_new(python.name.encode(), _doubles(vals), len(vals),
+                                      libm.encode())
+        if not self._p:
+            raise ValueError(f"the C library refused controller {python.name!r} "
+                             f"({len(vals)} parameters)")
+        self._traj = CTrajectory(self.reference) if reference == "c" and \
+            CTrajectory.supports(self.reference) else None
+        #: who evaluates the reference: "c" or "python"
+        self.reference_in = "c" if self._traj is not None else "python"
+        self._at = python._at
+        self._meas = _Meas()
+        self._ref = _Ref()
+        self._out = _Out()
+        self._nstate = lib.omnifw_ctrl_state(self._p, _doubles([0.0] * 6))
+
+    def reset(self):
+        self._lib.omnifw_ctrl_reset(self._p)
+
+    @property
+    def state(self) -> tuple:
+        buf = _doubles([0.0] * 6)
+        n = self._lib.omnifw_ctrl_state(self._p, buf)
+        return tuple(buf[:n])
+
+    @state.setter
+    def state(self, values):
+        v = [float(x) for x in values]
+        if self._lib.omnifw_ctrl_set_state(self._p, _doubles(v), len(v)):
+            raise ValueError(f"state {values!r}, expected {self._nstate} values")
+
+    def update(self, meas: Measurement, t: float) -> ControlOutput:
+        """One sample: the law at the current state, then the forward-Euler update."""
+        m = self._meas
+        m.pose[:] = _three(meas.pose)
+        m.pose_rate[:] = _three(meas.pose_rate)
+        m.wheel_speed[:] = _three(meas.wheel_speed)
+        o = self._out
+        lib = self._lib
+        if self._traj is not None:
+            lib.omnifw_control_step(self._p, self._traj._p, float(t), ctypes.byref(m),
+                                    ctypes.byref(o))
+        else:
+            r = self._ref
+            Zd, dZd, ddZd, pose, rate = self._at(float(t))
+            r.Zd[:], r.dZd[:], r.ddZd[:] = Zd, dZd, ddZd
+            r.pose[:], r.pose_rate[:] = pose, rate
+            lib.omnifw_ctrl_update(self._p, ctypes.byref(r), ctypes.byref(m), ctypes.byref(o))
+        est = tuple(o.est)
+        diag = Diagnostics(est[0], est[1], est[2], tuple(o.Z), tuple(o.Zd), tuple(o.Ze),
+                           tuple(o.eta), tuple(o.ref_pose), tuple(o.v_cmd), bool(o.clamped))
+        return ControlOutput(tuple(o.U), tuple(o.U_demand), diag)
+
+    def __del__(self):
+        p, self._p = getattr(self, "_p", None), None
+        if p:
+            self._lib.omnifw_ctrl_free(p)
+
+
+def _three(v) -> list:
+    tl = getattr(v, "tolist", None)
+    v = tl() if tl is not None else v
+    return [float(v[0]), float(v[1]), float(v[2])]
+
