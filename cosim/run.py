@@ -5,8 +5,14 @@ plant → encoder pins → QEP IP → bus → firmware (RTOS, drivers, controlle
 (:mod:`cosim.engine`).
 
 ``omnisopc run SCENARIO [--controller NAME] [--backend model|pysim|verilator]
-[--clock-hz HZ] [--control-hz HZ] [--duration S] [--seed N] [--out DIR]
-[--waves T0:T1] [--no-ideal] [--quiet]``
+[--firmware python|c] [--clock-hz HZ] [--control-hz HZ] [--duration S] [--seed N]
+[--out DIR] [--waves T0:T1] [--no-ideal] [--quiet]``
+
+``--firmware c`` runs the controller and its reference trajectory compiled
+from ``firmware/c/`` (single precision, :class:`firmware.c.CController`) in
+the co-simulated firmware in place of the Python law: the code one would
+flash. The firmware's cost model charges the same either way. Its run folder
+defaults to ``runs/<scenario>-<controller>-<backend>-c/``.
 
 The run folder (default ``runs/<scenario>-<controller>-<backend>/``,
 :class:`cosim.runner.RunFolder`) holds: ``scenario.toml`` (copy),
@@ -56,7 +62,11 @@ from .args import UserError, check_seconds, check_window, nonneg_int, out_folder
 from .runner import Progress, RunFolder, describe_error, gc_paused
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
 
-__all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult"]
+__all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult", "FIRMWARES",
+           "firmware_controller"]
+
+#: what computes the control law in the co-simulated firmware (``--firmware``)
+FIRMWARES = ("python", "c")
 
 
 @dataclass
@@ -74,10 +84,36 @@ def _check_dac(hw):
     return hw
 
 
+def _check_firmware(firmware, *, load=False):
+    """``firmware`` if it is one of :data:`FIRMWARES`; with ``load``, the C
+    library loaded (built if need be) for ``"c"``; else :class:`UserError`."""
+    if firmware not in FIRMWARES:
+        raise UserError(f"firmware: expected one of {list(FIRMWARES)}, got {firmware!r}")
+    if load and firmware == "c":
+        from firmware.c import CBuildError, library
+        try:
+            library()
+        except CBuildError as e:
+            raise UserError(f"firmware: {e}") from None
+    return firmware
+
+
+def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: float,
+                        params: dict):
+    """The controller the firmware runs: the Python law (``"python"``, as
+    :func:`firmware.control.make_controller` builds it from ``params``) or its
+    C build (``"c"``: :class:`firmware.c.CController` around the same law built
+    in single precision, the source of its parameters)."""
+    if _check_firmware(firmware, load=True) == "python":
+        return make_controller(name, reference, dt, u_max, **params)
+    from firmware.c import CController
+    return CController(make_controller(name, reference, dt, u_max, **dict(params, float32=True)))
+
+
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None, app_config=None,
-                   inject=None) -> tuple[dict, dict]:
+                   inject=None, firmware="python") -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
@@ -89,7 +125,8 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     diagnostics there). ``app_config`` (a dict) overrides fields of the
     firmware's :class:`firmware.app.AppConfig`. ``inject`` (the fault campaign,
     :mod:`cosim.faults`): ``inject.arm(side, app, hal)`` before the firmware
-    starts, ``inject.period(t)`` after every control period.
+    starts, ``inject.period(t)`` after every control period. ``firmware``:
+    :data:`FIRMWARES` (:func:`firmware_controller`).
     """
     hw = _check_dac(hw or sc.hardware)
     clock, rate = hw.clock_hz, hw.control_hz
@@ -116,8 +153,8 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             configure(side)
         kernel = Kernel(side, ticks_per_sec=rate)
         hal = HAL(side, be.memory_map if be is not None else memory_map(config))
-        ctrl = make_controller(controller, case.reference, 1.0 / rate, hw.u_max,
-                               **sc.controller_params(controller))
+        ctrl = firmware_controller(firmware, controller, case.reference, 1.0 / rate, hw.u_max,
+                                   sc.controller_params(controller))
         cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0),
                                       **(app_config or {}))
         app = build_app(kernel, hal, controller=ctrl, config=cfg)
@@ -202,8 +239,9 @@ def _assemble(truth, fw):
 
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
-              progress=True, cases=None) -> CoSimResult:
+              progress=True, cases=None, firmware="python") -> CoSimResult:
     """Co-simulate a scenario and write its run folder (see the module docs)."""
+    _check_firmware(firmware, load=True)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     controller = controller or sc.controller
     if controller not in CONTROLLER_NAMES:
@@ -215,7 +253,10 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     if waves:
         check_window(waves, duration)
     selected = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
-    out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{controller}-{backend}"
+    # (the C firmware's folder and keys apart; a Python run's are as they always were)
+    c_fw = firmware != "python"
+    out_dir = Path(out) if out else \
+        Path("runs") / f"{sc.name}-{controller}-{backend}{'-' + firmware if c_fw else ''}"
     labels = [c.label or "main" for c in selected]
     head = {"scenario": sc.name, "controller": controller, "mode": "cosim", "backend": backend,
             "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "duration": duration,
@@ -225,6 +266,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                "seed": seed, "cases": labels,
                "case_indices": None if cases is None else [int(i) for i in cases],
                "waves": list(waves) if waves else None, "ideal_overlay": bool(ideal and plots)}
+    if c_fw:
+        head["control_code"] = options["control_code"] = firmware
     folder = RunFolder(out_dir, head, sc.raw.get("_text", ""), options)
     # the figure workers start now: the ideal-mode runs of the overlay and
     # matplotlib's import go on beside the co-simulation
@@ -233,7 +276,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     error = None
     try:
         for i, case in enumerate(selected):
-            lab = f"{sc.name}/{controller}/{backend}" + (f" {case.label}" if case.label else "")
+            lab = f"{sc.name}/{controller}/{backend}" + (f"/{firmware}" if c_fw else "") + \
+                (f" {case.label}" if case.label else "")
             prog = Progress(lab, duration, enabled=progress)
             sink = []
             rec = None
@@ -248,7 +292,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                 tel, rep = run_case_cosim(sc, case, controller, duration, backend=backend,
                                           hw=hw, seed=seed + i,
                                           progress=prog if prog.active else None, sink=sink,
-                                          waves=rec)
+                                          waves=rec, firmware=firmware)
             except BaseException:
                 if len(sink) == 2 and sink[0]["n"]:
                     tels.append(_assemble(sink[0], sink[1].telemetry()))
@@ -396,7 +440,8 @@ def _cmd(args) -> int:
     res = run_cosim(args.scenario, args.controller, backend=args.backend,
                     clock_hz=args.clock_hz, control_hz=args.control_hz,
                     duration=args.duration, seed=args.seed, out=args.out,
-                    waves=args.waves, ideal=not args.no_ideal, progress=not args.quiet)
+                    waves=args.waves, ideal=not args.no_ideal, progress=not args.quiet,
+                    firmware=args.firmware)
     m = res.metrics
     w = m.get("whole", {})
     steady = m.get("steady", {}).get("rms_pos_err")
@@ -418,6 +463,9 @@ def add_parser(subparsers):
                    help="controller (default: the scenario's)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model",
                    help="hardware backend (default: model)")
+    p.add_argument("--firmware", choices=FIRMWARES, default="python",
+                   help="what computes the control law in the firmware: the Python law, or "
+                        "its C build (firmware/c/, single precision) (default: python)")
     p.add_argument("--clock-hz", type=positive_int, default=None,
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
     p.add_argument("--control-hz", type=positive_int, default=None,

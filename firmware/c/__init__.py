@@ -40,13 +40,18 @@ from pathlib import Path
 from firmware import kinematics
 from firmware.control.common import ControlOutput, Diagnostics, Measurement
 
-from .build import HERE, LIBRARY, CBuildError, build, source_hash
+from . import build as _build
+from .build import HERE, LIBRARY, CBuildError, source_hash
 
 __all__ = ["CController", "CTrajectory", "CBuildError", "library", "param_values",
-           "param_names", "libm_call", "LIBM_MODES", "LIBM_FUNCTIONS"]
+           "param_names", "libm_call", "libm_stats", "LIBM_MODES", "LIBM_FUNCTIONS", "DEFAULT_LIBM"]
 
-#: the libm tables of the C (omnifw_libm_get)
-LIBM_MODES = ("target", "host")
+#: the libm tables of the C (omnifw_libm_get; "checked": the target's, each call
+#: compared with the host's, :func:`libm_stats`)
+LIBM_MODES = ("target", "host", "checked")
+#: the table a :class:`CController` uses unless told (the tests set "host" to
+#: compare whole co-simulated runs bit for bit)
+DEFAULT_LIBM = "target"
 #: the libm functions the laws call, and their arity
 LIBM_FUNCTIONS = {"sin": 1, "cos": 1, "atan2": 2, "tanh": 1, "sqrt": 1}
 
@@ -79,6 +84,7 @@ def _declare(lib):
         "omnifw_controllers": (S, ()),
         "omnifw_param_names": (S, (S,)),
         "omnifw_libm_call": (ctypes.c_float, (S, S, ctypes.c_float, ctypes.c_float)),
+        "omnifw_libm_stats": (None, (ctypes.POINTER(ctypes.c_long), I)),
         "omnifw_ctrl_new": (P, (S, D, I, S)),
         "omnifw_ctrl_free": (None, (P,)),
         "omnifw_ctrl_reset": (None, (P,)),
@@ -113,13 +119,13 @@ def library():
         if _lib is not None:
             return _lib
         path = HERE / LIBRARY
-        want = source_hash()
+        want = source_hash(HERE)
         if not path.exists() or _built_from(path) != want:
             if not os.access(HERE, os.W_OK):
                 raise CBuildError(f"the C firmware library {str(path)!r} is missing or stale "
                                   f"and {str(HERE)!r} is not writable; reinstall omnisopc "
                                   f"(`make setup`)")
-            build()
+            _build.build(HERE, src=HERE)
         lib = _declare(ctypes.CDLL(str(path)))
         got = lib.omnifw_source_hash().decode()
         if got != want:
@@ -184,6 +190,14 @@ def libm_call(mode: str, name: str, a: float, b: float = 0.0) -> float:
     return library().omnifw_libm_call(mode.encode(), name.encode(), a, b)
 
 
+def libm_stats(reset: bool = True) -> tuple[int, int, int]:
+    """The ``"checked"`` libm calls since the last reset: ``(calls, calls whose
+    target and host results differ, the largest difference in ulp)``."""
+    out = (ctypes.c_long * 3)()
+    library().omnifw_libm_stats(out, int(reset))
+    return tuple(out)
+
+
 def _doubles(values):
     return (ctypes.c_double * max(1, len(values)))(*values)
 
@@ -240,14 +254,15 @@ class CController:
     python : Controller
         The Python controller, built with ``float32=True``: the source of every
         parameter (and of the reference when the C has not its pieces).
-    libm : {"target", "host"}
-        The C's libm table (module docs).
+    libm : {"target", "host"}, optional
+        The C's libm table (module docs); default :data:`DEFAULT_LIBM`.
     reference : {"c", "python"}
         Who evaluates the reference: the C trajectory (if it has the pieces;
         else the Python) or always the Python.
     """
 
-    def __init__(self, python, *, libm: str = "target", reference: str = "c"):
+    def __init__(self, python, *, libm: str | None = None, reference: str = "c"):
+        libm = DEFAULT_LIBM if libm is None else libm
         if not getattr(python, "float32", False):
             raise ValueError(f"CController({python!r}): expected a controller built with "
                              f"float32=True (the C computes in single precision)")

@@ -1,5 +1,6 @@
 /* The controller object, the libm tables and the pieces the laws share
  * (firmware/control/common.py, firmware/kinematics.py). */
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,7 +14,6 @@ const float omnifw_nan = NAN;
 static float t_sin(float x) { return sinf(x); }
 static float t_cos(float x) { return cosf(x); }
 static float t_atan2(float y, float x) { return atan2f(y, x); }
-static float t_tanh(float x) { return tanhf(x); }
 static float t_sqrt(float x) { return sqrtf(x); }
 
 /* the Python float32 build: the double function of the float argument, rounded */
@@ -23,8 +23,53 @@ static float h_atan2(float y, float x) { return (float)atan2((double)y, (double)
 static float h_tanh(float x) { return (float)tanh((double)x); }
 static float h_sqrt(float x) { return (float)sqrt((double)x); }
 
-static const omnifw_libm TARGET = {t_sin, t_cos, t_atan2, t_tanh, t_sqrt};
+/* tanh is the double function in both tables: glibc's tanhf (fdlibm's
+ * algorithm, newlib's too) is up to 2 ulp from the correctly rounded value
+ * (5.4 % of the floats in [0, 10] differ from (float)tanh((double)x), 2 ulp
+ * at the most), beyond the 1 ulp the C may differ from the Python by; the
+ * firmware pays a software double tanh for it (docs/firmware.md) */
+static const omnifw_libm TARGET = {t_sin, t_cos, t_atan2, h_tanh, t_sqrt};
 static const omnifw_libm HOST = {h_sin, h_cos, h_atan2, h_tanh, h_sqrt};
+
+/* "checked": the target's result, each call compared with the host's (the
+ * tests' per-call ulp count; one set of counters, not for threads) */
+static long stats_calls, stats_differ, stats_max_ulp;
+
+static long long ordered(float f)
+{
+    int i;
+    memcpy(&i, &f, sizeof i);
+    return i < 0 ? (long long)INT_MIN - i : i;
+}
+
+static float checked(float t, float h)
+{
+    long long d = ordered(t) - ordered(h);
+    d = d < 0 ? -d : d;
+    stats_calls++;
+    if (d) {
+        stats_differ++;
+        if (d > stats_max_ulp)
+            stats_max_ulp = (long)d;
+    }
+    return t;
+}
+
+static float c_sin(float x) { return checked(TARGET.sin(x), HOST.sin(x)); }
+static float c_cos(float x) { return checked(TARGET.cos(x), HOST.cos(x)); }
+static float c_atan2(float y, float x) { return checked(TARGET.atan2(y, x), HOST.atan2(y, x)); }
+static float c_tanh(float x) { return checked(TARGET.tanh(x), HOST.tanh(x)); }
+static float c_sqrt(float x) { return checked(TARGET.sqrt(x), HOST.sqrt(x)); }
+static const omnifw_libm CHECKED = {c_sin, c_cos, c_atan2, c_tanh, c_sqrt};
+
+void omnifw_libm_stats(long out[3], int reset)
+{
+    out[0] = stats_calls;
+    out[1] = stats_differ;
+    out[2] = stats_max_ulp;
+    if (reset)
+        stats_calls = stats_differ = stats_max_ulp = 0;
+}
 
 const omnifw_libm *omnifw_libm_get(const char *mode)
 {
@@ -32,6 +77,8 @@ const omnifw_libm *omnifw_libm_get(const char *mode)
         return &TARGET;
     if (mode && !strcmp(mode, "host"))
         return &HOST;
+    if (mode && !strcmp(mode, "checked"))
+        return &CHECKED;
     return 0;
 }
 

@@ -6,9 +6,10 @@
  * rounded to float on entry, every operation is one IEEE single operation in
  * the Python's order (compile with -ffp-contract=off, no fast-math), libm
  * calls go through an omnifw_libm table, chosen by name: "target" (sinf,
- * cosf, atan2f, tanhf, sqrtf, the single-precision functions the Nios II's
- * libm gives; on the host, its own) or "host" (the double function of the
- * float argument rounded to float: what the Python float32 build computes).
+ * cosf, atan2f, sqrtf, the single-precision functions the Nios II's libm
+ * gives; on the host, its own; tanh in double, see common.c) or "host" (the
+ * double function of the float argument rounded to float: what the Python
+ * float32 build computes).
  *
  * The reference trajectory and the odometry are translated from
  * firmware/trajectory.py and firmware/odometry.py in double precision, as the
@@ -33,8 +34,13 @@ typedef struct {
     float (*sqrt)(float);
 } omnifw_libm;
 
-/* a libm mode's table ("target", "host"), or 0 for an unknown mode */
+/* a libm mode's table ("target", "host", or "checked": the target's results,
+ * each call compared with the host's in omnifw_libm_stats), or 0 */
 const omnifw_libm *omnifw_libm_get(const char *mode);
+
+/* the "checked" calls so far: out = {calls, calls whose results differ, the
+ * largest difference in ulp}; then zeroed if reset */
+void omnifw_libm_stats(long out[3], int reset);
 
 /* a libm function by name ("sin", "cos", "tanh", "sqrt": one argument;
  * "atan2": two, y then x) in a mode; NaN for an unknown name or mode (the

@@ -1,0 +1,300 @@
+"""The control code in C (firmware/c/) against the Python float32 laws.
+
+* Step by step, per controller, on random inputs (poses and rates around
+  the reference, near the origin where r is clamped, random estimates and
+  integrators, with every switch of the laws' options): with the host's libm
+  ("host": the double function rounded to float, what the Python float32
+  build calls) the C's outputs and next state are bit-identical to the
+  Python's; with the target's ("checked": sinf, cosf, atan2f, sqrtf, each
+  call compared with the host's) they are bit-identical in every step where
+  no libm call differed, and no call differs by more than 1 ulp.
+* The libm functions one by one, on random arguments: sinf, cosf, atan2f
+  within 1 ulp of ``(float) f((double) x)``, sqrtf equal to it (IEEE), tanh
+  the double function in both tables (glibc's tanhf is 2 ulp).
+* The reference trajectory (double) equal to the Python's at_scalar.
+* Closed loop (``omnisopc run --firmware c``), co-simulated: bit-identical to
+  the Python float32 firmware with the host's libm; with the target's, the
+  same cycles charged and the true pose within the tolerance of
+  docs/firmware.md ("The control code in C").
+* ``--firmware`` of another value, and a missing C compiler: one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+import firmware.c as fc
+from cosim.cli import main
+from cosim.run import run_case_cosim
+from cosim.scenario import load_scenario
+from firmware import trajectory as tr
+from firmware.c import build as cbuild
+from firmware.control import REGISTRY, Measurement, make_controller
+
+LAWS = ("improved", "adaptive", "polar", "cartesian")
+REFERENCES = {"limacon": tr.limacon(), "rose": tr.rose(), "rose4": tr.rose(0.16, 0.10, 4.0),
+              "archimedes": tr.archimedes(), "point": tr.fixed_point(0.01, 0.757, 0.0)}
+#: option sets per law: the defaults, then what switches every branch
+OPTIONS = {
+    "improved": [{}] + [{k: False} for k in ("dcal", "keep_damping", "friction",
+                                               "physical_robust", "projection", "anti_windup",
+                                               "governor", "transient_freeze")],
+    "adaptive": [{}, {"emod_tau": 0.5}, {"boundary_layer": 0.0}],
+    "polar": [{}, {"wheel_pi": None}],
+    "cartesian": [{}, {"wheel_pi": None}],
+}
+
+
+def _python(law, ref, opts, dt=1e-3, u_max=24.0):
+    opts = dict(opts)
+    if opts.get("wheel_pi", 1) is None:         # the PI loop without anti-windup
+        from firmware.control import WheelPIGains
+        opts["wheel_pi"] = WheelPIGains(anti_windup="none", kff=10.0)
+    return make_controller(law, ref, dt, u_max, float32=True, **opts)
+
+
+def _bits(values) -> list:
+    """float32 values as their bit patterns (NaN compared by its bits too)."""
+    return np.asarray([float(v) for v in values], dtype=np.float32).view(np.int32).tolist()
+
+
+def _flat(out) -> list:
+    d = out.diag
+    return (_bits(out.U) + _bits(out.U_demand) + _bits((d.m_hat, d.J_hat, d.c_hat)) +
+            _bits(d.Z) + _bits(d.Zd) + _bits(d.Ze) + _bits(d.eta) + _bits(d.ref_pose) +
+            _bits(d.v_cmd) + [bool(d.r_clamped)])
+
+
+def _inputs(rng, ref, n, dt=1e-3):
+    """Random measurements around the reference (some near the origin)."""
+    for k in range(n):
+        t = float(k * dt * 7.3)
+        rpose, rrate = ref.at_scalar(t)[3:5]
+        if k % 17 == 5:
+            pose = rng.normal(0.0, 5e-4, 3)         # r below r_eps: the clamped path
+        else:
+            pose = np.array(rpose) + rng.normal(0.0, (0.05, 0.05, 0.1))
+        rate = np.array(rrate) + rng.normal(0.0, 0.2, 3)
+        V = rng.normal(0.0, 0.5, 3)
+        yield t, Measurement(tuple(pose.tolist()), tuple(rate.tolist()), tuple(V.tolist()))
+
+
+def _sync(py, c, rng, k):
+    """Start a step from the same state: the C's (every 50 steps a random one)."""
+    if k % 50 == 0:
+        s = np.array(c.state) * rng.uniform(0.5, 1.5, len(c.state)) + rng.normal(0, 0.1)
+        s = [abs(v) if i < 3 and py.name in ("improved", "adaptive") else v
+             for i, v in enumerate(s.tolist())]
+        c.state = s
+    py.state = tuple(np.float32(v) for v in c.state)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_every_parameter_comes_from_the_python_controller(law):
+    py = _python(law, REFERENCES["limacon"], {})
+    names = fc.param_names(law)
+    vals = fc.param_values(law, py)
+    assert len(names) == len(vals) == len(set(names)) > 7
+    assert all(math.isfinite(v) for v in vals)
+    # a gain changed in the Python dataclass reaches the C
+    key = {"improved": "_k[0]", "adaptive": "gains.k1[0]", "polar": "_k[0]",
+           "cartesian": "_kp[0]"}[law]
+    g = {"improved": {"k1": (2.5, 3.0, 3.0)}, "adaptive": {"k1": (2.5, 1.0, 1.0)},
+         "polar": {"k": (2.5, 1.0, 1.0)}, "cartesian": {"kp": (2.5, 1.0, 1.0)}}[law]
+    other = fc.param_values(law, _python(law, REFERENCES["limacon"], g))
+    assert other[names.index(key)] == 2.5 != vals[names.index(key)]
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_step_by_step_bit_identical_with_the_hosts_libm(law):
+    rng = np.random.default_rng(sorted(LAWS).index(law))
+    steps = 0
+    for ref_name, ref in REFERENCES.items():
+        for opts in OPTIONS[law]:
+            py = _python(law, ref, opts)
+            c = fc.CController(_python(law, ref, opts), libm="host")
+            assert c.reference_in == "c"
+            assert _bits(c.state) == _bits(py.state)          # the initial state
+            for k, (t, m) in enumerate(_inputs(rng, ref, 60)):
+                _sync(py, c, rng, k)
+                a, b = py.update(m, t), c.update(m, t)
+                assert _flat(b) == _flat(a), (ref_name, opts, k)
+                assert _bits(c.state) == _bits(py.state), (ref_name, opts, k)
+                steps += 1
+            c.reset()
+            py.reset()
+            assert _bits(c.state) == _bits(py.state)
+    assert steps >= 5 * 60 * len(OPTIONS[law])
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_step_by_step_with_the_targets_libm(law):
+    """sinf/cosf/atan2f: identical steps unless a call differed, then <= 1 ulp per call."""
+    rng = np.random.default_rng(10 + sorted(LAWS).index(law))
+    same = differ = calls = 0
+    for ref in REFERENCES.values():
+        py = _python(law, ref, {})
+        c = fc.CController(_python(law, ref, {}), libm="checked")
+        fc.libm_stats()
+        prev_phi = None
+        for k, (t, m) in enumerate(_inputs(rng, ref, 200)):
+            _sync(py, c, rng, k)
+            # the unwrapped phi the C kept (an atan2 may have differed before)
+            py.polar.phi_prev = None if prev_phi is None else np.float32(prev_phi)
+            a, b = py.update(m, t), c.update(m, t)
+            prev_phi = b.diag.Z[1]
+            n, nd, worst = fc.libm_stats()
+            calls += n
+            assert worst <= 1, (k, worst)
+            if nd == 0:
+                assert _flat(b) == _flat(a), k
+                same += 1
+            else:
+                differ += 1
+    assert calls > 1000 and same > 0
+    # the Python side's functions: math.sin, cos, atan2, tanh, sqrt of the float32
+    # argument rounded to float32 (firmware/control/common.py Arith)
+    assert differ < same
+
+
+@pytest.mark.parametrize("name", sorted(fc.LIBM_FUNCTIONS))
+def test_each_libm_call_within_one_ulp(name):
+    rng = np.random.default_rng(5)
+    n = 20000
+    scale = {"sin": 1e3, "cos": 1e3, "atan2": 10.0, "tanh": 30.0, "sqrt": 1e4}[name]
+    x = (rng.uniform(-1, 1, n) * scale * rng.choice([1e-3, 1.0], n)).astype(np.float32)
+    y = (rng.uniform(-1, 1, n) * scale).astype(np.float32)
+    if name == "sqrt":
+        x = np.abs(x)
+    t = np.array([fc.libm_call("target", name, float(a), float(b)) for a, b in zip(x, y)],
+                 dtype=np.float32)
+    h = np.array([fc.libm_call("host", name, float(a), float(b)) for a, b in zip(x, y)],
+                 dtype=np.float32)
+    # the host table is what the Python float32 laws compute
+    py = {"sin": math.sin, "cos": math.cos, "tanh": math.tanh, "sqrt": math.sqrt}
+    want = [np.float32(math.atan2(float(a), float(b))) if name == "atan2" else
+            np.float32(py[name](float(a))) for a, b in zip(x, y)]
+    assert h.view(np.int32).tolist() == np.array(want, np.float32).view(np.int32).tolist()
+
+    def ordered(v):
+        i = v.view(np.int32).astype(np.int64)
+        return np.where(i < 0, np.int64(-2**31) - i, i)
+    ulps = np.abs(ordered(t) - ordered(h))
+    if name in ("sqrt", "tanh"):
+        assert ulps.max() == 0      # sqrtf is correctly rounded; tanh is the double one
+    else:
+        assert ulps.max() == 1      # they do differ, by one ulp at the most
+        assert 0 < np.count_nonzero(ulps) < n // 4
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCES))
+def test_the_c_trajectory_is_the_pythons(name):
+    ref = REFERENCES[name]
+    ct = fc.CTrajectory(ref)
+    for t in np.linspace(0.0, 1500.0, 997).tolist():
+        assert ct.at_scalar(t) == ref.at_scalar(t), t
+    assert not fc.CTrajectory.supports(tr.general((math.cos, math.sin, math.cos),
+                                                  (math.sin, math.cos, math.sin),
+                                                  (math.sin, math.cos, math.sin)))
+
+
+def _float32_python(sc, law):
+    """The scenario with its controller table in single precision."""
+    return dataclasses.replace(sc, gains={**sc.gains, law: dict(sc.gains[law], float32=True)})
+
+
+#: closed-loop telemetry compared (the truth, the firmware's view, its timing)
+KEYS = ("x", "odo_pose", "counts", "dac_value", "U", "U_demand", "est", "Ze", "pos_err",
+        "release_cycle", "snap_cycle", "dac_cycle")
+
+
+@pytest.mark.parametrize("law", ["improved", "adaptive"])
+def test_closed_loop_bit_identical_with_the_hosts_libm(law, monkeypatch):
+    sc = load_scenario("limacon")
+    a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 0.4)
+    monkeypatch.setattr(fc, "DEFAULT_LIBM", "host")
+    b, rb = run_case_cosim(sc, sc.cases[0], law, 0.4, firmware="c")
+    assert len(a["t"]) == len(b["t"]) == 399
+    for k in KEYS:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert ra["rtos"]["cpu_usage_pct"] == rb["rtos"]["cpu_usage_pct"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", LAWS)
+def test_closed_loop_with_the_targets_libm_within_tolerance(law):
+    """The tolerance (docs/firmware.md): the same cycles charged; the true pose
+    within 1 mm and 1 mrad of the Python float32 run, its tracking error within
+    20 um (a few encoder counts: once a one-ulp difference flips a DAC code the
+    runs see different quantisation, and the loop keeps them a few counts apart)."""
+    sc = load_scenario("limacon")
+    a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 3.0)
+    b, rb = run_case_cosim(sc, sc.cases[0], law, 3.0, firmware="c")
+    for k in ("release_cycle", "snap_cycle", "dac_cycle"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert ra["rtos"]["cpu_usage_pct"] == rb["rtos"]["cpu_usage_pct"]
+    assert ra["overruns"] == rb["overruns"] == 0
+    assert np.max(np.abs(a["x"][:, :2] - b["x"][:, :2])) < 1e-3
+    assert np.max(np.abs(a["x"][:, 2] - b["x"][:, 2])) < 1e-3
+    assert np.max(np.abs(a["pos_err"] - b["pos_err"])) < 20e-6
+    # and it is the C that ran: its outputs are not the Python's bits
+    assert not np.array_equal(a["U_demand"], b["U_demand"])
+
+
+def _one_line(capsys, *expected):
+    cap = capsys.readouterr()
+    lines = cap.err.splitlines()
+    assert len(lines) == 1, cap.err
+    for e in expected:
+        assert e in lines[0], lines[0]
+    assert "Traceback" not in cap.err
+
+
+def test_an_unknown_firmware_is_one_line_and_exit_2(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "limacon", "--firmware", "fortran", "--duration", "0.01", "--out",
+                 str(out), "--quiet"]) == 2
+    _one_line(capsys, "omnisopc run: --firmware: invalid choice: 'fortran'", "'python'", "'c'")
+    assert not out.exists()
+
+
+def test_run_with_the_c_firmware_writes_its_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "limacon", "--controller", "improved", "--firmware", "c", "--duration",
+                 "0.05", "--out", str(out), "--quiet", "--no-ideal"]) == 0
+    import json
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["complete"] is True and m["control_code"] == "c"
+    assert m["firmware"]["jobs"] >= 49
+
+
+def test_a_missing_compiler_is_one_line(tmp_path, monkeypatch, capsys):
+    # a copy of the sources without its library, and no compiler to build it
+    src = tmp_path / "c"
+    src.mkdir()
+    for name in cbuild.SOURCES + cbuild.HEADERS:
+        shutil.copy(cbuild.HERE / name, src / name)
+    monkeypatch.setenv("CC", "no-such-cc")
+    with pytest.raises(cbuild.CBuildError, match=r"^the C firmware needs a C compiler: "
+                                                 r"'no-such-cc' is not on PATH"):
+        cbuild.build(src, src=src)
+    monkeypatch.setattr(fc, "HERE", src)
+    monkeypatch.setattr(fc, "_lib", None)
+    assert main(["run", "limacon", "--firmware", "c", "--duration", "0.01", "--out",
+                 str(tmp_path / "run"), "--quiet", "--no-ideal"]) == 2
+    _one_line(capsys, "omnisopc run: --firmware: the C firmware needs a C compiler")
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_cost_model_charges_the_registry_ops_either_way():
+    # the C controller is charged what the Python law of its name is charged
+    sc = load_scenario("limacon")
+    _, rp = run_case_cosim(sc, sc.cases[0], "polar", 0.05)
+    _, rc = run_case_cosim(sc, sc.cases[0], "polar", 0.05, firmware="c")
+    assert rp["latency_cycles_max"] == rc["latency_cycles_max"] > sum(
+        REGISTRY["polar"].ops.values())
