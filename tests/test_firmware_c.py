@@ -35,6 +35,7 @@ from cosim.scenario import load_scenario
 from firmware import trajectory as tr
 from firmware.c import build as cbuild
 from firmware.control import REGISTRY, Measurement, make_controller
+from test_cli_errors import _one_line
 
 LAWS = ("improved", "adaptive", "polar", "cartesian")
 REFERENCES = {"limacon": tr.limacon(), "rose": tr.rose(), "rose4": tr.rose(0.16, 0.10, 4.0),
@@ -244,15 +245,6 @@ def test_closed_loop_with_the_targets_libm_within_tolerance(law):
     assert np.max(np.abs(a["pos_err"] - b["pos_err"])) < 20e-6
     # and it is the C that ran: its outputs are not the Python's bits
     assert not np.array_equal(a["U_demand"], b["U_demand"])
-
-
-def _one_line(capsys, *expected):
-    cap = capsys.readouterr()
-    lines = cap.err.splitlines()
-    assert len(lines) == 1, cap.err
-    for e in expected:
-        assert e in lines[0], lines[0]
-    assert "Traceback" not in cap.err
 
 
 def test_an_unknown_firmware_is_one_line_and_exit_2(tmp_path, capsys):
