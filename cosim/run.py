@@ -157,7 +157,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                                    sc.controller_params(controller))
         cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0),
                                       **(app_config or {}))
-        app = build_app(kernel, hal, controller=ctrl, config=cfg)
+        app = build_app(kernel, hal, controller=ctrl, config=cfg, code=firmware)
         if inject is not None:
             inject.arm(side, app, hal)
         n = int(round(duration * rate))

@@ -229,7 +229,7 @@ class App:
 
     def __init__(self, kernel, hal, *, controller, config: AppConfig,
                  controller_name: str | None = None, controller_ops: dict | None = None,
-                 extra_cycles: int = 0):
+                 extra_cycles: int = 0, code: str = "python"):
         if not isinstance(config, AppConfig):
             raise ValueError(f"config {config!r}, expected an AppConfig")
         if kernel.ticks_per_sec != config.control_hz:
@@ -249,6 +249,8 @@ class App:
             controller_ops = REGISTRY[name].ops
         if isinstance(extra_cycles, bool) or not isinstance(extra_cycles, int) or extra_cycles < 0:
             raise ValueError(f"extra_cycles {extra_cycles!r}, expected an integer >= 0")
+        if code not in ("python", "c"):
+            raise ValueError(f"code {code!r}, expected 'python' or 'c' (firmware/c)")
         self.os = kernel
         self.hal = hal
         self.cfg = config
@@ -275,10 +277,15 @@ class App:
                              f"{self.qep.channels} and {self.dac.channels}")
         op = OdometryParams(L=config.L, R=config.R, counts_per_rev=config.counts_per_rev,
                             gear_ratio=config.gear_ratio)
-        self.odo = Odometry(op, config.pose0, meter=m)
-        self.vel = VelocityEstimator(op, 1.0 / config.control_hz, method=config.velocity,
-                                     tau=config.velocity_tau, clock_hz=config.clock_hz,
-                                     upps=config.upps, ccps=config.ccps, meter=m)
+        odo_cls, vel_cls, self._pose_rate = Odometry, VelocityEstimator, pose_rate_from_wheels
+        if code == "c":                 # the dead reckoning in C too (firmware/c)
+            from firmware.c import COdometry, CVelocityEstimator, c_pose_rate
+            odo_cls, vel_cls, self._pose_rate = COdometry, CVelocityEstimator, c_pose_rate
+        self.code = code
+        self.odo = odo_cls(op, config.pose0, meter=m)
+        self.vel = vel_cls(op, 1.0 / config.control_hz, method=config.velocity,
+                           tau=config.velocity_tau, clock_hz=config.clock_hz,
+                           upps=config.upps, ccps=config.ccps, meter=m)
         self._irq_timer = self.timer.irq
         self._irq_qep = self.qep.irq
         self._irq_wd = self.wd.irq
@@ -440,6 +447,7 @@ class App:
         qep, odo, vel, dac, ctrl = self.qep, self.odo, self.vel, self.dac, self.ctrl
         law_cycles, record_cycles = self._law_cycles, self._record_cycles
         control_cycles = self.control_cycles
+        pose_rate_from = self._pose_rate
         sup = c.supervise
         while True:
             yield sem.pend()
@@ -456,7 +464,7 @@ class App:
             V = vel.update(odo.last_delta, snap.cap_period, snap.cap_timer)
             if sup:
                 V = self._late(release, V)
-            rate = pose_rate_from_wheels(pose[2], V, L)
+            rate = pose_rate_from(pose[2], V, L)
             # 3. control law, charged from its op count before the DAC write
             #    (the measurement as tuples of floats: the laws take any sequence)
             t = (snap_cycle - origin) / clk
@@ -677,5 +685,9 @@ def build_app(kernel, hal, *, controller, config: AppConfig, **kw) -> App:
     config : AppConfig
     controller_name, controller_ops, extra_cycles
         Op-count override and extra cycles per control job (tests, what-ifs).
+    code : {"python", "c"}
+        ``"c"``: the odometry, velocity estimate and pose rate computed by the
+        C firmware (:mod:`firmware.c`; the controller is whatever ``controller``
+        is). The cost charged is the same.
     """
     return App(kernel, hal, controller=controller, config=config, **kw)

@@ -203,6 +203,11 @@ class Odometry:
         self.counts = (n1, n2, n3)
         if old is None:
             return (self.x, self.y, self.theta)
+        return self._advance(old, n1, n2, n3)
+
+    def _advance(self, old, n1, n2, n3) -> tuple:
+        """The pose moved by the counts ``n`` since the counts ``old`` (the
+        arithmetic of :meth:`update`; ``firmware.c.COdometry`` does it in C)."""
         # deltas modulo 2**32, signed (_wrap_delta)
         d1 = (n1 - old[0]) & 0xFFFF_FFFF
         d2 = (n2 - old[1]) & 0xFFFF_FFFF

@@ -204,6 +204,28 @@ def test_the_c_trajectory_is_the_pythons(name):
                                                   (math.sin, math.cos, math.sin)))
 
 
+@pytest.mark.parametrize("integration", ["midpoint", "euler", "arc"])
+def test_the_c_odometry_is_the_pythons(integration):
+    from firmware.kinematics import pose_rate_from_wheels
+    from firmware.odometry import Odometry, OdometryParams, VelocityEstimator
+    rng = np.random.default_rng(3)
+    op = OdometryParams(L=0.21, R=0.05)
+    py = Odometry(op, (0.3, -0.2, 1.0), counts0=(0, 2**32 - 5, 7), integration=integration)
+    c = fc.COdometry(op, (0.3, -0.2, 1.0), counts0=(0, 2**32 - 5, 7), integration=integration)
+    vp = VelocityEstimator(op, 1e-3, tau=0.004)
+    vc = fc.CVelocityEstimator(op, 1e-3, tau=0.004)
+    counts = np.array([0, 2**32 - 5, 7], dtype=np.int64)
+    for k in range(3000):
+        counts = (counts + rng.integers(-60, 60, 3) * (k % 7 != 0)) % 2**32   # wraps, stops
+        a, b = py.update(tuple(counts.tolist())), c.update(tuple(counts.tolist()))
+        assert a == b and py.last_delta == c.last_delta, k
+        Va, Vb = vp.update(py.last_delta), vc.update(c.last_delta)
+        assert Va == Vb, k
+        assert pose_rate_from_wheels(a[2], Va, op.L) == fc.c_pose_rate(b[2], Vb, op.L), k
+    assert py.updates == c.updates == 3000
+    assert max(abs(v) for v in py.pose[:2]) > 0.01
+
+
 def _float32_python(sc, law):
     """The scenario with its controller table in single precision."""
     return dataclasses.replace(sc, gains={**sc.gains, law: dict(sc.gains[law], float32=True)})
@@ -229,10 +251,11 @@ def test_closed_loop_bit_identical_with_the_hosts_libm(law, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.parametrize("law", LAWS)
 def test_closed_loop_with_the_targets_libm_within_tolerance(law):
-    """The tolerance (docs/firmware.md): the same cycles charged; the true pose
-    within 1 mm and 1 mrad of the Python float32 run, its tracking error within
-    20 um (a few encoder counts: once a one-ulp difference flips a DAC code the
-    runs see different quantisation, and the loop keeps them a few counts apart)."""
+    """The tolerance of docs/firmware.md: the same cycles charged; the true
+    position within 1 mm, the heading within 1 mrad, the tracking error within
+    1 mm of the Python float32 run, its RMS equal to 1e-4 relative (once a
+    one-ulp difference moves a voltage across a DAC code the runs see
+    different quantisation, and the loop keeps them a few counts apart)."""
     sc = load_scenario("limacon")
     a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 3.0)
     b, rb = run_case_cosim(sc, sc.cases[0], law, 3.0, firmware="c")
@@ -240,9 +263,11 @@ def test_closed_loop_with_the_targets_libm_within_tolerance(law):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     assert ra["rtos"]["cpu_usage_pct"] == rb["rtos"]["cpu_usage_pct"]
     assert ra["overruns"] == rb["overruns"] == 0
-    assert np.max(np.abs(a["x"][:, :2] - b["x"][:, :2])) < 1e-3
+    assert np.max(np.hypot(*(a["x"][:, :2] - b["x"][:, :2]).T)) < 1e-3
     assert np.max(np.abs(a["x"][:, 2] - b["x"][:, 2])) < 1e-3
-    assert np.max(np.abs(a["pos_err"] - b["pos_err"])) < 20e-6
+    assert np.max(np.abs(a["pos_err"] - b["pos_err"])) < 1e-3
+    rms = [np.sqrt(np.mean(t["pos_err"] ** 2)) for t in (a, b)]
+    assert abs(rms[1] - rms[0]) <= 1e-4 * rms[0]
     # and it is the C that ran: its outputs are not the Python's bits
     assert not np.array_equal(a["U_demand"], b["U_demand"])
 

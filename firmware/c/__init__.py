@@ -39,11 +39,13 @@ from pathlib import Path
 
 from firmware import kinematics
 from firmware.control.common import ControlOutput, Diagnostics, Measurement
+from firmware.odometry import Odometry, VelocityEstimator
 
 from . import build as _build
 from .build import HERE, LIBRARY, CBuildError, source_hash
 
-__all__ = ["CController", "CTrajectory", "CBuildError", "library", "param_values",
+__all__ = ["CController", "CTrajectory", "COdometry", "CVelocityEstimator", "c_pose_rate",
+           "CBuildError", "library", "param_values",
            "param_names", "libm_call", "libm_stats", "LIBM_MODES", "LIBM_FUNCTIONS", "DEFAULT_LIBM"]
 
 #: the libm tables of the C (omnifw_libm_get; "checked": the target's, each call
@@ -79,6 +81,7 @@ _lib = None
 
 def _declare(lib):
     P, D, I, S = ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_char_p
+    L3 = ctypes.POINTER(ctypes.c_longlong)
     sig = {
         "omnifw_source_hash": (S, ()),
         "omnifw_controllers": (S, ()),
@@ -97,6 +100,10 @@ def _declare(lib):
         "omnifw_traj_at": (None, (P, ctypes.c_double, ctypes.POINTER(_Ref))),
         "omnifw_control_step": (None, (P, P, ctypes.c_double, ctypes.POINTER(_Meas),
                                        ctypes.POINTER(_Out))),
+        "omnifw_odometry_update": (None, (D, D, L3, L3, L3)),
+        "omnifw_velocity_delta": (None, (ctypes.c_double, ctypes.c_double, I, L3, D)),
+        "omnifw_pose_rate": (None, (ctypes.c_double, D, ctypes.c_double, ctypes.c_double,
+                                    ctypes.c_double, D)),
     }
     for name, (res, args) in sig.items():
         f = getattr(lib, name)
@@ -343,3 +350,76 @@ def _three(v) -> list:
     v = tl() if tl is not None else v
     return [float(v[0]), float(v[1]), float(v[2])]
 
+
+_LL3 = ctypes.c_longlong * 3
+
+
+class COdometry(Odometry):
+    """:class:`firmware.odometry.Odometry` with its arithmetic in C
+    (``odometry.c``, double precision as the Python): the same interface,
+    counts, pose and cost charged (its :meth:`update` is the Python's up to
+    the integration, :meth:`_advance`)."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self._lib = library()
+        vals = param_values("odometry", self)
+        self._cp = _doubles(vals)
+        self._pose = (ctypes.c_double * 3)()
+        self._old, self._now, self._delta = _LL3(), _LL3(), _LL3()
+
+    def _advance(self, old, n1, n2, n3) -> tuple:
+        pose = self._pose
+        pose[:] = (self.x, self.y, self.theta)
+        self._old[:] = old
+        self._now[:] = (n1, n2, n3)
+        d = self._delta
+        self._lib.omnifw_odometry_update(self._cp, pose, self._old, self._now, d)
+        self.last_delta = (d[0], d[1], d[2])
+        self.updates += 1
+        self.x, self.y, self.theta = pose[0], pose[1], pose[2]
+        return (self.x, self.y, self.theta)
+
+
+class CVelocityEstimator(VelocityEstimator):
+    """:class:`firmware.odometry.VelocityEstimator` with the ``"delta"``
+    method in C (the capture methods stay the Python's)."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self._lib = library()
+        self._dn = _LL3()
+        self._V = (ctypes.c_double * 3)()
+
+    def update(self, delta, cap_period=None, cap_timer=None) -> tuple:
+        if self.method != "delta":
+            return super().update(delta, cap_period, cap_timer)
+        self._dn[:] = [int(d) for d in delta]
+        V = self._V
+        V[:] = self.V
+        self._lib.omnifw_velocity_delta(self._k, self.a, int(bool(self.tau)), self._dn, V)
+        meter = self.meter
+        if meter is not None:
+            meter.cycles(self._update_cost(meter))
+        self.V = [V[0], V[1], V[2]]
+        return tuple(self.V)
+
+
+class _PoseRate:
+    """:func:`firmware.kinematics.pose_rate_from_wheels` in C (its buffers kept)."""
+
+    def __init__(self):
+        self._fn = None
+        self._v, self._out = (ctypes.c_double * 3)(), (ctypes.c_double * 3)()
+
+    def __call__(self, theta: float, V, L: float) -> tuple:
+        if self._fn is None:
+            self._fn = library().omnifw_pose_rate
+        v, out = self._v, self._out
+        v[:] = (float(V[0]), float(V[1]), float(V[2]))
+        self._fn(float(theta), v, float(L), kinematics.S3, kinematics.TWO_THIRDS, out)
+        return (out[0], out[1], out[2])
+
+
+#: ``q' = P^-1(theta) V`` in C: ``c_pose_rate(theta, V, L)``
+c_pose_rate = _PoseRate()

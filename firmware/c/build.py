@@ -27,7 +27,8 @@ __all__ = ["CBuildError", "HERE", "SOURCES", "CFLAGS", "LIBRARY", "source_hash",
 
 HERE = Path(__file__).resolve().parent
 #: the translation units, in link order
-SOURCES = ("common.c", "adaptive.c", "improved.c", "baselines.c", "trajectory.c")
+SOURCES = ("common.c", "adaptive.c", "improved.c", "baselines.c", "trajectory.c",
+           "odometry.c")
 HEADERS = ("omnifw.h", "internal.h")
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
           "-Wall", "-Wextra")

@@ -154,7 +154,11 @@ static const char *law_param_names(const omnifw_law *law)
 const char *omnifw_param_names(const char *name)
 {
     const omnifw_law *law = find_law(name);
-    return law ? law_param_names(law) : omnifw_traj_param_names(name);
+    if (law)
+        return law_param_names(law);
+    if (name && !strcmp(name, "odometry"))
+        return omnifw_odometry_param_names();
+    return omnifw_traj_param_names(name);
 }
 
 const char *omnifw_controllers(void)
@@ -293,16 +297,6 @@ int omnifw_polar_measure(omnifw_ctrl *c, const float pose[3], const float rate[3
     Zdot[1] = (x * yd - y * xd) / (re * re);
     Zdot[2] = rate[2];
     return clamped;
-}
-
-void omnifw_wheel_normals(float s0, float c0, float S3, float n[6])
-{
-    n[0] = c0;
-    n[1] = s0;
-    n[2] = -0.5f * c0 - S3 * s0;
-    n[3] = -0.5f * s0 + S3 * c0;
-    n[4] = -0.5f * c0 + S3 * s0;
-    n[5] = -0.5f * s0 - S3 * c0;
 }
 
 void omnifw_wheel_pi(const float v_cmd[3], const float v_meas[3], const float integ[3],

@@ -104,6 +104,18 @@ void omnifw_traj_free(omnifw_traj *tr);
 /* PolarTrajectory.at_scalar(t) */
 void omnifw_traj_at(const omnifw_traj *tr, double t, omnifw_ref *out);
 
+/* Odometry._advance: the pose moved by the counts now since old (doubles);
+ * params in the order of omnifw_param_names("odometry"); delta gets the
+ * signed count deltas modulo 2^32 */
+void omnifw_odometry_update(const double *params, double pose[3], const long long old[3],
+                            const long long now[3], long long delta[3]);
+/* VelocityEstimator.update, method "delta", in place on V */
+void omnifw_velocity_delta(double k, double a, int filtered, const long long dn[3],
+                           double V[3]);
+/* kinematics.pose_rate_from_wheels: q' = P^-1(theta) V, with kin.S3, kin.TWO_THIRDS */
+void omnifw_pose_rate(double theta, const double V[3], double L, double S3, double K,
+                      double out[3]);
+
 /* one control job's law: the reference at t, then the controller update */
 void omnifw_control_step(omnifw_ctrl *c, const omnifw_traj *tr, double t,
                          const omnifw_meas *m, omnifw_out *out);
