@@ -38,7 +38,7 @@ help:  ## list the targets
 setup: $(VENV)/.installed $(VENV)/.native  ## make .venv and install everything the tests need
 
 # The native extensions (hdl.model._cores, cosim._engine) and the C firmware
-# (firmware/c/libomnifw.so) are rebuilt in place when their C/C++ or the core
+# (firmware/c/libomnifw.so.0) are rebuilt in place when their C/C++ or the core
 # descriptions (hdl/spec, the generated layout) change.
 NATIVE_SRC := setup.py $(wildcard hdl/model/csrc/*.?pp cosim/csrc/engine/*.?pp hdl/spec/*.py \
                                   firmware/c/*.[ch] firmware/c/build.py)

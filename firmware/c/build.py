@@ -32,8 +32,9 @@ SOURCES = ("common.c", "adaptive.c", "improved.c", "baselines.c", "trajectory.c"
 HEADERS = ("omnifw.h", "internal.h")
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
           "-Wall", "-Wextra")
-#: the library's file name, next to the sources
-LIBRARY = "libomnifw.so"
+#: the library's file name, next to the sources (not ``*.so``: Python would take
+#: that for an extension module of the package, and pkgutil would list it)
+LIBRARY = "libomnifw.so.0"
 
 
 class CBuildError(RuntimeError):
@@ -68,7 +69,7 @@ def build(out_dir: Path | None = None, *, src: Path = HERE) -> Path:
     cc = compiler()
     out = out_dir / LIBRARY
     out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".libomnifw-", suffix=".so", dir=out_dir)
+    fd, tmp = tempfile.mkstemp(prefix=".libomnifw-", suffix=".tmp", dir=out_dir)
     os.close(fd)
     cmd = [cc, *CFLAGS, f'-DOMNIFW_SOURCE_HASH="{source_hash(src)}"', "-o", tmp,
            *(str(src / s) for s in SOURCES), "-lm"]
