@@ -1,5 +1,7 @@
-"""The control code in C: the four controllers and the reference trajectory of
-``firmware/c/*.c``, loaded with :mod:`ctypes`, in place of the Python ones.
+"""The control code in C: the four controllers, the reference trajectory and
+the odometry of ``firmware/c/*.c``, loaded with :mod:`ctypes`, in place of the
+Python ones (:class:`CController`, :class:`CTrajectory`, :class:`COdometry`,
+:class:`CVelocityEstimator`, :func:`c_pose_rate`).
 
 Usage (what ``omnisopc run --firmware c`` does in :mod:`cosim.run`)::
 
@@ -16,17 +18,19 @@ reference is evaluated by the Python, :attr:`CController.reference_in`).
 Why ctypes and not cffi: it is in the standard library (nothing to install;
 cffi is not a dependency of the project), and the interface is a handful of
 C functions over flat structs of doubles and floats, where ctypes needs no
-declarations beyond the structs. A call costs ~2 us, 0.2 % of a control
-period; the co-simulation makes one per period.
+declarations beyond the structs. One :meth:`CController.update` takes
+~50-80 us of host time here, most of it filling the structs and building the
+result's tuples: about what the Python float64 law takes, a third of the
+Python float32 build (numpy scalars).
 
 The library is built by ``make setup`` (``setup.py``'s ``build_ext``) or on
 first use (:mod:`firmware.c.build`, the host's C compiler); a missing
 compiler is a :class:`~firmware.c.build.CBuildError` with one line that says
 so. ``libm="target"`` (default) calls ``sinf``, ``cosf``, ``atan2f``,
-``tanhf``, ``sqrtf`` as the firmware would; ``libm="host"`` the double
-functions rounded to float, as the Python float32 build does (then the C
-output is bit-identical to the Python's; ``docs/firmware.md`` gives the
-measured differences of the two).
+``sqrtf`` as the firmware would (tanh in double: glibc's ``tanhf`` is 2 ulp);
+``libm="host"`` the double functions rounded to float, as the Python float32
+build does (then the C output is bit-identical to the Python's;
+``docs/firmware.md`` gives the measured differences of the two).
 """
 
 from __future__ import annotations
@@ -45,8 +49,8 @@ from . import build as _build
 from .build import HERE, LIBRARY, CBuildError, source_hash
 
 __all__ = ["CController", "CTrajectory", "COdometry", "CVelocityEstimator", "c_pose_rate",
-           "CBuildError", "library", "param_values",
-           "param_names", "libm_call", "libm_stats", "LIBM_MODES", "LIBM_FUNCTIONS", "DEFAULT_LIBM"]
+           "CBuildError", "library", "param_values", "param_names", "libm_call", "libm_stats",
+           "LIBM_MODES", "LIBM_FUNCTIONS", "DEFAULT_LIBM"]
 
 #: the libm tables of the C (omnifw_libm_get; "checked": the target's, each call
 #: compared with the host's, :func:`libm_stats`)
