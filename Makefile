@@ -22,6 +22,8 @@ export PATH := $(CURDIR)/$(BIN):$(PATH)
 SCENARIO   ?= limacon
 CONTROLLER ?= adaptive
 BACKEND    ?= model
+# what computes the control law in the firmware: python, or c (firmware/c/)
+FIRMWARE   ?= python
 # simulated seconds (empty: the scenario's whole duration, 40 s for the Limacon)
 DURATION   ?=
 # co-simulated seconds per paper run (full: each scenario's whole duration) and workers
@@ -82,9 +84,11 @@ verilog: setup  ## generate Verilog, system.h, memmap.json, registers.md into bu
 lint: verilog  ## verilator --lint-only on every generated Verilog file, no warning off, each classified
 	$(BIN)/omnisopc lint $(BUILD)/verilog/*.v
 
-cosim: setup  ## the main job: closed-loop co-simulation (SCENARIO, CONTROLLER, BACKEND, DURATION)
+cosim: setup  ## the main job: closed-loop co-simulation (SCENARIO, CONTROLLER, BACKEND, DURATION, FIRMWARE)
 	$(BIN)/omnisopc run $(SCENARIO) --controller $(CONTROLLER) --backend $(BACKEND) \
-	  $(if $(DURATION),--duration $(DURATION),) --out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND)
+	  $(if $(DURATION),--duration $(DURATION),) \
+	  $(if $(filter-out python,$(FIRMWARE)),--firmware $(FIRMWARE) \
+	    --out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND)-$(FIRMWARE),--out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND))
 
 paper: setup  ## every paper result x every controller, co-simulated + ideal + ablations + robustness + control rates -> build/paper/report.md
 	$(BIN)/omnisopc rate --quiet --out $(BUILD)/paper/rate

@@ -8,10 +8,11 @@ plant → encoder pins → QEP IP → bus → firmware (RTOS, drivers, controlle
 [--firmware python|c] [--clock-hz HZ] [--control-hz HZ] [--duration S] [--seed N]
 [--out DIR] [--waves T0:T1] [--no-ideal] [--quiet]``
 
-``--firmware c`` runs the controller and its reference trajectory compiled
-from ``firmware/c/`` (single precision, :class:`firmware.c.CController`) in
-the co-simulated firmware in place of the Python law: the code one would
-flash. The firmware's cost model charges the same either way. Its run folder
+``--firmware c`` runs the controller (single precision,
+:class:`firmware.c.CController`), its reference trajectory and the odometry
+compiled from ``firmware/c/`` in the co-simulated firmware in place of the
+Python ones: the code one would flash. The firmware's cost model charges the
+same either way. Its run folder
 defaults to ``runs/<scenario>-<controller>-<backend>-c/``.
 
 The run folder (default ``runs/<scenario>-<controller>-<backend>/``,
