@@ -109,7 +109,8 @@ def test_frames_both_ways(name):
     assert sent == [b"reply, 13 B."]
 
 
-def test_backends_agree_on_the_exchange():
+def on_every_backend(session, *args):
+    """``session(backend, *args)`` on each backend that can be made here, by name."""
     results = {}
     for name in ("model", "pysim", "verilator"):
         try:
@@ -117,9 +118,14 @@ def test_backends_agree_on_the_exchange():
         except pytest.skip.Exception:
             continue
         try:
-            results[name] = exchange(be)
+            results[name] = session(be, *args)
         finally:
             be.close()
+    return results
+
+
+def test_backends_agree_on_the_exchange():
+    results = on_every_backend(exchange)
     ref = results.pop("model")
     for name, res in results.items():
         assert res == ref, name
@@ -155,16 +161,7 @@ def random_session(be, seed, n=60):
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_random_stream_sessions_agree(seed):
-    out = {}
-    for name in ("model", "pysim", "verilator"):
-        try:
-            be = _make(name)
-        except pytest.skip.Exception:
-            continue
-        try:
-            out[name] = random_session(be, seed)
-        finally:
-            be.close()
+    out = on_every_backend(random_session, seed)
     ref = out.pop("model")
     assert any(ref[1]), "no TX frame in the session"
     for name, res in out.items():
