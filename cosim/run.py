@@ -162,8 +162,9 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         if inject is not None:
             inject.arm(side, app, hal)
         n = int(round(duration * rate))
-        truth = {"t": np.full(n, np.nan), "x": np.full((n, pl.N_STATES), np.nan),
-                 "ref_pose": np.full((n, 3), np.nan), "n": 0}
+        # per control period: t and the reference pose appended (Python floats,
+        # turned into arrays by _assemble), the plant state written in place
+        truth = {"t": [], "x": np.full((n, pl.N_STATES), np.nan), "ref_pose": [], "n": 0}
         if sink is not None:
             sink += [truth, app]
         # the reference pose as reference.at(t).pose has it, without the arrays
@@ -172,13 +173,14 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         with gc_paused():
             app.main()
             start = side.now()
+            run_until, now, state_into = kernel.run_until, side.now, side.state_into
+            ts, xs, refs = truth["t"], truth["x"], truth["ref_pose"]
             for k in range(n):
-                target = start + (k + 1) * period
-                kernel.run_until(target)
-                t = side.now() / clock
-                truth["t"][k] = t
-                truth["x"][k] = side.state_now()
-                truth["ref_pose"][k] = ref_at(t)[3]
+                run_until(start + (k + 1) * period)
+                t = now() / clock
+                ts.append(t)
+                state_into(xs, k)
+                refs.append(ref_at(t)[3])
                 truth["n"] = k + 1
                 if progress:
                     progress(t)
@@ -220,7 +222,8 @@ def _assemble(truth, fw):
     """Per control period: truth (plant) next to what the firmware saw and did."""
     n = truth["n"]
     m = min(n, len(fw.get("t", [])))
-    tel = {"t": truth["t"][:m], "x": truth["x"][:m], "ref_pose": truth["ref_pose"][:m]}
+    tel = {"t": np.array(truth["t"][:m], dtype=float), "x": truth["x"][:m],
+           "ref_pose": np.array(truth["ref_pose"][:m], dtype=float).reshape(m, 3)}
     nan3 = np.full((m, 3), np.nan)
     for key, src in (("U", "U"), ("U_demand", "U_demand"), ("est", "est"),
                      ("odo_pose", "pose"), ("odo_rate", "pose_rate"),

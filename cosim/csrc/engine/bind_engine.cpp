@@ -534,6 +534,22 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                  return d;
              })
         .def("state_now", [](const PyEngine& p) { return cosim::to_array(p.e->state_now()); })
+        .def("state_into", [](const PyEngine& p, py::array_t<double> out, int64_t row) {
+                 // the runner's truth record: state_now() written into row `row`
+                 // of a (n, N_STATES) float64 array, without a new array per period
+                 if (out.ndim() != 2 || out.shape(1) != cosim::N_STATES ||
+                     !(out.flags() & py::array::c_style) || !out.writeable())
+                     throw py::value_error("state_into: expected a writable C-contiguous "
+                                           "float64 array of shape (n, " +
+                                           std::to_string(cosim::N_STATES) + ")");
+                 if (row < 0 || row >= out.shape(0))
+                     throw py::index_error("state_into: row " + std::to_string(row) +
+                                           ", expected 0.." + std::to_string(out.shape(0) - 1));
+                 const cosim::State s = p.e->state_now();
+                 double* d = out.mutable_data(row);
+                 for (int i = 0; i < cosim::N_STATES; ++i) d[i] = s[i];
+             }, py::arg("out").noconvert(), py::arg("row"),
+             "state_now() into row `row` of `out`, a C-contiguous float64 (n, 12) array.")
         .def_property_readonly("t", [](const PyEngine& p) {
             return double(p.e->now()) / double(p.clock_hz);
         })
