@@ -96,12 +96,13 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
     if sink is not None:
         sink.append(tel)
     if not continuous:
+        step = pl.stepper(sc.plant)
         for k in range(n):
             t = k * dt
             out = ctrl.update(_meas(x), t)
             _record(tel, k, t, x, out)
             tel["n"] = k + 1
-            x = pl.step(x, out.U, t, dt, sc.plant)
+            x = step(x, out.U, t, dt)
             if progress:
                 progress(t, duration)
     else:

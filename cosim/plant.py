@@ -59,7 +59,7 @@ from firmware import kinematics as kin
 
 __all__ = [
     "N_STATES", "STATE_LABELS", "PayloadEvent", "WheelStall", "PlantParams",
-    "P_matrix", "dP_dtheta", "inertia_at", "enter", "f", "rk4_step", "step",
+    "P_matrix", "dP_dtheta", "inertia_at", "enter", "f", "rk4_step", "step", "stepper",
     "simulate", "initial_state", "wheel_angles", "wheel_speed", "ground_wheel_speed",
 ]
 
@@ -387,6 +387,21 @@ def step(x: np.ndarray, u: np.ndarray, t: float, dt: float,
             x = rk4_step(x, u, ta, hs, params)
             ta += hs
     return x
+
+
+def stepper(params: PlantParams):
+    """:func:`step` with ``params`` bound, as the engine's C++ plant runs it:
+    ``stepper(params)(x, u, t, dt)``.
+
+    ``cosim._engine.Plant`` is bit-identical to :func:`step` and :func:`f`
+    (every configuration of ``tests/test_native_plant.py``: payload events,
+    slip, Coulomb friction, stalls), and 10-40x faster (the Python step costs
+    60-200 µs). The ideal and sampled modes step with it; :func:`step` stays
+    the reference it is tested against. ``params`` is read once: a changed
+    scenario needs a new stepper.
+    """
+    from ._engine import Plant
+    return Plant(params).step
 
 
 def initial_state(pose=(0.0, 0.0, 0.0), pose_rate=(0.0, 0.0, 0.0),

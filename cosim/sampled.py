@@ -118,6 +118,7 @@ class SampledLoop:
         self.latency = check_latency(latency, self.T)
         self.sc, self.ctrl, self.quantize = sc, ctrl, bool(quantize)
         self.params = sc.plant
+        self._step = pl.stepper(sc.plant)          # pl.step, in C++ (bit-identical)
         op = OdometryParams(L=sc.plant.L, R=sc.plant.R, counts_per_rev=hw.counts_per_rev,
                             gear_ratio=float(hw.gear_ratio))
         self.cpw = op.counts_per_wheel_rev
@@ -178,9 +179,9 @@ class SampledLoop:
         d = self.latency
         xx = self.x
         if d > 0:
-            xx = pl.step(xx, self.U_now, t, d, self.params)
+            xx = self._step(xx, self.U_now, t, d)
         if d < self.T:
-            xx = pl.step(xx, Ua, t + d, self.T - d, self.params)
+            xx = self._step(xx, Ua, t + d, self.T - d)
         self.x = xx
         self.U_now = Ua
         self.k += 1

@@ -40,15 +40,19 @@ def test_run_folder_and_metrics(tmp_path):
 
 def test_interrupted_run_says_incomplete(tmp_path, monkeypatch):
     calls = {"n": 0}
-    real = plant.step
+    real = plant.stepper
 
-    def flaky(*a, **k):
-        calls["n"] += 1
-        if calls["n"] > 120:
-            raise KeyboardInterrupt
-        return real(*a, **k)
+    def flaky_stepper(params):
+        step = real(params)
 
-    monkeypatch.setattr(ideal.pl, "step", flaky)
+        def flaky(*a):
+            calls["n"] += 1
+            if calls["n"] > 120:
+                raise KeyboardInterrupt
+            return step(*a)
+        return flaky
+
+    monkeypatch.setattr(ideal.pl, "stepper", flaky_stepper)
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
         ideal.run_ideal("limacon", "polar", duration=1.0, out=out, progress=False)
