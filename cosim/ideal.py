@@ -96,7 +96,7 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
     if sink is not None:
         sink.append(tel)
     if not continuous:
-        step = pl.stepper(sc.plant)
+        step = pl.native(sc.plant).step
         for k in range(n):
             t = k * dt
             out = ctrl.update(_meas(x), t)
@@ -110,6 +110,7 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
         grid = np.arange(n) * dt
         cuts = [0.0] + [b for b in sc.plant.breakpoints if 0.0 < b < duration] + [duration]
         k0 = 0
+        f = pl.native(sc.plant).f
         for a, b in zip(cuts[:-1], cuts[1:]):
 
             def rhs(t, yy, _a=a):
@@ -117,7 +118,7 @@ def run_case(sc: Scenario, case, controller: str, duration: float, *, continuous
                 out, sd = ctrl.law(_meas(xx), t, cs.astype(ctrl.dtype))
                 if progress:
                     progress(t, duration)
-                return np.concatenate([pl.f(_a, xx, out.U, sc.plant),
+                return np.concatenate([f(_a, xx, out.U),
                                        np.asarray(sd, dtype=float)])
 
             from scipy.integrate import solve_ivp

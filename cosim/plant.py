@@ -59,7 +59,7 @@ from firmware import kinematics as kin
 
 __all__ = [
     "N_STATES", "STATE_LABELS", "PayloadEvent", "WheelStall", "PlantParams",
-    "P_matrix", "dP_dtheta", "inertia_at", "enter", "f", "rk4_step", "step", "stepper",
+    "P_matrix", "dP_dtheta", "inertia_at", "enter", "f", "rk4_step", "step", "native",
     "simulate", "initial_state", "wheel_angles", "wheel_speed", "ground_wheel_speed",
 ]
 
@@ -389,19 +389,18 @@ def step(x: np.ndarray, u: np.ndarray, t: float, dt: float,
     return x
 
 
-def stepper(params: PlantParams):
-    """:func:`step` with ``params`` bound, as the engine's C++ plant runs it:
-    ``stepper(params)(x, u, t, dt)``.
+def native(params: PlantParams):
+    """The engine's C++ plant with ``params`` bound: ``.step(x, u, t, dt)`` is
+    :func:`step` and ``.f(t, x, u)`` is :func:`f`, as the co-simulation runs them.
 
-    ``cosim._engine.Plant`` is bit-identical to :func:`step` and :func:`f`
-    (every configuration of ``tests/test_native_plant.py``: payload events,
-    slip, Coulomb friction, stalls), and 10-40x faster (the Python step costs
-    60-200 µs). The ideal and sampled modes step with it; :func:`step` stays
-    the reference it is tested against. ``params`` is read once: a changed
-    scenario needs a new stepper.
+    ``cosim._engine.Plant`` is bit-identical to both (every configuration of
+    ``tests/test_native_plant.py``: payload events, slip, Coulomb friction,
+    stalls) and 10-40x faster (a Python step costs 60-200 µs). The ideal and
+    sampled modes use it; :func:`step` and :func:`f` stay the reference it is
+    tested against. ``params`` is read once: a changed scenario needs a new one.
     """
     from ._engine import Plant
-    return Plant(params).step
+    return Plant(params)
 
 
 def initial_state(pose=(0.0, 0.0, 0.0), pose_rate=(0.0, 0.0, 0.0),

@@ -118,7 +118,7 @@ class SampledLoop:
         self.latency = check_latency(latency, self.T)
         self.sc, self.ctrl, self.quantize = sc, ctrl, bool(quantize)
         self.params = sc.plant
-        self._step = pl.stepper(sc.plant)          # pl.step, in C++ (bit-identical)
+        self._step = pl.native(sc.plant).step     # pl.step, in C++ (bit-identical)
         op = OdometryParams(L=sc.plant.L, R=sc.plant.R, counts_per_rev=hw.counts_per_rev,
                             gear_ratio=float(hw.gear_ratio))
         self.cpw = op.counts_per_wheel_rev

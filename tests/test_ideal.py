@@ -40,19 +40,19 @@ def test_run_folder_and_metrics(tmp_path):
 
 def test_interrupted_run_says_incomplete(tmp_path, monkeypatch):
     calls = {"n": 0}
-    real = plant.stepper
+    real = plant.native
 
-    def flaky_stepper(params):
-        step = real(params)
+    class Flaky:
+        def __init__(self, params):
+            self._p = real(params)
 
-        def flaky(*a):
+        def step(self, *a):
             calls["n"] += 1
             if calls["n"] > 120:
                 raise KeyboardInterrupt
-            return step(*a)
-        return flaky
+            return self._p.step(*a)
 
-    monkeypatch.setattr(ideal.pl, "stepper", flaky_stepper)
+    monkeypatch.setattr(ideal.pl, "native", Flaky)
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
         ideal.run_ideal("limacon", "polar", duration=1.0, out=out, progress=False)
