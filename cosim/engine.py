@@ -25,7 +25,7 @@ from hdl.spec import dac as dac_spec
 from . import _engine
 from .analog import AnalogParams, drive_volts
 
-__all__ = ["hardware_side", "fill_waves", "EngineError", "ENCODER_PORTS", "DAC_PORTS"]
+__all__ = ["hardware_side", "fill_waves", "EngineError", "ENCODER_PORTS", "DAC_PORTS", "LinkPort"]
 
 EngineError = _engine.EngineError
 
@@ -50,7 +50,7 @@ def _hardware(backend, config):
 
 
 def hardware_side(*, backend, config, plant_params, x0, encoders, analog: AnalogParams,
-                  plant_step, dac_channels=3):
+                  plant_step, dac_channels=3, link=False):
     """The native engine over ``backend`` (see the module docstring).
 
     Parameters
@@ -69,11 +69,17 @@ def hardware_side(*, backend, config, plant_params, x0, encoders, analog: Analog
         DAC board and amplifier: the motor voltage of every code.
     plant_step : int
         Plant window, cycles.
+    link : bool
+        Carry the link core's frame stream (``cosim/csrc/engine/link_stream.hpp``:
+        :class:`LinkPort` pushes RX frames and pops TX frames). Off, the
+        engine is exactly the one without it.
     """
     hw, inputs, outputs = _hardware(backend, config)
     volts = [drive_volts(c, analog) for c in range(1 << dac_spec.BITS)]
     wiring = {"inputs": inputs, "outputs": outputs, "encoder_ports": list(ENCODER_PORTS),
               "dac_ports": list(DAC_PORTS)}
+    if link:
+        wiring["link"] = LinkPort.ports(config)
     return _engine.Engine(
         hw, plant_params, x0, [float(p.scale) for p in encoders],
         [p.quarters_per_rev if p.index else 0 for p in encoders], dac_channels,
@@ -91,3 +97,38 @@ def fill_waves(side, recorder):
         recorder.transfer(start, cycles, kind, address, data, response)
     for cycle, *volts in w["voltages"]:
         recorder.voltages(cycle, volts)
+
+
+class LinkPort:
+    """The host's end of the link core's frame stream on the native engine
+    (built with ``hardware_side(..., link=True)``): the same
+    ``push_rx_frame`` / ``pop_tx_frame`` as every backend has
+    (:class:`cosim.backend.HardwareBackend`), with the same cycles."""
+
+    def __init__(self, side, config):
+        from .backend import _TxFrames
+        self.side = side
+        self._ports = self.ports(config)[3:]
+        self._tx = _TxFrames(self._ports)
+
+    @staticmethod
+    def ports(config) -> list:
+        """The link core's stream ports: rx_data, rx_valid, rx_last, tx_data,
+        tx_valid, tx_last (the slot's name from the SoPC description)."""
+        from hdl.spec.soc import memory_map
+        from .backend import LINK_KIND, _RX, _TX
+        link = next((p for p in memory_map(config).peripherals if p.kind == LINK_KIND), None)
+        if link is None:
+            raise EngineError("the SoPC has no link core (SoPCConfig(link=True))")
+        return [f"{link.name}__{r}" for r in _RX[:3] + _TX]
+
+    def push_rx_frame(self, frame) -> int:
+        """Queue ``frame`` for the RX stream; the cycle of its first byte."""
+        return self.side.push_rx_frame(bytes(frame))
+
+    def pop_tx_frame(self):
+        """The oldest frame the core has sent and not yet popped, or None."""
+        ports = self._ports
+        self._tx.feed([(c, ports[r], v) for c, r, v in self.side.take_link_tx()])
+        self._tx.flush(self.side.now())
+        return self._tx.frames.pop(0)[1] if self._tx.frames else None

@@ -14,6 +14,7 @@
 
 #include "bind_plant.hpp"
 #include "engine.hpp"
+#include "link_stream.hpp"
 #include "native_hardware.hpp"
 #include "sopc_py.hpp"
 
@@ -133,6 +134,7 @@ private:
 // The engine with what keeps its hardware alive.
 struct PyEngine {
     std::unique_ptr<cosim::Hardware> owned;   // the Python adapter, if any
+    std::unique_ptr<cosim::LinkStream> link;   // the link core's stream (wiring "link"), if any
     py::object hw_ref;                         // the native model or the Python backend
     std::unique_ptr<cosim::Engine> e;
     std::vector<std::string> in_names, out_names;
@@ -436,6 +438,17 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                          if (names[i] == n) return int(i);
                      throw py::value_error("engine wiring: no port " + n);
                  };
+                 if (wiring.contains("link")) {
+                     // the link core's stream pins (cosim.engine.hardware_side(link=True))
+                     auto names = py::cast<std::vector<std::string>>(wiring["link"]);
+                     int rx[3], tx[3];
+                     for (int k = 0; k < 3; ++k) {
+                         rx[k] = index(pe->in_names, names.at(std::size_t(k)));
+                         tx[k] = index(pe->out_names, names.at(std::size_t(k) + 3));
+                     }
+                     pe->link = std::make_unique<cosim::LinkStream>(hw, rx, tx);
+                     hw = pe->link.get();
+                 }
                  cosim::EngineWiring w{};
                  for (int k = 0; k < 3; ++k) w.enc_port[k] = index(pe->in_names, enc_names.at(k));
                  auto dac = py::cast<std::vector<std::string>>(wiring["dac_ports"]);
@@ -533,6 +546,21 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                  d["dropped"] = f ? f->dropped : 0;
                  return d;
              })
+        .def("push_rx_frame", [](PyEngine& p, py::bytes frame) {
+                 if (!p.link) throw py::value_error("push_rx_frame: the engine was built "
+                                                    "without the link stream (link=True)");
+                 return p.link->push(std::string(frame));
+             }, py::arg("frame"),
+             "Queue a frame for the link core's RX stream (one byte per cycle from now, "
+             "or after the frames queued before it); returns the cycle of its first byte.")
+        .def("take_link_tx", [](PyEngine& p) {
+                 py::list l;
+                 if (!p.link) return l;
+                 for (const auto& e : p.link->take_tx())
+                     l.append(py::make_tuple(e.cycle, e.port, e.value));
+                 return l;
+             }, "The link core's TX pin events since the last call: (cycle, role, value), "
+                "role 0 tx_data, 1 tx_valid, 2 tx_last.")
         .def("state_now", [](const PyEngine& p) { return cosim::to_array(p.e->state_now()); })
         .def_property_readonly("t", [](const PyEngine& p) {
             return double(p.e->now()) / double(p.clock_hz);
