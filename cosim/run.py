@@ -114,7 +114,7 @@ def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: f
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None, app_config=None,
-                   inject=None, firmware="python") -> tuple[dict, dict]:
+                   inject=None, firmware="python", link=None) -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
@@ -127,13 +127,18 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     firmware's :class:`firmware.app.AppConfig`. ``inject`` (the fault campaign,
     :mod:`cosim.faults`): ``inject.arm(side, app, hal)`` before the firmware
     starts, ``inject.period(t)`` after every control period. ``firmware``:
-    :data:`FIRMWARES` (:func:`firmware_controller`).
+    :data:`FIRMWARES` (:func:`firmware_controller`). ``link``: a
+    :class:`cosim.pc_link.LinkIO` (the TCP bridge, a replay): the firmware runs
+    its PC link (``app_config`` gives its settings) and the loop calls
+    ``link.period`` at every control-period boundary.
     """
     hw = _check_dac(hw or sc.hardware)
     clock, rate = hw.clock_hz, hw.control_hz
     period = clock // rate
     config = SoPCConfig(clock_hz=clock)
     # the model backend lives inside the native engine; the others are objects
+    if link is not None and backend != "model":
+        raise UserError(f"backend {backend!r}: the PC link runs on the model backend only")
     be = None if backend == "model" else make_backend(backend, config)
     try:
         rng = random.Random(seed)
@@ -146,7 +151,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                               v_sat=hw.u_max, clock_hz=clock)
         side = hardware_side(backend=be or "model", config=config, plant_params=sc.plant,
                              x0=x0, encoders=[enc] * 3, analog=analog,
-                             plant_step=plant_step or period // 2)
+                             plant_step=plant_step or period // 2, link=link is not None)
         side.trace = trace
         if waves is not None:
             side.set_waves(waves.c0, waves.c1)
@@ -157,8 +162,17 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         ctrl = firmware_controller(firmware, controller, case.reference, 1.0 / rate, hw.u_max,
                                    sc.controller_params(controller))
         cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0),
-                                      **(app_config or {}))
-        app = build_app(kernel, hal, controller=ctrl, config=cfg, code=firmware)
+                                      **dict(app_config or {}, **({"link": True} if link
+                                                                   else {})))
+        rebuild = None
+        if link is not None and firmware == "python":
+            params = sc.controller_params(controller)
+
+            def rebuild(reference, gains):
+                return firmware_controller(firmware, controller, reference, 1.0 / rate,
+                                           hw.u_max, dict(params, **gains))
+        app = build_app(kernel, hal, controller=ctrl, config=cfg, code=firmware,
+                        rebuild=rebuild)
         if inject is not None:
             inject.arm(side, app, hal)
         n = int(round(duration * rate))
@@ -168,6 +182,10 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             sink += [truth, app]
         # the reference pose as reference.at(t).pose has it, without the arrays
         ref_at = case.reference.at_scalar
+        if link is not None:        # the reference the firmware follows now
+            def ref_at(t):
+                return app.ctrl.reference.at_scalar(t)
+            link.attach(side, config)
         wall0 = time.perf_counter()
         with gc_paused():
             app.main()
@@ -175,6 +193,8 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             for k in range(n):
                 target = start + (k + 1) * period
                 kernel.run_until(target)
+                if link is not None:
+                    link.period(side.now())
                 t = side.now() / clock
                 truth["t"][k] = t
                 truth["x"][k] = side.state_now()
@@ -210,8 +230,13 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                                "latches": side.latch_events()}
         if waves is not None:
             fill_waves(side, waves)
+        if link is not None:
+            link.close()
+            report["link_io"] = link.report()
         return tel, report
     finally:
+        if link is not None:
+            link.close()
         if be is not None:
             be.close()
 
@@ -240,10 +265,26 @@ def _assemble(truth, fw):
 
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
-              progress=True, cases=None, firmware="python") -> CoSimResult:
-    """Co-simulate a scenario and write its run folder (see the module docs)."""
+              progress=True, cases=None, firmware="python", link=None,
+              token=None, token_sha256=None) -> CoSimResult:
+    """Co-simulate a scenario and write its run folder (see the module docs).
+
+    ``link``: a :class:`cosim.pc_link.LinkIO` (:class:`~cosim.pc_link.TcpBridge`,
+    :class:`~cosim.pc_link.Replay`) for the firmware's PC link, or None (the
+    link runs all the same, with no frames, when the scenario's ``[link]
+    enabled``); ``token``: the token a ``hello`` must carry (``token_sha256``:
+    its digest, as a replay has it from the recorded options). With the link,
+    one case is run (the first, or ``cases[0]``) and the run folder gets
+    ``link.jsonl`` (every frame in and out, with its cycle).
+    """
     _check_firmware(firmware, load=True)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if link is None and sc.link.get("enabled"):
+        from .pc_link import LinkIO
+        link = LinkIO()
+    if token is not None and (not isinstance(token, str) or not token or
+                              len(token.encode("utf-8")) > 64):
+        raise UserError(f"--token {token!r}: expected 1..64 bytes of text")
     controller = controller or sc.controller
     if controller not in CONTROLLER_NAMES:
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
@@ -254,6 +295,14 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     if waves:
         check_window(waves, duration)
     selected = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
+    link_cfg = None
+    if link is not None:
+        from firmware.link.comm import token_digest
+        selected = selected[:1]
+        cases = [0] if cases is None else list(cases)[:1]
+        link_cfg = dict(link_timeout_ms=sc.link["timeout_ms"], link_ramp_ms=sc.link["ramp_ms"],
+                        link_token_sha256=token_sha256 if token_sha256 is not None
+                        else token_digest(token or ""))
     # (the C firmware's folder and keys apart; a Python run's are as they always were)
     c_fw = firmware != "python"
     out_dir = Path(out) if out else \
@@ -267,6 +316,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                "seed": seed, "cases": labels,
                "case_indices": None if cases is None else [int(i) for i in cases],
                "waves": list(waves) if waves else None, "ideal_overlay": bool(ideal and plots)}
+    if link_cfg is not None:
+        options["link"] = dict(link_cfg, kind=type(link).__name__)
     if c_fw:
         head["control_code"] = options["control_code"] = firmware
     folder = RunFolder(out_dir, head, sc.raw.get("_text", ""), options)
@@ -293,7 +344,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                 tel, rep = run_case_cosim(sc, case, controller, duration, backend=backend,
                                           hw=hw, seed=seed + i,
                                           progress=prog if prog.active else None, sink=sink,
-                                          waves=rec, firmware=firmware)
+                                          waves=rec, firmware=firmware, link=link,
+                                          app_config=link_cfg)
             except BaseException:
                 if len(sink) == 2 and sink[0]["n"]:
                     tels.append(_assemble(sink[0], sink[1].telemetry()))
@@ -319,6 +371,11 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             m["overruns"] = sum(r["overruns"] for r in reports)
             m["qep_phase_errors"] = [r["phase_errors"] for r in reports]
             m["real_time_factor"] = [r["engine"]["real_time_factor"] for r in reports]
+        if link is not None:
+            from .pc_link import RECORD_NAME
+            link.write_record(out_dir / RECORD_NAME)
+            if reports and "link_io" in reports[0]:
+                m["link_io"] = reports[0]["link_io"]
         m = folder.finish(m, tels, labels, error)
     if figures is not None and done:
         figures.draw(done, out_dir,
@@ -437,12 +494,68 @@ class _Figures:
             conn.close()
 
 
+def _replay_args(args):
+    """``run --replay RUN_DIR``: the recorded run's scenario, options and frames."""
+    import json
+    from .pc_link import RECORD_NAME, Replay, read_record
+    d = Path(args.replay)
+    if args.scenario is not None:
+        raise UserError(f"--replay takes the scenario from the run folder, got a scenario "
+                        f"{args.scenario!r} as well")
+    try:
+        opts = json.loads((d / "metrics.json").read_text(encoding="utf-8"))["provenance"][
+            "options"]
+        kw = dict(controller=opts["controller"], backend=opts["backend"],
+                  clock_hz=opts["clock_hz"], control_hz=opts["control_hz"],
+                  duration=opts["duration"], seed=opts["seed"],
+                  cases=opts.get("case_indices"), firmware=opts.get("control_code", "python"),
+                  token_sha256=opts["link"]["link_token_sha256"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UserError(f"--replay {str(d)!r}: expected the folder of a run with the link "
+                        f"(metrics.json with provenance.options.link, {RECORD_NAME})") from None
+    if not (d / "scenario.toml").is_file():
+        raise UserError(f"--replay {str(d)!r}: no scenario.toml in it")
+    frames = [(c, f) for k, c, f in read_record(d / RECORD_NAME) if k == "rx"]
+    return dict(kw, scenario=str(d / "scenario.toml"), link=Replay(frames),
+                out=args.out or Path(str(d).rstrip("/") + "-replay"))
+
+
 def _cmd(args) -> int:
-    res = run_cosim(args.scenario, args.controller, backend=args.backend,
-                    clock_hz=args.clock_hz, control_hz=args.control_hz,
-                    duration=args.duration, seed=args.seed, out=args.out,
-                    waves=args.waves, ideal=not args.no_ideal, progress=not args.quiet,
-                    firmware=args.firmware)
+    if args.replay is not None:
+        for flag in ("listen", "token"):
+            if getattr(args, flag) is not None:
+                raise UserError(f"--replay replays a recorded run: --{flag} makes no sense "
+                                "with it")
+        kw = _replay_args(args)
+    else:
+        if args.scenario is None:
+            raise UserError("the following arguments are required: scenario "
+                            "(or --replay RUN_DIR)")
+        link = None
+        if args.token is not None and args.listen is None:
+            raise UserError("--token is checked at the hello of a --listen run; give "
+                            "--listen HOST:PORT as well")
+        if args.listen is not None:
+            from .pc_link import TcpBridge, parse_listen
+            host, port = parse_listen(args.listen, args.token)
+            link = TcpBridge(host, port, realtime=args.realtime, wait_client=args.wait_client,
+                             on_listen=lambda a: print(f"omnisopc run: listening on "
+                                                       f"{a[0]}:{a[1]}", file=sys.stderr,
+                                                       flush=True))
+        elif args.realtime or args.wait_client is not None:
+            raise UserError("--realtime and --wait-client pace a --listen run; give "
+                            "--listen HOST:PORT as well")
+        kw = dict(scenario=args.scenario, controller=args.controller, backend=args.backend,
+                  clock_hz=args.clock_hz, control_hz=args.control_hz, duration=args.duration,
+                  seed=args.seed, out=args.out, firmware=args.firmware, link=link,
+                  token=args.token)
+    scenario = kw.pop("scenario")
+    try:
+        res = run_cosim(scenario, waves=args.waves, ideal=not args.no_ideal,
+                        progress=not args.quiet, **kw)
+    finally:
+        if kw["link"] is not None:
+            kw["link"].close()
     m = res.metrics
     w = m.get("whole", {})
     steady = m.get("steady", {}).get("rms_pos_err")
@@ -459,7 +572,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser("run", help="closed-loop co-simulation through the hardware",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", help="scenario path or shipped name (e.g. limacon)")
+    p.add_argument("scenario", nargs="?", default=None,
+                   help="scenario path or shipped name (e.g. limacon); none with --replay")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
                    help="controller (default: the scenario's)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model",
@@ -481,5 +595,23 @@ def add_parser(subparsers):
     p.add_argument("--no-ideal", action="store_true",
                    help="do not run the ideal mode for the overlay plots")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    g = p.add_argument_group("the PC link (docs/pc_link.md)")
+    g.add_argument("--listen", default=None, metavar="HOST:PORT",
+                   help="serve the firmware's link as a TCP endpoint (one client at a time; "
+                        "port 0: any free port, printed on stderr). Loopback only unless "
+                        "--token is given. The frames delivered are recorded in "
+                        "link.jsonl of the run folder")
+    g.add_argument("--token", default=None,
+                   help="the token a client's hello must carry (needed to bind a "
+                        "non-loopback address)")
+    g.add_argument("--realtime", action="store_true",
+                   help="pace the simulation to the wall clock when it runs faster than "
+                        "real time (default: as fast as possible)")
+    g.add_argument("--wait-client", type=seconds, default=None, metavar="S",
+                   help="wait up to S seconds for a client before the simulation starts")
+    g.add_argument("--replay", default=None, metavar="RUN_DIR",
+                   help="reproduce a --listen run bit for bit with no client: its scenario, "
+                        "options and frames (at their recorded cycles) from RUN_DIR; "
+                        "the run folder defaults to RUN_DIR-replay")
     p.set_defaults(func=_cmd)
     return p

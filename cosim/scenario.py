@@ -34,6 +34,10 @@ Layout (all SI units; defaults are the paper's values)::
     [hardware.drive] u_max (V): the amplifier rail = the voltage limit of
                      every controller
     [metrics]        steady_from (s): start of the "steady" metrics window
+    [link]           enabled (the PC link's firmware task, docs/pc_link.md; also on
+                     with ``omnisopc run --listen`` / ``--replay``), timeout_ms (no
+                     valid frame for that long while commanded over the link: safe
+                     stop), ramp_ms (the stop ramp to 0 V)
 
 The ``[controller.*]`` tables are derived from the gains dataclasses (their
 fields' metadata, :mod:`firmware.control.params`): the same checks, defaults
@@ -205,6 +209,8 @@ _SCHEMA: dict = {
         "drive": {"u_max": _F(POS, 24.0)},
     },
     "metrics": {"steady_from": _F(NONNEG, 20.0)},
+    "link": {"enabled": _F(_bool, False), "timeout_ms": _F(POS, 500.0),
+             "ramp_ms": _F(POS, 200.0)},
 }
 
 
@@ -321,6 +327,7 @@ class Scenario:
     gains: dict = field(repr=False)
     hardware: HardwareConfig = None
     steady_from: float = 20.0
+    link: dict = field(default_factory=dict)
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
 
@@ -408,7 +415,8 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     return Scenario(name=sc["name"], description=sc["description"], duration=sc["duration"],
                     controller=sc["controller"], comparison=sc["comparison"], plant=plant,
                     cases=tuple(cases), model=model, gains=gains, hardware=hardware,
-                    steady_from=v["metrics"]["steady_from"], source=source, raw=v)
+                    steady_from=v["metrics"]["steady_from"], link=dict(v["link"]),
+                    source=source, raw=v)
 
 
 def _check_rates(clock_hz, control_hz):

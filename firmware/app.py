@@ -28,6 +28,8 @@ control    2    semaphore posted by the      QEP snapshot, odometry, velocity,
 supervisor 5    event flags from the ISR /   kicks the watchdog (only if the
                 control task, or a timeout   control task made progress), reacts
                 of ``kick_ticks``            to QEP errors, overruns, WD fault
+comm       6    the link ISR's semaphore,    the PC link (``AppConfig.link`` only):
+                or the telemetry rate        frames in and out (firmware.link.comm)
 telemetry  8    the telemetry queue          copies each record into the ring
 ========== ==== ============================ =====================================
 
@@ -41,6 +43,7 @@ skipped, counted as an overrun and signalled to the supervisor.
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from dataclasses import dataclass
 from itertools import chain
@@ -55,10 +58,10 @@ from firmware.rtos import OS_FLAG_WAIT_SET_ANY, OS_ERR_TIMEOUT
 from hdl.spec.dac import BITS as DAC_BITS
 
 __all__ = ["AppConfig", "App", "build_app", "CONTROLLER_OPS", "TELEMETRY_FIELDS",
-           "PRIO_CONTROL", "PRIO_SUPERVISOR", "PRIO_TELEMETRY",
+           "PRIO_CONTROL", "PRIO_SUPERVISOR", "PRIO_COMM", "PRIO_TELEMETRY",
            "EV_QEP", "EV_WATCHDOG", "EV_OVERRUN", "EV_IMPLAUSIBLE", "EV_CRASH"]
 
-PRIO_CONTROL, PRIO_SUPERVISOR, PRIO_TELEMETRY = 2, 5, 8
+PRIO_CONTROL, PRIO_SUPERVISOR, PRIO_COMM, PRIO_TELEMETRY = 2, 5, 6, 8
 #: supervisor event-flag bits (the last two only with ``AppConfig.supervise``)
 EV_QEP, EV_WATCHDOG, EV_OVERRUN, EV_IMPLAUSIBLE, EV_CRASH = 0x1, 0x2, 0x4, 0x8, 0x10
 
@@ -151,6 +154,17 @@ class AppConfig:
     perr_limit : int
         Phase errors after which the encoders are not trusted and the robot
         is stopped (supervise).
+    link : bool
+        The PC link (``docs/pc_link.md``): the link ISR, the communication
+        task and their costs; off by default, and then nothing of it exists.
+    link_timeout_ms : float
+        While commanded over the link, no valid frame for that long stops the
+        robot (the voltages ramp to 0 V).
+    link_ramp_ms : float
+        Duration of the stop ramp to 0 V.
+    link_token_sha256 : str
+        SHA-256 (hex) of the token a ``hello`` must carry; ``""``: the empty
+        token (loopback). The firmware keeps the digest, not the token.
     """
     clock_hz: int = 50_000_000
     control_hz: int = 1000
@@ -179,6 +193,10 @@ class AppConfig:
     stall_volts: float = 0.0
     stall_periods: int = 100
     perr_limit: int = 100
+    link: bool = False
+    link_timeout_ms: float = 500.0
+    link_ramp_ms: float = 200.0
+    link_token_sha256: str = ""
 
     def __post_init__(self):
         for n in ("clock_hz", "control_hz", "counts_per_rev", "dac_bits", "watchdog_periods",
@@ -201,6 +219,17 @@ class AppConfig:
                 and self.stall_volts >= 0):
             raise ValueError(f"AppConfig.stall_volts {self.stall_volts!r}, expected a number "
                              f">= 0 (0: off)")
+        if not isinstance(self.link, bool):
+            raise ValueError(f"AppConfig.link {self.link!r}, expected a bool")
+        for n in ("link_timeout_ms", "link_ramp_ms"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)
+                                           and v > 0):
+                raise ValueError(f"AppConfig.{n} {v!r}, expected a number > 0 (ms)")
+        t = self.link_token_sha256
+        if not isinstance(t, str) or (t and not re.fullmatch(r"[0-9a-f]{64}", t)):
+            raise ValueError(f"AppConfig.link_token_sha256 {t!r}, expected '' or 64 "
+                             "lower-case hex digits")
         k = self.kick_ticks
         if k is not None and (not isinstance(k, int) or not 1 <= k < self.watchdog_periods):
             raise ValueError(f"AppConfig.kick_ticks {k!r}, expected an integer in "
@@ -227,9 +256,11 @@ class AppConfig:
 class App:
     """The firmware; build with :func:`build_app`, start with :meth:`main`."""
 
+    telemetry_fields = TELEMETRY_FIELDS
+
     def __init__(self, kernel, hal, *, controller, config: AppConfig,
                  controller_name: str | None = None, controller_ops: dict | None = None,
-                 extra_cycles: int = 0, code: str = "python"):
+                 extra_cycles: int = 0, code: str = "python", rebuild=None):
         if not isinstance(config, AppConfig):
             raise ValueError(f"config {config!r}, expected an AppConfig")
         if kernel.ticks_per_sec != config.control_hz:
@@ -303,6 +334,11 @@ class App:
         #: ISR and supervisor dispatch: one call, 3 / 4 taken branches
         self._isr_cycles = CostMeter(cost).call(1).branch(taken=3).take()
         self._sup_cycles = CostMeter(cost).call(1).branch(taken=4).take()
+        # the PC link (config.link only)
+        self.link = None
+        if config.link:
+            from firmware.link.comm import LinkService
+            self.link = LinkService(self, rebuild)
         # RTOS objects
         self.sem = kernel.OSSemCreate(0, name="ctrl release")
         self.events = kernel.OSFlagCreate(0, name="supervisor events")
@@ -383,10 +419,14 @@ class App:
                         PRIO_CONTROL, name="control")
         os.OSTaskCreate(self._supervisor_task, PRIO_SUPERVISOR, name="supervisor")
         os.OSTaskCreate(self._telemetry_task, PRIO_TELEMETRY, name="telemetry")
+        lines = (1 << self._irq_timer) | (1 << self._irq_qep) | (1 << self._irq_wd)
+        if self.link is not None:
+            self.link.start(PRIO_COMM)
+            lines |= 1 << self.link.irq
         os.OSIntHandlerSet(self._isr)
         # safety watchdog, then interrupts, then the tick
         self.wd.arm(c.watchdog_periods * c.period_cycles, irq=True)
-        self.intc.set_enabled((1 << self._irq_timer) | (1 << self._irq_qep) | (1 << self._irq_wd))
+        self.intc.set_enabled(lines)
         self.timer.set_period(c.period_cycles)
         self.timer.start(irq=True, continuous=True)
         self.isr_meter.take()
@@ -431,6 +471,8 @@ class App:
                 self.watchdog_irq = os.platform.now()
             self.intc.disable(self._irq_wd)
             self.events.post(EV_WATCHDOG)
+        if self.link is not None and pend >> self.link.irq & 1:
+            self.link.isr(os)
         yield os.compute(m.take())
 
     # ------------------------------------------------------------------ tasks
@@ -449,8 +491,11 @@ class App:
         control_cycles = self.control_cycles
         pose_rate_from = self._pose_rate
         sup = c.supervise
+        lnk = self.link
         while True:
             yield sem.pend()
+            if lnk is not None:             # the link may have put in a new controller
+                ctrl = self.ctrl
             release = self.release_cycle
             # 1. coherent QEP snapshot (1 write + 9 reads, time passes on the bus)
             snap_cycle = now()
@@ -472,6 +517,8 @@ class App:
             U = _floats(out.U)
             if sup:
                 U = self._check(release, V, U, snap_cycle)
+            if lnk is not None:
+                U = lnk.shape(U, snap_cycle)
             yield os.compute(m.cycles(law_cycles).take())
             # 4. DAC: three staged writes + one simultaneous update
             vals = dac.write_volts([u / gain for u in U])
@@ -566,8 +613,13 @@ class App:
                                                 OS_FLAG_WAIT_SET_ANY, consume=True,
                                                 timeout=kick)
             m.cycles(self._sup_cycles)
+            lnk = self.link
+            if lnk is not None:
+                lnk.check(os.platform.now())
             # kick only if the control task made progress since the last kick
-            if self.watchdog_fault is None and self.jobs > self._kicked_at_job:
+            # (and, with the link, not once its stop ramp is overdue)
+            if self.watchdog_fault is None and self.jobs > self._kicked_at_job and \
+                    (lnk is None or not lnk.withhold):
                 self.wd.kick()
                 self.kicks += 1
                 self._kicked_at_job = self.jobs
@@ -651,6 +703,7 @@ class App:
             "watchdog_fault": list(self.watchdog_fault) if self.watchdog_fault else None,
             "rtos": self.os.report(),
             **({"supervisor": self.supervisor_report()} if self.cfg.supervise else {}),
+            **({"link": self.link.report()} if self.link is not None else {}),
         }
 
     def supervisor_report(self) -> dict:
@@ -689,5 +742,9 @@ def build_app(kernel, hal, *, controller, config: AppConfig, **kw) -> App:
         ``"c"``: the odometry, velocity estimate and pose rate computed by the
         C firmware (:mod:`firmware.c`; the controller is whatever ``controller``
         is). The cost charged is the same.
+    rebuild : callable, optional
+        With ``config.link``: ``rebuild(reference, gains) -> controller``, the
+        running law with another reference and gain overrides
+        (:class:`firmware.link.comm.LinkService`).
     """
     return App(kernel, hal, controller=controller, config=config, **kw)

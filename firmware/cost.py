@@ -131,6 +131,41 @@ class CpuCost:
     os_flag_per_waiter: int = 40   # OSFlagPost per waiting node examined
     os_critical: int = 6           # OS_ENTER_CRITICAL: rdctl+andi+wrctl (1+1+4)
 
+    # ---- the PC link: lwIP (raw TCP over netconn) on Nios II/f [estimate] --
+    # No published per-packet cycle figure of lwIP on a Nios II was found
+    # (Intel's AN-440 "Accelerating Nios II Networking Applications" names
+    # copying and checksumming as the dominant costs but gives throughput
+    # only, for the NicheStack). The rows are instruction-path estimates of
+    # lwIP 2.x on a cached /f, to be replaced by a measurement:
+    # * per received frame: the MAC driver's low_level_input and pbuf_alloc
+    #   (~150), ethernet_input (~80), ip4_input with its 20-byte header
+    #   checksum (~200), tcp_input: PCB demultiplexing, sequence checks,
+    #   tcp_receive and the delayed-ACK bookkeeping (~900), the ACK segment
+    #   it sends (tcp_output of an empty segment, ~600), the netconn mailbox
+    #   post and the application's recv (~300 with two OS calls): ~2,200;
+    lwip_rx_frame: int = 2200
+    # * per sent frame: netconn_write and tcp_write (~400), tcp_output with
+    #   the segment and its TCP header (~700), ip4_output (~250),
+    #   ethernet_output / etharp_output (~200), low_level_output (~150),
+    #   the mailbox and semaphore of the netconn call (~300): ~2,000;
+    lwip_tx_frame: int = 2000
+    # * per payload byte, both ways: the TCP checksum over the payload (the
+    #   32-bit-at-a-time inet_chksum, ~1.25 cycles per 4 bytes plus the load's
+    #   late result) and one copy between the application buffer and the pbuf
+    #   (a load and a store per word): ~1 cycle per byte each; 2.
+    lwip_per_byte: int = 2
+    # The frame protocol (firmware/link/protocol.py) in C: table-driven
+    # CRC-32 (zlib's crc32: a load from the table, xor, shift, a loop branch
+    # per byte, ~6 instructions with a late result): 8 cycles per byte.
+    crc32_per_byte: int = 8
+    # Encoding or decoding and range-checking one field of a message (a
+    # load/store of the value, byte swaps, two compares for its range): 20.
+    proto_per_field: int = 20
+    # The hello's token is checked against its SHA-256 (the firmware keeps
+    # the digest): one compression of a 64-byte block is 64 rounds of ~40
+    # ALU instructions plus the 48-word message schedule (~700): ~3,500.
+    sha256_block: int = 3500
+
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

@@ -20,7 +20,9 @@ from .timer import IntervalTimer, TimerStatus
 from .watchdog import Watchdog, WatchdogStatus
 from .dac import DAC, DACStatus
 from .qep import QEP, QEPSnapshot, QEPStatus, Capture, unit_velocity, capture_velocity
+from .link import Link, LinkError
 
 __all__ = ["SysID", "SysIDError", "SysIDInfo", "InterruptController", "IntervalTimer",
            "TimerStatus", "Watchdog", "WatchdogStatus", "DAC", "DACStatus", "QEP",
-           "QEPSnapshot", "QEPStatus", "Capture", "unit_velocity", "capture_velocity"]
+           "QEPSnapshot", "QEPStatus", "Capture", "unit_velocity", "capture_velocity", "Link",
+           "LinkError"]
