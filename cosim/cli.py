@@ -46,6 +46,7 @@ SUBCOMMANDS: dict[str, str] = {
     "tune": "cosim.tune",
     "rate": "cosim.rate",
     "faults": "cosim.faults",
+    "pc": "cosim.pc",
 }
 
 

@@ -6,7 +6,14 @@ plant → encoder pins → QEP IP → bus → firmware (RTOS, drivers, controlle
 
 ``omnisopc run SCENARIO [--controller NAME] [--backend model|pysim|verilator]
 [--firmware python|c] [--clock-hz HZ] [--control-hz HZ] [--duration S] [--seed N]
-[--out DIR] [--waves T0:T1] [--no-ideal] [--quiet]``
+[--out DIR] [--waves T0:T1] [--no-ideal] [--quiet]
+[--listen HOST:PORT [--token T] [--realtime] [--wait-client S]]``,
+``omnisopc run --replay RUN_DIR``
+
+``--listen`` serves the firmware's PC link as a TCP endpoint (loopback only
+unless ``--token``; the frames delivered are recorded with their cycles in
+``link.jsonl``) and ``--replay`` reproduces such a run bit for bit with no
+client (:mod:`cosim.pc_link`, ``docs/pc_link.md``).
 
 ``--firmware c`` runs the controller (single precision,
 :class:`firmware.c.CController`), its reference trajectory and the odometry

@@ -44,16 +44,16 @@ class Client(threading.Thread):
             self.error = e
 
 
-def listen_run(tmp_path, frames, *, token=None, duration="0.5"):
-    """``omnisopc run archimedes --listen 127.0.0.1:0`` with a client: the
-    bridge is the one the command builds (its address from its listen line)."""
+def listen_run(tmp_path, frames, *, token=None, duration="0.5", client=Client):
+    """``omnisopc run archimedes --listen 127.0.0.1:0`` with a client thread
+    (``client(address, frames)``) started on the bridge the command builds."""
     out = tmp_path / "live"
     clients = []
     real = TcpBridge.__init__
 
     def init(self, host, port, **kw):
         real(self, host, port, **kw)
-        c = Client(self.address, frames)
+        c = client(self.address, frames)
         c.start()
         clients.append(c)
     TcpBridge.__init__ = init

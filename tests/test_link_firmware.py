@@ -235,3 +235,16 @@ def test_configuration_errors():
     with pytest.raises(ValueError, match="link_token_sha256 'abc'"):
         AppConfig(link_token_sha256="abc")
     assert token_digest("") == "" and len(token_digest("t")) == 64
+
+
+def test_the_scenario_key_runs_the_link_without_a_client(tmp_path):
+    from cosim.run import run_cosim
+    from cosim.scenario import scenario_from_text
+    text = SC.raw["_text"] + "\n[link]\nenabled = true\ntimeout_ms = 100\n"
+    res = run_cosim(scenario_from_text(text), duration=0.05, out=tmp_path / "r", ideal=False,
+                    plots=False, progress=False)
+    fw = res.metrics["firmware"]
+    assert fw["link"]["session"] is False and fw["link"]["rx_frames"] == 0
+    assert "comm" in [t["name"] for t in fw["rtos"]["tasks"]]
+    assert res.metrics["provenance"]["options"]["link"]["link_timeout_ms"] == 100.0
+    assert (tmp_path / "r" / "link.jsonl").read_text() == ""

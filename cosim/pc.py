@@ -1,0 +1,324 @@
+"""The PC's end of the link: a client library and ``omnisopc pc`` (``docs/pc_link.md``).
+
+The vision PC of the paper sends the robot its goals over TCP. Here the
+robot is ``omnisopc run SCENARIO --listen HOST:PORT`` (or a real robot
+speaking the same protocol, :mod:`firmware.link.protocol`), and this module
+is the PC:
+
+``omnisopc pc goals FILE.csv --connect HOST:PORT [--token T] [--keepalive S]``
+    load the goals of a CSV file (columns ``r, phi, theta, hold``: m, rad,
+    rad, s; one goal a line) as waypoints, start them, and keep the link
+    alive (a ``get_status`` every ``--keepalive`` seconds, so that the robot's
+    link timeout does not stop it) until the robot ends the connection.
+``omnisopc pc record --connect HOST:PORT --rate HZ --signals t,pose,U --out FILE.csv``
+    subscribe to telemetry and write every frame as a CSV row (``cycle``, then
+    one column per value: ``pose[0]``...) until the robot ends the connection
+    or ``--seconds`` of wall time.
+
+:class:`LinkClient` is the library both use: ``hello`` at connection,
+requests answered by the reply of the same ``seq`` (an ``error`` raises
+:class:`LinkRefused` with its code, field and message), telemetry frames
+kept until read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+import socket
+import time
+from collections import deque
+from pathlib import Path
+
+from firmware.link import protocol as P
+
+from .args import UserError, positive_int, seconds
+
+__all__ = ["LinkClient", "LinkRefused", "read_goals", "add_parser"]
+
+
+class LinkRefused(UserError):
+    """The robot answered a request with ``error``: ``code``, ``field``."""
+
+    def __init__(self, request: str, fields: dict):
+        code = {v: k for k, v in P.ERRORS.items()}.get(fields["code"], fields["code"])
+        super().__init__(f"{request}: the robot refused it ({code}"
+                         f"{', ' + fields['field'] if fields['field'] else ''}): "
+                         f"{fields['message']}")
+        self.code, self.field = code, fields["field"]
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` of ``--connect``."""
+    host, sep, port = str(text).rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        raise UserError(f"--connect {text!r}: expected HOST:PORT with a port in 1..65535, "
+                        "e.g. 127.0.0.1:5555")
+    return host.strip("[]"), int(port)
+
+
+class LinkClient:
+    """A session with the robot's link (``hello`` done at construction).
+
+    Parameters
+    ----------
+    address : (host, port)
+    token : str
+        The robot's ``--token`` ("" on loopback).
+    name : str
+        The client's name in the robot's log.
+    timeout : float
+        Seconds to wait for a reply.
+    """
+
+    def __init__(self, address, *, token: str = "", name: str = "omnisopc pc",
+                 timeout: float = 30.0):
+        self.timeout = timeout
+        try:
+            self.sock = socket.create_connection(tuple(address), timeout=timeout)
+        except OSError as e:
+            raise UserError(f"--connect {address[0]}:{address[1]}: cannot connect: "
+                            f"{e.strerror or e}") from None
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.buf = bytearray()
+        self.frames = deque()
+        self.telemetry_frames = deque()
+        self.seq = 0
+        self.closed = False
+        self.info = self.request("hello", version=P.PROTOCOL_VERSION, token=token,
+                                 client=name[:32])
+        self.signals = [(s["name"], s["width"]) for s in self.info["signals"]]
+
+    def close(self) -> None:
+        if not self.closed:
+            self.sock.close()
+            self.closed = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- frames --------------------------------------------------------------------
+    def _read(self, timeout: float | None) -> bool:
+        """Wait for more bytes; False when the robot has closed the connection."""
+        self.sock.settimeout(timeout)
+        try:
+            data = self.sock.recv(65536)
+        except (TimeoutError, socket.timeout):
+            return True
+        except OSError:
+            data = b""
+        if not data:
+            self.closed = True
+            return False
+        self.buf += data
+        for f in P.split(self.buf):
+            m = P.decode(f, sender="robot")
+            (self.telemetry_frames if m.name == "telemetry" else self.frames).append(m)
+        return True
+
+    def send(self, name: str, **fields) -> int:
+        """Send a request; its ``seq``."""
+        self.seq = self.seq % 0xFFFF + 1
+        self.sock.sendall(P.encode(name, self.seq, **fields))
+        return self.seq
+
+    def request(self, name: str, **fields) -> dict:
+        """Send a request and wait for its reply: the reply's fields (``{}``
+        for an ``ack``); :class:`LinkRefused` for an ``error``."""
+        seq = self.send(name, **fields)
+        end = time.monotonic() + self.timeout
+        while True:
+            for m in list(self.frames):
+                if m.seq == seq:
+                    self.frames.remove(m)
+                    if m.name == "error":
+                        raise LinkRefused(name, m.fields)
+                    return m.fields
+            left = end - time.monotonic()
+            if left <= 0 or self.closed or not self._read(left):
+                raise UserError(f"{name}: no reply from the robot "
+                                f"({'connection closed' if self.closed else 'timeout'})")
+
+    # -- requests ------------------------------------------------------------------
+    def set_goal(self, r, phi, theta, hold=0.0):
+        return self.request("set_goal", r=r, phi=phi, theta=theta, hold=hold)
+
+    def load_waypoints(self, points):
+        return self.request("load_waypoints", points=list(points))
+
+    def start(self):
+        return self.request("start")
+
+    def stop(self):
+        return self.request("stop")
+
+    def status(self) -> dict:
+        return self.request("get_status")
+
+    def set_gains(self, controller: str, **gains):
+        return self.request("set_gains", controller=controller, gains=[
+            dict(name=k, value=tuple(v) if isinstance(v, (list, tuple)) else (v,))
+            for k, v in gains.items()])
+
+    def subscribe(self, rate_hz: int, signals) -> list[str]:
+        """Telemetry at ``rate_hz`` with the signals named (hello_reply's list);
+        the column names of :meth:`telemetry` rows."""
+        names = [n for n, _ in self.signals]
+        mask, cols = 0, []
+        for s in signals:
+            if s not in names:
+                raise UserError(f"--signals: {s!r} is not a signal of the robot, expected "
+                                f"some of {names}")
+            mask |= 1 << names.index(s)
+        for i, (n, w) in enumerate(self.signals):
+            if mask >> i & 1:
+                cols += [n] if w == 1 else [f"{n}[{k}]" for k in range(w)]
+        self.request("subscribe", rate_hz=rate_hz, signals=mask)
+        return cols
+
+    def telemetry(self, timeout: float | None = None):
+        """The next telemetry frame ``(cycle, values)``, or None when the robot
+        has closed the connection or ``timeout`` passed."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while not self.telemetry_frames:
+            left = None if end is None else end - time.monotonic()
+            if self.closed or (left is not None and left <= 0) or not self._read(left):
+                return None
+        m = self.telemetry_frames.popleft()
+        return m.fields["cycle"], m.fields["values"]
+
+    def wait(self, seconds_: float) -> bool:
+        """Read for ``seconds_``; False once the robot closed the connection."""
+        end = time.monotonic() + seconds_
+        while not self.closed:
+            left = end - time.monotonic()
+            if left <= 0:
+                return True
+            self._read(left)
+        return False
+
+
+#: the columns of a goals file
+GOAL_COLUMNS = ("r", "phi", "theta", "hold")
+
+
+def read_goals(path) -> list[dict]:
+    """The goals of a CSV file (header ``r,phi,theta,hold``), each checked as
+    the protocol checks a waypoint; UserError naming the line and the value
+    (what only the robot can judge, e.g. r = 0, it refuses in its reply)."""
+    path = Path(path)
+    where = f"goals file {str(path)!r}"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise UserError(f"{where}: cannot read it: {e}") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows or [c.strip() for c in rows[0]] != list(GOAL_COLUMNS):
+        raise UserError(f"{where}: expected the header {','.join(GOAL_COLUMNS)}, got "
+                        f"{','.join(rows[0]) if rows else ''!r}")
+    goals, lines = [], []
+    for n, row in enumerate(rows[1:], 2):
+        if not any(c.strip() for c in row):
+            continue
+        if len(row) != len(GOAL_COLUMNS):
+            raise UserError(f"{where} line {n}: {len(row)} values, expected "
+                            f"{len(GOAL_COLUMNS)} ({','.join(GOAL_COLUMNS)})")
+        g = {}
+        for k, v in zip(GOAL_COLUMNS, row):
+            try:
+                g[k] = float(v)
+            except ValueError:
+                raise UserError(f"{where} line {n}: {k} = {v.strip()!r}, expected a "
+                                "number") from None
+        goals.append(g)
+        lines.append(n)
+    if not goals:
+        raise UserError(f"{where}: no goals")
+    try:
+        P.encode("load_waypoints", 0, points=goals)
+    except P.ProtocolError as e:
+        m = re.match(r"points\[(\d+)\]", e.field)
+        raise UserError(f"{where}{f' line {lines[int(m.group(1))]}' if m else ''}: "
+                        f"{e}") from None
+    return goals
+
+
+# -- the command line ------------------------------------------------------------------
+
+def _goals(args) -> int:
+    goals = read_goals(args.file)
+    with LinkClient(parse_address(args.connect), token=args.token or "") as c:
+        c.load_waypoints(goals)
+        c.start()
+        print(f"omnisopc pc goals: {len(goals)} goals started on {args.connect}")
+        n = 0
+        while c.wait(args.keepalive):
+            try:
+                st = c.status()
+            except UserError:
+                break
+            n += 1
+            if args.until_idle and st["state"] in (0, 4):
+                break
+        print(f"omnisopc pc goals: link ended after {n} keepalives")
+    return 0
+
+
+def _record(args) -> int:
+    sig = [s.strip() for s in args.signals.split(",") if s.strip()]
+    if not sig:
+        raise UserError(f"--signals {args.signals!r}: expected signal names separated by commas")
+    out = Path(args.out)
+    with LinkClient(parse_address(args.connect), token=args.token or "") as c:
+        cols = c.subscribe(args.rate, sig)
+        end = None if args.seconds is None else time.monotonic() + args.seconds
+        rows = 0
+        with open(out, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["cycle"] + cols)
+            while True:
+                left = None if end is None else end - time.monotonic()
+                if left is not None and left <= 0:
+                    break
+                fr = c.telemetry(left)
+                if fr is None:
+                    break
+                w.writerow([fr[0]] + [repr(v) for v in fr[1]])
+                rows += 1
+    print(f"omnisopc pc record: {rows} telemetry frames in {out}")
+    return 0
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("pc", help="the PC's end of the link: send goals, record "
+                              "telemetry", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="pc_command", metavar="PC_COMMAND")
+    sub.required = True
+    for name, fn, hlp in (("goals", _goals, "load and start the goals of a CSV file"),
+                          ("record", _record, "subscribe to telemetry and write it as CSV")):
+        q = sub.add_parser(name, help=hlp)
+        q.add_argument("--connect", required=True, metavar="HOST:PORT",
+                       help="the robot's link (omnisopc run --listen)")
+        q.add_argument("--token", default=None, help="the robot's --token")
+        q.set_defaults(func=fn)
+        if name == "goals":
+            q.add_argument("file", help="CSV with the header r,phi,theta,hold (m, rad, rad, s)")
+            q.add_argument("--keepalive", type=seconds, default=0.1, metavar="S",
+                           help="a get_status every S seconds (default 0.1), within the "
+                                "robot's link timeout")
+            q.add_argument("--until-idle", action="store_true",
+                           help="end once the robot is idle again (the last goal's hold over)")
+        else:
+            q.add_argument("--rate", type=positive_int, default=50, help="Hz (default 50)")
+            q.add_argument("--signals", default="t,pose,U",
+                           help="signal names, comma-separated (default t,pose,U)")
+            q.add_argument("--out", required=True, help="CSV file to write")
+            q.add_argument("--seconds", type=seconds, default=None,
+                           help="stop after that many wall-clock seconds")
+    return p
+

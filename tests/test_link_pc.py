@@ -1,0 +1,98 @@
+"""The PC's end of the link (cosim.pc): ``omnisopc pc goals`` and ``omnisopc pc
+record`` against ``omnisopc run --listen``, over a real loopback socket."""
+
+import csv
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from cosim.args import UserError
+from cosim.cli import main
+from cosim.pc import LinkClient, parse_address, read_goals
+from cosim.pc_link import RECORD_NAME, read_record
+from firmware.link import protocol as P
+
+from test_link_bridge import listen_run
+
+
+class Command(threading.Thread):
+    """``omnisopc pc ...`` in a thread, given the robot's address."""
+
+    def __init__(self, address, argv):
+        super().__init__(daemon=True)
+        self.argv = [a.replace("ADDR", f"{address[0]}:{address[1]}") for a in argv]
+        self.rc = self.error = None
+
+    def run(self):
+        try:
+            self.rc = main(self.argv)
+        except Exception as e:  # noqa: BLE001 - reported by the test
+            self.error = e
+
+
+def test_pc_goals_loads_and_keeps_the_link_alive(tmp_path):
+    goals = tmp_path / "goals.csv"
+    goals.write_text("r,phi,theta,hold\n0.3,0.2,0.0,0.1\n\n0.5,1.0,0.5,0\n")
+    live, cmd = listen_run(tmp_path, ["pc", "goals", str(goals), "--connect", "ADDR",
+                                      "--keepalive", "0.02"], duration="0.8", client=Command)
+    assert cmd.rc == 0
+    rx = [P.decode(f, sender="pc") for d, c, f in read_record(live / RECORD_NAME) if d == "rx"]
+    assert [m.name for m in rx[:3]] == ["hello", "load_waypoints", "start"]
+    assert rx[1].fields["points"] == [dict(r=0.3, phi=0.2, theta=0.0, hold=0.1),
+                                      dict(r=0.5, phi=1.0, theta=0.5, hold=0.0)]
+    assert {m.name for m in rx[3:]} == {"get_status"}
+    tel = np.load(live / "telemetry.npz")
+    ref = tel["ctrl_ref_pose"][0][-1]
+    assert np.allclose(ref, (0.5 * math.cos(1.0), 0.5 * math.sin(1.0), 0.5))
+    assert np.abs(tel["U"][0][-1]).max() > 0              # kept alive: still commanded
+
+
+def test_pc_record_writes_the_telemetry(tmp_path):
+    out = tmp_path / "tel.csv"
+    live, cmd = listen_run(tmp_path, ["pc", "record", "--connect", "ADDR", "--rate", "100",
+                                      "--signals", "job,pose", "--out", str(out)],
+                           duration="0.4", client=Command)
+    assert cmd.rc == 0
+    rows = list(csv.reader(out.read_text().splitlines()))
+    assert rows[0] == ["cycle", "job", "pose[0]", "pose[1]", "pose[2]"]
+    assert abs(len(rows) - 1 - 100 * 0.4) <= 3
+    tel = np.load(live / "telemetry.npz")
+    at = {int(c): i for i, c in enumerate(tel["dac_cycle"][0])}
+    for r in rows[1:]:
+        i = at[int(r[0])]
+        assert float(r[1]) == i + 1
+        assert tuple(float(v) for v in r[2:]) == tuple(tel["odo_pose"][0][i])
+
+
+def test_goal_files_are_checked_line_by_line(tmp_path):
+    f = tmp_path / "g.csv"
+    for text, expected in [
+            ("x,y\n1,2\n", "expected the header r,phi,theta,hold, got 'x,y'"),
+            ("r,phi,theta,hold\n1,2,3\n", "line 2: 3 values, expected 4"),
+            ("r,phi,theta,hold\n1,2,3,4\n1,a,3,4\n", "line 3: phi = 'a', expected a number"),
+            ("r,phi,theta,hold\n1,2,3,4\n\n-1,2,3,4\n",
+             "line 4: points[1].r = -1.0, expected a value in [0, 100] m"),
+            ("r,phi,theta,hold\n", "no goals")]:
+        f.write_text(text)
+        with pytest.raises(UserError, match=None) as e:
+            read_goals(f)
+        assert expected in str(e.value), str(e.value)
+
+
+def test_addresses_and_connections(capsys):
+    assert parse_address("127.0.0.1:5") == ("127.0.0.1", 5)
+    for bad in ("5555", "host:", "h:0", "h:70000"):
+        with pytest.raises(UserError, match="expected HOST:PORT"):
+            parse_address(bad)
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                                   # nothing listens there now
+    with pytest.raises(UserError, match=f"127.0.0.1:{port}: cannot connect"):
+        LinkClient(("127.0.0.1", port), timeout=2)
+    assert main(["pc", "record", "--connect", f"127.0.0.1:{port}", "--out", "x.csv"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("omnisopc pc: --connect 127.0.0.1:") and "cannot connect" in err
