@@ -15,7 +15,8 @@ TEST_JOBS  ?= 2
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-fast verilog lint clean distclean cosim paper rate tune faults
+.PHONY: help setup test test-fast verilog lint clean distclean cosim paper rate tune faults \
+        calibrate
 
 # The main job: the Limacon of paper 5.1 with the adaptive law, co-simulated at
 # the true 50 MHz clock (override: make cosim SCENARIO=rose CONTROLLER=polar ...).
@@ -68,6 +69,19 @@ $(VENV)/.installed: pyproject.toml
 	else \
 	  echo "note: iverilog not installed and apt-get not usable; Icarus test cases will be skipped"; \
 	fi
+	@# The RV32 cross compiler and newlib's sources are optional too (make calibrate,
+	@# tests/test_calibrate.py skip without them).
+	@if command -v riscv64-unknown-elf-gcc >/dev/null && ls /usr/src/newlib/newlib-*.tar.xz \
+	    >/dev/null 2>&1; then \
+	  echo "riscv64-unknown-elf-gcc: $$(riscv64-unknown-elf-gcc --version | head -n1)"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  (apt-get install -y -qq gcc-riscv64-unknown-elf newlib-source >/dev/null || \
+	   (apt-get update -qq && apt-get install -y -qq gcc-riscv64-unknown-elf newlib-source \
+	    >/dev/null)) || \
+	    echo "warning: could not install the RV32 cross compiler; the calibration tests will be skipped"; \
+	else \
+	  echo "note: gcc-riscv64-unknown-elf/newlib-source not installed; the calibration tests will be skipped"; \
+	fi
 	@touch $@
 	@# the editable install has just built the extensions in place
 	@touch $(VENV)/.native
@@ -94,6 +108,12 @@ paper: setup  ## every paper result x every controller, co-simulated + ideal + a
 	$(BIN)/omnisopc rate --quiet --out $(BUILD)/paper/rate
 	$(BIN)/omnisopc paper --backend $(BACKEND) --cosim-duration $(PAPER_DURATION) \
 	  --jobs $(JOBS) --robustness $(ROBUSTNESS) --out $(BUILD)/paper
+
+# the cost model's calibration (issue 20): the C control job cross-compiled for RV32IMF
+# (the stand-in ISA of the Nios II/f + FPH2), run in unicorn on inputs recorded from short
+# co-simulations of every shipped scenario, each instruction priced on firmware/cost.py
+calibrate: setup  ## measure the compiled control job's cycles per law (RV32IMF in unicorn, Nios II/f prices) -> firmware/calibration.json
+	$(PY) -m firmware.c.calibrate
 
 rate: setup  ## the highest control rate each law sustains on the modelled Nios II/f -> build/rate/rate.md
 	$(BIN)/omnisopc rate --out $(BUILD)/rate

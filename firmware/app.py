@@ -54,7 +54,7 @@ from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_
 from firmware.rtos import OS_FLAG_WAIT_SET_ANY, OS_ERR_TIMEOUT
 from hdl.spec.dac import BITS as DAC_BITS
 
-__all__ = ["AppConfig", "App", "build_app", "CONTROLLER_OPS", "TELEMETRY_FIELDS",
+__all__ = ["AppConfig", "App", "build_app", "dead_reckoning", "CONTROLLER_OPS", "TELEMETRY_FIELDS",
            "PRIO_CONTROL", "PRIO_SUPERVISOR", "PRIO_TELEMETRY",
            "EV_QEP", "EV_WATCHDOG", "EV_OVERRUN", "EV_IMPLAUSIBLE", "EV_CRASH"]
 
@@ -275,17 +275,8 @@ class App:
         if self.qep.channels < 3 or self.dac.channels < 3:
             raise ValueError(f"the robot needs 3 QEP and 3 DAC channels, the SoPC has "
                              f"{self.qep.channels} and {self.dac.channels}")
-        op = OdometryParams(L=config.L, R=config.R, counts_per_rev=config.counts_per_rev,
-                            gear_ratio=config.gear_ratio)
-        odo_cls, vel_cls, self._pose_rate = Odometry, VelocityEstimator, pose_rate_from_wheels
-        if code == "c":                 # the dead reckoning in C too (firmware/c)
-            from firmware.c import COdometry, CVelocityEstimator, c_pose_rate
-            odo_cls, vel_cls, self._pose_rate = COdometry, CVelocityEstimator, c_pose_rate
         self.code = code
-        self.odo = odo_cls(op, config.pose0, meter=m)
-        self.vel = vel_cls(op, 1.0 / config.control_hz, method=config.velocity,
-                           tau=config.velocity_tau, clock_hz=config.clock_hz,
-                           upps=config.upps, ccps=config.ccps, meter=m)
+        self.odo, self.vel, self._pose_rate = dead_reckoning(config, code=code, meter=m)
         self._irq_timer = self.timer.irq
         self._irq_qep = self.qep.irq
         self._irq_wd = self.wd.irq
@@ -669,6 +660,23 @@ class App:
             "late_log": [list(e) for e in self.late_log],
             "watchdog_irq": self.watchdog_irq,
         }
+
+
+def dead_reckoning(config: AppConfig, *, code: str = "python", meter: CostMeter | None = None):
+    """The firmware's odometry, velocity estimator and pose-rate function for
+    ``config``: ``(odometry, velocity, pose_rate)``, computed by the Python or,
+    with ``code="c"``, by the C firmware (:mod:`firmware.c`)."""
+    op = OdometryParams(L=config.L, R=config.R, counts_per_rev=config.counts_per_rev,
+                        gear_ratio=config.gear_ratio)
+    odo_cls, vel_cls, pose_rate = Odometry, VelocityEstimator, pose_rate_from_wheels
+    if code == "c":                 # the dead reckoning in C too (firmware/c)
+        from firmware.c import COdometry, CVelocityEstimator, c_pose_rate
+        odo_cls, vel_cls, pose_rate = COdometry, CVelocityEstimator, c_pose_rate
+    odo = odo_cls(op, config.pose0, meter=meter)
+    vel = vel_cls(op, 1.0 / config.control_hz, method=config.velocity,
+                  tau=config.velocity_tau, clock_hz=config.clock_hz,
+                  upps=config.upps, ccps=config.ccps, meter=meter)
+    return odo, vel, pose_rate
 
 
 def build_app(kernel, hal, *, controller, config: AppConfig, **kw) -> App:

@@ -62,7 +62,8 @@ class CpuCost:
     imul: int = 1               # DSP-block 32x32 multiplier (+2 latency)
     idiv: int = 35              # SRT radix-2 divider (683836); 683620 gives 4-66
     wrctl: int = 4              # wrctl status (interrupt enable/disable): pipeline flush
-    call_ret: int = 5           # call (2) + ret (3) instruction cycles alone
+    call_insn: int = 2          # call, jmpi (and br, an unconditional branch: taken)
+    jmp_insn: int = 3           # jmp, ret, callr
 
     # ---- function call overhead [estimate] -----------------------------
     # call + ret (5, datasheet) + prologue/epilogue of a small non-leaf
@@ -140,6 +141,11 @@ class CpuCost:
                 raise ValueError(f"CpuCost.{f.name} must be >= 0, not {v!r}")
         if self.clock_hz <= 0:
             raise ValueError(f"CpuCost.clock_hz must be > 0, not {self.clock_hz!r}")
+
+    @property
+    def call_ret(self) -> int:
+        """A call and its return, the instructions alone (call 2 + ret 3)."""
+        return self.call_insn + self.jmp_insn
 
     def with_(self, **changes: int) -> "CpuCost":
         """A copy with some figures changed (``dataclasses.replace``)."""
