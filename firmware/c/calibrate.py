@@ -126,18 +126,23 @@ RUNTIME_FLAGS = ("-ffreestanding", "-fno-tree-loop-distribute-patterns")
 #: double, as the Python evaluates them), and the same C with every double made a
 #: float (a what-if: the float32 build the cost model charges for; the header is
 #: written into the build folder and -included in every firmware unit, after the
-#: C library's headers)
+#: C library's headers, which are compiled with -fsingle-precision-constant). The
+#: QEP count deltas stay ``long long`` (the Python's ints), so their conversion
+#: to float is libgcc's __floatdisf in both builds.
 VARIANTS = {"c": "", "float32": "#include <math.h>\n#include <stdlib.h>\n#include <string.h>\n"
                                 "#define double float\n#define sin sinf\n#define cos cosf\n"
                                 "#define pow powf\n#define tanh tanhf\n#define sqrt sqrtf\n"
                                 "#define atan2 atan2f\n"}
+
+#: the float32 variant's own flags (its constants single too: 0.5 * x stays a float
+#: multiply)
+VARIANT_FLAGS = ("-fsingle-precision-constant",)
 
 #: libm functions priced alone at these arguments (rad; atan2: y, x)
 LIBM_POINTS = {
     "sinf": (0.3, 0.7, 1.0, 1.5707964, 3.0, 7.3, 150.0, 201.0, 202.0, 300.0, 1000.0, 1e5),
     "cosf": (0.3, 0.7, 1.0, 1.5707964, 3.0, 7.3, 150.0, 201.0, 202.0, 300.0, 1000.0, 1e5),
     "atan2f": ((0.1, 1.0), (1.0, 0.1), (1.0, 1.0), (-0.5, -2.0), (2.0, -0.3), (1e-3, 5.0)),
-    "sqrtf": (0.25, 2.0, 1234.5),
     "tanhf": (0.01, 0.3, 1.0, 3.0, 12.0),
     "tanh": (0.01, 0.3, 1.0, 3.0, 12.0),
     "sin": (0.3, 1.0, 3.0, 7.3, 150.0, 1000.0, 1e6),
@@ -234,14 +239,14 @@ def build_target(variant: str = "c", out: Path | None = None) -> Path:
     if VARIANTS[variant]:
         hdr = out / "variant.h"
         hdr.write_text(VARIANTS[variant])
-        pre = ("-include", str(hdr))
+        pre = ("-include", str(hdr), *VARIANT_FLAGS)
     nl = _newlib(tools["newlib"], out.parent) / "src"
     inc = ("-isystem", str(nl / "libc" / "include"))
     h = hashlib.sha256()
     for name in SOURCES + HEADERS + (TARGET_SOURCE,):
         h.update((HERE / name).read_bytes())
     h.update(repr((TARGET_CFLAGS, ARCH, NEWLIB_FLAGS, NEWLIB_LIBM, RUNTIME_FLAGS, tools,
-                   VARIANTS[variant])).encode())
+                   VARIANTS[variant], VARIANT_FLAGS if VARIANTS[variant] else ())).encode())
     elf = out / "omnifw-rv32.elf"
     stamp = out / "omnifw-rv32.hash"
     if elf.exists() and stamp.exists() and stamp.read_text() == h.hexdigest():
