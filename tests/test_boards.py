@@ -14,7 +14,8 @@ def test_registry():
     assert ALL == ["de0nano", "de10_lite", "hx8k", "icebreaker", "ulx3s"]
     with pytest.raises(ValueError, match=r"unknown board 'de2'; boards are \['de0nano', "):
         get_board("de2")
-    assert get_board("icebreaker").clock_hz == 12_000_000
+    # the UP5K's PLL: 12 MHz x 66 / 32
+    assert get_board("icebreaker").clock_hz == 24_750_000
     assert {get_board(b).clock_hz for b in ("de0nano", "de10_lite", "ulx3s")} == {50_000_000}
     # the HX8K's PLL: 12 MHz x 67 / 16
     assert get_board("hx8k").clock_hz == 50_250_000
@@ -98,7 +99,7 @@ def test_quartus_project_has_pins_and_clock(name, tmp_path):
 
 def test_icebreaker_clock_and_uart():
     top = BoardTop(get_board("icebreaker"))
-    assert top.soc.divider == 12 and top.soc.baud == 1_000_000
-    assert top.soc.config.clock_hz == 12_000_000 and top.soc.config.qep_channels == 1
+    assert top.soc.divider == 25 and top.soc.baud == 990_000
+    assert top.soc.config.clock_hz == 24_750_000 and top.soc.config.qep_channels == 1
     top = BoardTop(get_board("de0nano"), baud=115_200)
     assert top.soc.divider == 434

@@ -15,21 +15,45 @@
   an encoder.
 * LEDs: red (``led`` 0) = SoPC ``irq``; green (``led`` 1) = heartbeat.
 
-Clock: the SoPC runs at the board's 12 MHz (``SoPCConfig(clock_hz=12_000_000)``).
-An SB_PLL40_PAD could make 50.25 MHz (DIVF 66, DIVQ 4), but the up5k's
-timing does not reach it for this design (see ``build/<board>/timing.md``), and
-12 MHz is plenty: the QEP counts up to 12 M edges/s, the DAC strobe timing is
-derived from the clock (``hdl.dac.min_cycles``), the 1 kHz tick is 12 000
-cycles. 1 Mbaud on the UART is exactly 12 cycles per bit.
+Clock: the SoPC runs at :data:`CLOCK_HZ` = 24.75 MHz from the UP5K's PLL
+(SB_PLL40_PAD on the 12 MHz oscillator's pin 35, the PLL pad: DIVR 0, DIVF 65,
+DIVQ 5, 12 MHz x 66 / 32), held in reset until the PLL locks. That is the
+highest clock the PLL makes at which this design met timing on the UP5K
+(``docs/fpga.md`` has the search: 25.125 MHz, the next step, fails); the
+50.25 MHz of the HX8K build is out of the UP5K's reach. At 24.75 MHz the QEP
+counts up to 24.75 M edges/s, the DAC strobe timing is derived from the clock
+(``hdl.dac.min_cycles``), the 1 kHz tick is 24 750 cycles, and the UART's
+divider of 25 gives 990 kbaud (1 % below 1 Mbaud, within a UART's tolerance).
 """
 
 from amaranth.build import Attrs
+from amaranth.hdl import ClockDomain, ClockSignal, Instance, ResetSignal, Signal
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
 from .top import Board, signal_resources
 
 _OUT = Attrs(IO_STANDARD="SB_LVCMOS")
 _IN = Attrs(IO_STANDARD="SB_LVCMOS", PULLUP=1)
+
+
+#: SB_PLL40_PAD dividers: f_out = 12 MHz * (DIVF + 1) / (2**DIVQ * (DIVR + 1)),
+#: with the VCO (12 MHz * (DIVF + 1)) in 533..1066 MHz and the phase detector
+#: (12 MHz / (DIVR + 1)) at least 10 MHz
+PLL = dict(DIVR=0, DIVF=65, DIVQ=5, FILTER_RANGE=1)
+CLOCK_HZ = 12_000_000 * (PLL["DIVF"] + 1) // (2 ** PLL["DIVQ"] * (PLL["DIVR"] + 1))
+
+
+def pll(m, platform):
+    """The ``sync`` domain at :data:`CLOCK_HZ`: the oscillator's pin is the
+    UP5K's PLL pad, so the PLL takes it directly (no SB_IO on it)."""
+    pin = platform.request("clk12", 0, dir="-")
+    lock = Signal()
+    m.domains.sync = ClockDomain("sync")
+    m.submodules.pll = Instance(
+        "SB_PLL40_PAD", p_FEEDBACK_PATH="SIMPLE", **{f"p_{k}": v for k, v in PLL.items()},
+        i_PACKAGEPIN=pin.io, i_RESETB=1, i_BYPASS=0, o_PLLOUTGLOBAL=ClockSignal("sync"),
+        o_LOCK=lock)
+    m.d.comb += ResetSignal("sync").eq(~lock)
 
 
 def resources(system):
@@ -44,8 +68,8 @@ def resources(system):
 
 
 BOARD = Board(
-    name="icebreaker", family="ice40", platform=ICEBreakerPlatform, clock_hz=12_000_000,
+    name="icebreaker", family="ice40", platform=ICEBreakerPlatform, clock_hz=CLOCK_HZ,
     resources=resources, uart=("uart", 0), led=("led", 0), heartbeat_led=("led", 1),
-    qep_channels=1,
+    qep_channels=1, pll=pll,
     notes="FT2232H channel B UART; PMOD1A/1B DAC, PMOD2 one encoder (the UP5K is too small "
           "for three QEP channels)")
