@@ -141,6 +141,11 @@ quartus: setup  ## Quartus project (pins, SDC), no Quartus needed: make quartus 
 boards: setup  ## project files of every board (no toolchain run)
 	@for b in icebreaker de0nano de10_lite; do $(BIN)/omnisopc board $$b --out $(BUILD) --no-build || exit 1; done
 
+# --- the PC link (issue 18) ---
+.PHONY: link-experiment link-reliability
+link-experiment: setup  ## paper experiment 3 over the PC link vs the scenario-driven run -> build/experiment3/experiment3.md
+	$(BIN)/omnisopc pc experiment3 --out $(BUILD)/experiment3
+
 # --- Verilator backend and bench (issue 8) ---
 .PHONY: bench
 bench: setup  ## real-time factors of every scenario in every mode, min/median/max of BENCH_REPEATS runs -> build/bench.json

@@ -14,6 +14,10 @@ is the PC:
     subscribe to telemetry and write every frame as a CSV row (``cycle``, then
     one column per value: ``pose[0]``...) until the robot ends the connection
     or ``--seconds`` of wall time.
+``omnisopc pc experiment3 [--goals N] [--hold S] [--settle S] [--out DIR]``
+    the paper's experiment 3 over the link: the point scenario's goals sent
+    one after another to ``omnisopc run point --listen``, each goal's settled
+    error compared with the scenario-driven run (:mod:`cosim.pc_experiment`).
 
 :class:`LinkClient` is the library both use: ``hello`` at connection,
 requests answered by the reply of the same ``seq`` (an ``error`` raises
@@ -293,12 +297,36 @@ def _record(args) -> int:
     return 0
 
 
+def _experiment3(args) -> int:
+    from .pc_experiment import experiment3, table
+    res = experiment3(args.out, scenario=args.scenario, goals=args.goals, hold=args.hold,
+                      settle=args.settle, rate_hz=args.rate)
+    print(table(res), end="")
+    print(f"omnisopc pc experiment3: {args.out}/experiment3.md; "
+          f"{'every goal within its band' if res['within'] else 'OUTSIDE the band'}")
+    return 0 if res["within"] else 1
+
+
 def add_parser(subparsers):
     p = subparsers.add_parser("pc", help="the PC's end of the link: send goals, record "
                               "telemetry", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="pc_command", metavar="PC_COMMAND")
     sub.required = True
+    e = sub.add_parser("experiment3", help="the paper's experiment 3 over the link, compared "
+                       "with the scenario-driven run (docs/pc_link.md)")
+    e.add_argument("--scenario", default="point", help="a point scenario (default point)")
+    e.add_argument("--goals", type=positive_int, default=None,
+                   help="the first N goals (default all)")
+    e.add_argument("--hold", type=seconds, default=None,
+                   help="seconds each goal is held (default the scenario's duration)")
+    e.add_argument("--settle", type=seconds, default=None,
+                   help="the settled window: the last S s of each hold (default the "
+                        "scenario's duration - steady_from)")
+    e.add_argument("--rate", type=positive_int, default=50,
+                   help="telemetry rate, Hz (default 50)")
+    e.add_argument("--out", default="build/experiment3", help="folder (default build/experiment3)")
+    e.set_defaults(func=_experiment3)
     for name, fn, hlp in (("goals", _goals, "load and start the goals of a CSV file"),
                           ("record", _record, "subscribe to telemetry and write it as CSV")):
         q = sub.add_parser(name, help=hlp)
