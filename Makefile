@@ -146,6 +146,9 @@ boards: setup  ## project files of every board (no toolchain run)
 link-experiment: setup  ## paper experiment 3 over the PC link vs the scenario-driven run -> build/experiment3/experiment3.md
 	$(BIN)/omnisopc pc experiment3 --out $(BUILD)/experiment3
 
+link-reliability: setup  ## the PC link's reliability figures (fuzz, 1,000 messages/s for 30 s, disconnects, safe stop), printed
+	OMNISOPC_LINK_FIGURES=1 $(BIN)/python -m pytest -q -s tests/test_link_reliability.py
+
 # --- Verilator backend and bench (issue 8) ---
 .PHONY: bench
 bench: setup  ## real-time factors of every scenario in every mode, min/median/max of BENCH_REPEATS runs -> build/bench.json

@@ -226,8 +226,9 @@ class TcpBridge(LinkIO):
             self.client.close()
         finally:
             self.client = None
+            # what TCP delivered before the end stays: the whole frames (a client's
+            # last stop before it closes) are still delivered; a partial one is not
             self.buf.clear()
-            self.inbox.clear()          # a closed connection's frames are not delivered
 
     def period(self, now: int) -> None:
         for f in self.collect():
@@ -257,12 +258,23 @@ class TcpBridge(LinkIO):
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as e:
-                self._drop(f"recv: {e.strerror}")
+                self._end(f"recv: {e.strerror}")
                 return
             if not data:
-                self._drop("by the client")
-                break
+                self._end("by the client")
+                return
             self.buf += data
+        self._frames()
+
+    def _end(self, why):
+        """The connection ended: its whole frames kept, then closed (unless the
+        rest of the stream was out of step, which closes it)."""
+        self._frames()
+        if self.client is not None:
+            self._drop(why)
+
+    def _frames(self):
+        """The whole frames of the bytes received, into the inbox."""
         try:
             self.inbox.extend(P.split(self.buf))
         except P.ProtocolError as e:

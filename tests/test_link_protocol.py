@@ -92,7 +92,13 @@ def test_mutated_frames_are_refused_cleanly(msg, data):
     # a valid frame with bytes flipped, cut or added, the CRC recomputed half of
     # the time so that the payload's own checks are reached
     m, seq, fields = msg
-    frame = bytearray(P.encode(m.name, seq, **fields))
+    _refused_or_valid(mutate(P.encode(m.name, seq, **fields), data))
+
+
+def mutate(frame: bytes, data) -> bytes:
+    """``frame`` with 1..4 bytes flipped, cut or added (drawn from ``data``),
+    its length field and CRC made right again half of the time."""
+    frame = bytearray(frame)
     for _ in range(data.draw(st.integers(1, 4))):
         op = data.draw(st.sampled_from(("flip", "cut", "add")))
         i = data.draw(st.integers(0, len(frame) - 1))
@@ -106,7 +112,7 @@ def test_mutated_frames_are_refused_cleanly(msg, data):
         body = bytes(frame[:-4])
         struct.pack_into(">H", frame, 6, max(0, min(0xFFFF, len(body) - P.HEADER)))
         frame[-4:] = struct.pack(">I", zlib.crc32(bytes(frame[:-4])))
-    _refused_or_valid(bytes(frame))
+    return bytes(frame)
 
 
 def _frame(code, payload, *, version=P.PROTOCOL_VERSION, seq=3):
