@@ -207,13 +207,16 @@ def test_a_thousand_messages_per_second_none_lost_telemetry_held(tmp_path):
     tel = [m.fields["cycle"] for m in client.got if m.name == "telemetry"]
     span = (rx[-1] - rx[1]) / CLOCK                   # while the get_status came
     assert abs(len([c for c in tel if c <= rx[-1]]) - rate * span) <= 2
-    assert set(np.diff(tel).tolist()) == {CLOCK // rate}     # the rate held throughout
+    # the rate held throughout: each frame's cycle is its control record's DAC write,
+    # which the link ISR can delay by a few hundred cycles (its job's latency)
+    jitter = np.abs(np.diff(tel) - CLOCK // rate).max()
+    assert jitter < PERIOD // 50
     m = json.loads((live / "metrics.json").read_text())
     figure(f"throughput: {n} get_status in {(rx[-1] - rx[2]) / CLOCK:.3f} s simulated = "
            f"{(n - 1) / ((rx[-1] - rx[2]) / CLOCK):.0f} messages/s, {n - len(status)} lost, "
            f"{lk['rx_overruns']} RX overruns; telemetry {len(tel)} frames at "
            f"{(len(tel) - 1) / ((tel[-1] - tel[0]) / CLOCK):.2f} Hz (subscribed {rate} Hz, "
-           f"every interval {CLOCK // rate} cycles); CPU load "
+           f"every interval {CLOCK // rate} cycles +- {jitter}); CPU load "
            f"{m['cpu_load_percent'][0]:.1f} %, deadline misses {m['deadline_misses']}")
 
 
