@@ -158,8 +158,9 @@ def drive(client: LinkClient, goals, out_csv, *, rate_hz: int = 50,
             while True:
                 fr = frame(f"goal {i}")
                 if fr is None:
-                    raise UserError(f"goal {i}: the robot ended the run before the goal was "
-                                    f"held {g['hold']} s (a longer --duration?)")
+                    raise UserError(f"goal {i}: the robot ended its run before the goal was "
+                                    f"held {g['hold']} s (the run lasts the holds and a "
+                                    "margin: the PC was too slow to follow it)")
                 cycle, vals = fr
                 if start is None and _near(vals[ref_at:ref_at + 3], target):
                     start = cycle
