@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from cosim.pc_link import LinkIO, RECORD_NAME, read_record
 from cosim.run import run_case_cosim
 from cosim.scenario import load_scenario
+from firmware.app import AppConfig
 from firmware.link import protocol as P
 
 from test_link_bridge import HELLO, Client, listen_run
@@ -268,7 +269,9 @@ def test_a_client_that_disconnects_mid_frame_ends_in_the_safe_stop(tmp_path):
     last = rx[-1][0]
     stop, stopped = log["stop: link timeout"], log["stopped (link timeout)"]
     timeout, ramp = SC.link["timeout_ms"] * 1e-3, SC.link["ramp_ms"] * 1e-3
-    assert 0 <= (stop - last) / CLOCK - timeout <= 0.01     # within a supervisor wake
+    cfg = AppConfig()
+    wake = (cfg.kick_ticks or max(1, cfg.watchdog_periods // 2)) * PERIOD   # the supervisor's
+    assert 0 <= stop - last - timeout * CLOCK <= wake + PERIOD           # next wake, its job
     assert abs((stopped - stop) / CLOCK - ramp) <= 2 * PERIOD / CLOCK
     z = np.load(live / "telemetry.npz")
     t, U = z["t"][0], np.abs(z["U"][0]).max(axis=1)
