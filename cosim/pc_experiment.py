@@ -19,9 +19,9 @@ The vision PC sends the robot its goals one after another. Here:
 4. each goal's settled error (RMS of the true position and heading error
    over the last ``settle`` seconds of its hold, :func:`settled`) is
    compared with the scenario-driven co-simulation of the same goals
-   (``omnisopc run point``: every goal from the scenario's start pose), within
-   the tolerance of :func:`tolerance` (the derivation is in
-   ``docs/pc_link.md``).
+   (``omnisopc run point``: every goal from the scenario's start pose, with
+   the encoder seeds :data:`SEEDS`), within the tolerance of
+   :func:`tolerance` (the derivation is in ``docs/pc_link.md``).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from .pc import GOAL_COLUMNS, LinkClient, read_goals
 from .runner import load_telemetry
 
 __all__ = ["scenario_goals", "write_goals", "Robot", "drive", "settled", "tolerance",
-           "experiment3", "SIGNALS"]
+           "compare", "analyse", "table", "experiment3", "SIGNALS", "SEEDS"]
 
 #: the telemetry the PC subscribes to
 SIGNALS = ("t", "pose", "ref_pose")
@@ -250,7 +250,8 @@ def experiment3(out, *, scenario: str = "point", goals: int | None = None,
     """The experiment over the link and the scenario-driven run, compared
     (see the module). Writes into ``out``: ``goals.csv``, ``telemetry.csv``
     (the PC's record), ``link/`` (the robot's run folder, with
-    ``link.jsonl``), ``scenario/`` (the scenario-driven run) and
+    ``link.jsonl``), ``scenario/``, ``scenario-seed1/``... (the
+    scenario-driven runs, one per seed of :data:`SEEDS`) and
     ``experiment3.json`` / ``experiment3.md`` (the table)."""
     from .run import run_cosim
     from .scenario import load_scenario
