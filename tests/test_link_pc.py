@@ -57,7 +57,13 @@ def test_pc_record_writes_the_telemetry(tmp_path):
     assert cmd.rc == 0
     rows = list(csv.reader(out.read_text().splitlines()))
     assert rows[0] == ["cycle", "job", "pose[0]", "pose[1]", "pose[2]"]
-    assert abs(len(rows) - 1 - 100 * 0.4) <= 3
+    # the subscription starts when the client's frame arrives, which depends on
+    # the machine's load (the run does not wait): at most the 40 frames of 0.4 s
+    # at 100 Hz, at least a quarter of them, and exactly every 10th control job
+    n = len(rows) - 1
+    assert 10 <= n <= 41, n
+    jobs = [int(float(r[1])) for r in rows[1:]]
+    assert all(b - a == 10 for a, b in zip(jobs, jobs[1:])), jobs
     tel = np.load(live / "telemetry.npz")
     at = {int(c): i for i, c in enumerate(tel["dac_cycle"][0])}
     for r in rows[1:]:
