@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from .args import UserError, check_seconds
-from .pc import GOAL_COLUMNS, LinkClient, read_goals
+from .pc import GOAL_COLUMNS, LinkClient, parse_address, read_goals
+from .pc_link import LISTENING
 from .runner import load_telemetry
 
 __all__ = ["scenario_goals", "write_goals", "Robot", "drive", "settled", "tolerance",
@@ -94,9 +95,8 @@ class Robot:
         self.lines = []
         for line in self.proc.stderr:
             self.lines.append(line)
-            if "listening on " in line:
-                host, _, port = line.split("listening on ", 1)[1].strip().rpartition(":")
-                self.address = (host, int(port))
+            if line.startswith(LISTENING):
+                self.address = parse_address(line[len(LISTENING):].strip())
                 return
         self.proc.wait()
         raise UserError(f"the robot ({' '.join(argv[3:6])}) did not listen: "

@@ -36,10 +36,13 @@ from .args import UserError
 from .backend import LINK_KIND
 from .engine import LinkPort
 
-__all__ = ["LinkIO", "TcpBridge", "Replay", "parse_listen", "read_record", "RECORD_NAME"]
+__all__ = ["LinkIO", "TcpBridge", "Replay", "parse_listen", "read_record", "RECORD_NAME",
+           "LISTENING"]
 
 #: the record of a link run, in its run folder
 RECORD_NAME = "link.jsonl"
+#: what ``omnisopc run --listen`` prints (stderr) before the address it listens on
+LISTENING = "omnisopc run: listening on "
 
 
 def parse_listen(text: str, token: str | None) -> tuple[str, int]:

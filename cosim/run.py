@@ -546,12 +546,11 @@ def _cmd(args) -> int:
             raise UserError("--token is checked at the hello of a --listen run; give "
                             "--listen HOST:PORT as well")
         if args.listen is not None:
-            from .pc_link import TcpBridge, parse_listen
+            from .pc_link import LISTENING, TcpBridge, parse_listen
             host, port = parse_listen(args.listen, args.token)
             link = TcpBridge(host, port, realtime=args.realtime, wait_client=args.wait_client,
-                             on_listen=lambda a: print(f"omnisopc run: listening on "
-                                                       f"{a[0]}:{a[1]}", file=sys.stderr,
-                                                       flush=True))
+                             on_listen=lambda a: print(f"{LISTENING}{a[0]}:{a[1]}",
+                                                       file=sys.stderr, flush=True))
         elif args.realtime or args.wait_client is not None:
             raise UserError("--realtime and --wait-client pace a --listen run; give "
                             "--listen HOST:PORT as well")
