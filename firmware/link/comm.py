@@ -307,7 +307,10 @@ class LinkService:
             return None
         if msg.name == "load_waypoints":
             if not f["points"]:
-                raise P.ProtocolError("field", "points: empty, expected 1..64 goals", "points")
+                most = next(x.size for x in P.message_type("load_waypoints").fields
+                            if x.name == "points")
+                raise P.ProtocolError("field", f"points: empty, expected 1..{most} goals",
+                                      "points")
             for i, p in enumerate(f["points"]):
                 self._fixed(p, f"points[{i}].")
             self.loaded = ("waypoints", [dict(p) for p in f["points"]])
