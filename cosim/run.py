@@ -412,10 +412,17 @@ def _draw(names, done, ideal_tels, out_dir, titles, u_max) -> list[Path]:
     return files
 
 
-def _figure_child(conn, names, ideal_args):
+def _figure_child(conn, names, ideal_args, parent_ends=()):
     """A figure worker: the ideal-mode runs (if it has the overlay), matplotlib
-    imported and warmed up, then the figures of the job the parent sends."""
+    imported and warmed up, then the figures of the job the parent sends.
+
+    ``parent_ends``: the parent's ends of the workers' pipes, which the fork
+    copied into this one; closed at once, so that the parent's end is the only
+    one left and a parent that dies (killed, say) is an EOF here, not a worker
+    blocked for ever."""
     import os
+    for c in parent_ends:
+        c.close()
     os.nice(5)                             # the co-simulation beside it goes first
     try:
         ideal_tels = _ideal_runs(*ideal_args) if ideal_args else None
@@ -457,7 +464,8 @@ class _Figures:
             conn, child = ctx.Pipe()
             proc = ctx.Process(target=_figure_child,
                                args=(child, names,
-                                     self.ideal_args if "overlay" in names else None),
+                                     self.ideal_args if "overlay" in names else None,
+                                     [conn] + [c for _, _, c in self.workers]),
                                daemon=True, name="omnisopc-figures")
             proc.start()
             child.close()

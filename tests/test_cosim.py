@@ -229,3 +229,49 @@ def test_engine_reports_the_pin_events_of_the_whole_run():
     e = rep["engine"]
     assert e["encoder_pin_events"] > 20 * e["encoder_events_since_resync"] > 0
     assert e["encoder_pin_events"] > 1000
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    from pathlib import Path
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rpartition(")")[2].split()[1]) == pid:
+                out.add(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not __import__("os").path.isdir("/proc"), reason="needs /proc (Linux)")
+def test_a_killed_run_leaves_no_figure_worker_behind(tmp_path):
+    # The two figure workers are forked with copies of the parent's ends of
+    # their pipes; unless they close them, a parent killed by SIGTERM (make
+    # live's trap, a job scheduler) is no EOF to them and they block for ever.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "point", "--duration", "15",
+                          "--no-ideal", "--out", str(tmp_path / "run")],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 60
+    while len(kids := _children(p.pid)) < 2 and time.monotonic() < end:
+        time.sleep(0.05)
+    if len(kids) < 2:
+        p.kill()
+        pytest.skip("the run forked no figure workers here (one CPU, or no fork)")
+    p.send_signal(signal.SIGTERM)
+    p.wait(30)
+    end = time.monotonic() + 60
+    while (alive := {k for k in kids if os.path.exists(f"/proc/{k}")
+                     and "Z" not in open(f"/proc/{k}/stat").read().rpartition(")")[2][:3]}) \
+            and time.monotonic() < end:
+        time.sleep(0.1)
+    for k in alive:
+        os.kill(k, signal.SIGKILL)
+    assert not alive, f"figure workers {sorted(alive)} still alive 60 s after the run was killed"
