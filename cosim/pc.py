@@ -14,6 +14,12 @@ is the PC:
     subscribe to telemetry and write every frame as a CSV row (``cycle``, then
     one column per value: ``pose[0]``...) until the robot ends the connection
     or ``--seconds`` of wall time.
+``omnisopc pc watch --connect HOST:PORT [--http IP:PORT] [--goals FILE.csv] [--rate HZ]``
+    watch the robot live in a web browser: a page on this machine (default
+    http://127.0.0.1:8765/) draws the path, the tracking errors, the
+    voltages, the estimates and the CPU load as they arrive, and can send a
+    point goal or ``stop`` (:mod:`cosim.live`); ``--goals`` loads and starts a
+    goals file first. The robot takes one client at a time: this is it.
 ``omnisopc pc experiment3 [--goals N] [--hold S] [--settle S] [--out DIR]``
     the paper's experiment 3 over the link: the point scenario's goals sent
     one after another to ``omnisopc run point --listen``, each goal's settled
@@ -31,13 +37,14 @@ import argparse
 import csv
 import re
 import socket
+import threading
 import time
 from collections import deque
 from pathlib import Path
 
 from firmware.link import protocol as P
 
-from .args import UserError, positive_int, seconds
+from .args import UserError, nonneg_seconds, positive_float, positive_int, seconds
 
 __all__ = ["LinkClient", "LinkRefused", "read_goals", "add_parser"]
 
@@ -74,16 +81,23 @@ class LinkClient:
         The client's name in the robot's log.
     timeout : float
         Seconds to wait for a reply.
+    connect_wait : float
+        Seconds to keep trying to connect (a robot that is still starting).
     """
 
     def __init__(self, address, *, token: str = "", name: str = "omnisopc pc",
-                 timeout: float = 30.0):
+                 timeout: float = 30.0, connect_wait: float = 0.0):
         self.timeout = timeout
-        try:
-            self.sock = socket.create_connection(tuple(address), timeout=timeout)
-        except OSError as e:
-            raise UserError(f"--connect {address[0]}:{address[1]}: cannot connect: "
-                            f"{e.strerror or e}") from None
+        end = time.monotonic() + connect_wait
+        while True:
+            try:
+                self.sock = socket.create_connection(tuple(address), timeout=timeout)
+                break
+            except OSError as e:
+                if time.monotonic() >= end:
+                    raise UserError(f"--connect {address[0]}:{address[1]}: cannot connect: "
+                                    f"{e.strerror or e}") from None
+                time.sleep(0.1)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.buf = bytearray()
         self.frames = deque()
@@ -119,15 +133,25 @@ class LinkClient:
             self.closed = True
             return False
         self.buf += data
-        for f in P.split(self.buf):
-            m = P.decode(f, sender="robot")
-            (self.telemetry_frames if m.name == "telemetry" else self.frames).append(m)
+        try:
+            for f in P.split(self.buf):
+                m = P.decode(f, sender="robot")
+                (self.telemetry_frames if m.name == "telemetry" else self.frames).append(m)
+        except P.ProtocolError as e:
+            self.close()
+            raise UserError(f"the robot sent what the protocol refuses ({e}); the "
+                            "connection is closed") from None
         return True
 
     def send(self, name: str, **fields) -> int:
-        """Send a request; its ``seq``."""
+        """Send a request; its ``seq``. A field the protocol refuses (its type or
+        range) is a UserError naming it, and nothing is sent."""
+        try:
+            frame = P.encode(name, self.seq % 0xFFFF + 1, **fields)
+        except P.ProtocolError as e:
+            raise UserError(f"{name}: {e}") from None
         self.seq = self.seq % 0xFFFF + 1
-        self.sock.sendall(P.encode(name, self.seq, **fields))
+        self.sock.sendall(frame)
         return self.seq
 
     def request(self, name: str, **fields) -> dict:
@@ -297,6 +321,45 @@ def _record(args) -> int:
     return 0
 
 
+def _watch(args) -> int:
+    import webbrowser
+
+    from .live import LinkWatcher, LiveServer, LiveState, parse_http
+    goals = read_goals(args.goals) if args.goals else None
+    http = parse_http(args.http)
+    state = LiveState()
+    watcher = LinkWatcher(parse_address(args.connect), state, rate_hz=args.rate,
+                          status_hz=args.status_hz, token=args.token or "", goals=goals,
+                          connect_wait=args.wait)
+    server = LiveServer(http, state, watcher)
+    threading.Thread(target=server.serve_forever, daemon=True, name="omnisopc-http").start()
+    print(f"omnisopc pc watch: the live view is at {server.url}"
+          f"{'' if server.commands_allowed else ' (read-only: not a loopback address)'}",
+          flush=True)
+    watcher.start()
+    if args.open:
+        webbrowser.open(server.url)
+    try:
+        watcher.join()
+        with state.lock:
+            link, error, frames = state.link, state.error, state.first + len(state.rows)
+        print(f"omnisopc pc watch: the link is {link} after {frames} telemetry frames"
+              f"{': ' + error if error else ''}", flush=True)
+        if link == "failed":
+            raise UserError(error)
+        if args.linger is None:
+            print("omnisopc pc watch: the page stays up; Ctrl-C to end", flush=True)
+            threading.Event().wait()
+        else:
+            time.sleep(args.linger)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.shutdown()
+        server.server_close()
+    return 0
+
+
 def _experiment3(args) -> int:
     from .pc_experiment import experiment3, table
     res = experiment3(args.out, scenario=args.scenario, goals=args.goals, hold=args.hold,
@@ -328,7 +391,9 @@ def add_parser(subparsers):
     e.add_argument("--out", default="build/experiment3", help="folder (default build/experiment3)")
     e.set_defaults(func=_experiment3)
     for name, fn, hlp in (("goals", _goals, "load and start the goals of a CSV file"),
-                          ("record", _record, "subscribe to telemetry and write it as CSV")):
+                          ("record", _record, "subscribe to telemetry and write it as CSV"),
+                          ("watch", _watch, "watch the robot live in a web browser (and "
+                                            "send it goals)")):
         q = sub.add_parser(name, help=hlp)
         q.add_argument("--connect", required=True, metavar="HOST:PORT",
                        help="the robot's link (omnisopc run --listen)")
@@ -341,6 +406,24 @@ def add_parser(subparsers):
                                 "robot's link timeout")
             q.add_argument("--until-idle", action="store_true",
                            help="end once the robot is idle again (the last goal's hold over)")
+        elif name == "watch":
+            q.add_argument("--http", default="127.0.0.1:8765", metavar="IP:PORT",
+                           help="where the page is served (default 127.0.0.1:8765; port 0: "
+                                "any free port); commands only on a loopback address")
+            q.add_argument("--goals", default=None, metavar="FILE.csv",
+                           help="load and start these goals first (as pc goals)")
+            q.add_argument("--rate", type=positive_int, default=20,
+                           help="telemetry rate, Hz (default 20)")
+            q.add_argument("--status-hz", type=positive_float, default=4.0, metavar="HZ",
+                           help="status requests a second, the CPU load (default 4; also "
+                                "the keepalive within the robot's link timeout)")
+            q.add_argument("--open", action="store_true", help="open the page in a browser")
+            q.add_argument("--wait", type=nonneg_seconds, default=0.0, metavar="S",
+                           help="keep trying to connect for S seconds (a robot still "
+                                "starting; default 0)")
+            q.add_argument("--linger", type=seconds, default=None, metavar="S",
+                           help="once the link ends, keep the page up S seconds, then exit "
+                                "(default: until Ctrl-C)")
         else:
             q.add_argument("--rate", type=positive_int, default=50, help="Hz (default 50)")
             q.add_argument("--signals", default="t,pose,U",

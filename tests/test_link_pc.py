@@ -72,6 +72,18 @@ def test_pc_record_writes_the_telemetry(tmp_path):
         assert tuple(float(v) for v in r[2:]) == tuple(tel["odo_pose"][0][i])
 
 
+def test_a_rate_out_of_the_protocols_range_is_named_not_a_traceback(tmp_path, capsys):
+    live, cmd = listen_run(tmp_path, ["pc", "record", "--connect", "ADDR", "--rate", "5000",
+                                      "--out", str(tmp_path / "t.csv")],
+                           duration="0.2", client=Command)
+    assert cmd.error is None and cmd.rc == 2
+    assert ("omnisopc pc: subscribe: rate_hz = 5000, expected a value in [0, 1000] Hz"
+            in capsys.readouterr().err)
+    rx = [P.decode(f, sender="pc").name for d, c, f in read_record(live / RECORD_NAME)
+          if d == "rx"]
+    assert rx == ["hello"]                       # nothing sent of the refused request
+
+
 def test_goal_files_are_checked_line_by_line(tmp_path):
     f = tmp_path / "g.csv"
     for text, expected in [
@@ -102,3 +114,23 @@ def test_addresses_and_connections(capsys):
     assert main(["pc", "record", "--connect", f"127.0.0.1:{port}", "--out", "x.csv"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("omnisopc pc: --connect 127.0.0.1:") and "cannot connect" in err
+
+
+def test_a_robot_that_sends_garbage_is_a_clear_error():
+    import socket
+    srv = socket.create_server(("127.0.0.1", 0))
+
+    def robot():
+        conn, _ = srv.accept()
+        conn.recv(1024)
+        conn.sendall(b"NOT A FRAME AT ALL, JUST BYTES")
+        conn.recv(1024)                     # until the client closes
+        conn.close()
+    t = threading.Thread(target=robot, daemon=True)
+    t.start()
+    with pytest.raises(UserError, match=r"the robot sent what the protocol refuses "
+                                        r"\(stream out of step: magic .*\); the connection "
+                                        r"is closed"):
+        LinkClient(srv.getsockname(), timeout=10)
+    t.join(10)
+    srv.close()
