@@ -82,6 +82,16 @@ $(VENV)/.installed: pyproject.toml
 	else \
 	  echo "note: gcc-riscv64-unknown-elf/newlib-source not installed; the calibration tests will be skipped"; \
 	fi
+	@# Chromium is optional too (tests/test_live.py's page-in-a-browser test skips without it).
+	@if command -v chromium >/dev/null; then \
+	  echo "chromium: $$(chromium --version 2>/dev/null)"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  (apt-get install -y -qq chromium >/dev/null || \
+	   (apt-get update -qq && apt-get install -y -qq chromium >/dev/null)) || \
+	    echo "warning: could not install chromium; the live page's browser test will be skipped"; \
+	else \
+	  echo "note: chromium not installed; the live page's browser test will be skipped"; \
+	fi
 	@touch $@
 	@# the editable install has just built the extensions in place
 	@touch $(VENV)/.native
@@ -162,7 +172,16 @@ boards: setup  ## project files of every board (no toolchain run)
 	@for b in icebreaker de0nano de10_lite; do $(BIN)/omnisopc board $$b --out $(BUILD) --no-build || exit 1; done
 
 # --- the PC link (issue 18) ---
-.PHONY: link-experiment link-reliability
+.PHONY: link-experiment link-reliability live
+# make live: SCENARIO co-simulated in real time, watched in a web browser
+LIVE_PORT ?= 5555
+LIVE_HTTP ?= 127.0.0.1:8765
+live: setup  ## watch SCENARIO co-simulated in real time at http://127.0.0.1:8765/ (goals from the page; Ctrl-C ends)
+	@$(BIN)/omnisopc run $(SCENARIO) --controller $(CONTROLLER) --listen 127.0.0.1:$(LIVE_PORT) \
+	  --realtime --wait-client 60 --out $(BUILD)/live & robot=$$!; \
+	  trap 'kill $$robot 2>/dev/null' EXIT INT TERM; \
+	  $(BIN)/omnisopc pc watch --connect 127.0.0.1:$(LIVE_PORT) --http $(LIVE_HTTP) --wait 30 --open
+
 link-experiment: setup  ## paper experiment 3 over the PC link vs the scenario-driven run -> build/experiment3/experiment3.md
 	$(BIN)/omnisopc pc experiment3 --out $(BUILD)/experiment3
 

@@ -25,8 +25,8 @@ import os
 from pathlib import Path
 
 __all__ = ["UserError", "check_seconds", "check_window", "check_out_folder", "seconds",
-           "seconds_or_full", "or_word", "nonneg_seconds", "positive_int", "nonneg_int", "out_folder",
-           "out_file", "window", "names"]
+           "seconds_or_full", "or_word", "nonneg_seconds", "positive_float", "positive_int",
+           "nonneg_int", "out_folder", "out_file", "window", "names"]
 
 
 class UserError(ValueError):
@@ -55,6 +55,12 @@ def _number(v) -> float:
     x = float(v)
     if not math.isfinite(x):
         raise ValueError(v)
+    return x
+
+
+def _positive(x: float) -> float:
+    if not x > 0:
+        raise ValueError(x)
     return x
 
 
@@ -131,6 +137,8 @@ def _out(folder):
 seconds = _type(_SECONDS, check_seconds)
 #: seconds >= 0
 nonneg_seconds = _type("seconds >= 0 (a finite number)", lambda t: check_seconds(t, zero=True))
+#: a finite number > 0 (a rate in Hz, a factor)
+positive_float = _type("a number > 0 (finite)", lambda t: _positive(_number(t)))
 #: an integer >= 1 (``50e6`` too)
 positive_int = _type("an integer >= 1", lambda t: _integer(t, 1))
 #: an integer >= 0 (seeds, counts)

@@ -44,9 +44,10 @@ class Client(threading.Thread):
             self.error = e
 
 
-def listen_run(tmp_path, frames, *, token=None, duration="0.5", client=Client):
-    """``omnisopc run archimedes --listen 127.0.0.1:0`` with a client thread
-    (``client(address, frames)``) started on the bridge the command builds."""
+def listen_run(tmp_path, frames, *, token=None, duration="0.5", client=Client, extra=()):
+    """``omnisopc run archimedes --listen 127.0.0.1:0`` (and the options
+    ``extra``) with a client thread (``client(address, frames)``) started on the
+    bridge the command builds."""
     out = tmp_path / "live"
     clients = []
     real = TcpBridge.__init__
@@ -62,7 +63,7 @@ def listen_run(tmp_path, frames, *, token=None, duration="0.5", client=Client):
                 "--wait-client", "30", "--out", str(out), "--no-ideal", "--quiet"]
         if token:
             args += ["--token", token]
-        assert main(args) == 0
+        assert main(args + list(extra)) == 0
     finally:
         TcpBridge.__init__ = real
     clients[0].join(30)
