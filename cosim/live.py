@@ -15,7 +15,8 @@ network, so it works offline).
 
 Threads: the link thread owns the session (a :class:`LinkClient` is not
 thread-safe): it reads telemetry, asks for a ``status`` ``status_hz`` times a
-second (which also keeps the robot's link timeout from stopping it), and
+second, of wall time and of the robot's time when the robot runs faster
+(which also keeps the robot's link timeout from stopping it), and
 carries out the page's commands, which reach it through a queue. The HTTP
 server's threads only read :class:`LiveState` under its lock.
 
@@ -205,16 +206,24 @@ class LinkWatcher(threading.Thread):
                     c.load_waypoints(self.goals)
                     c.start()
                     s.note(f"{len(self.goals)} goals loaded and started")
-                due = 0.0
+                # a status every `period` of wall time, and of the robot's time
+                # when it runs faster than the wall clock: the keepalive holds
+                # in the robot's time, where its link timeout counts
+                due, every = 0.0, round(self.period * c.info["clock_hz"])
+                at = -every
                 while not c.closed:
                     self._carry_out(c)
                     now = time.monotonic()
                     if now >= due:
                         due = now + self.period
-                        s.add_status(c.status())
+                        st = c.status()
+                        at = st["cycle"]
+                        s.add_status(st)
                     fr = c.telemetry(timeout=max(min(due - time.monotonic(), 0.05), 0.0))
                     while fr is not None:
                         s.add_row(*fr)
+                        if fr[0] - at >= every:
+                            due = 0.0
                         fr = c.telemetry(timeout=0.0) if c.telemetry_frames else None
         except UserError as e:
             with s.lock:

@@ -249,3 +249,26 @@ def test_pc_watch_names_a_robot_that_is_not_there(capsys):
                  "--linger", "0.1"]) == 2
     err = capsys.readouterr().err
     assert f"127.0.0.1:{port}: cannot connect" in err
+
+
+def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
+    # not --realtime: the robot runs several times faster than the wall clock,
+    # so a status every 0.25 s of wall time alone would let its 500 ms link
+    # timeout stop it once it is commanded over the link
+    def script(url, state, watcher):
+        wait_rows(state, 3)
+        res = post(url, json.dumps(dict(name="set_goal", r=0.4, phi=0.5, theta=0.0,
+                                        hold=0)).encode())
+        watcher.join(120)
+        return res
+
+    live, v = listen_run(tmp_path, script, duration="4", client=Viewer)
+    assert v.error is None, v.error
+    assert v.result == (200, dict(ok=True))
+    m = json.loads((live / "metrics.json").read_text())
+    link = m["firmware"]["link"]
+    assert m["real_time_factor"][0] > 1.5, "the robot ran too slowly to test this here"
+    assert link["timeouts"] == 0 and link["stop_reason"] is None and link["state"] == "holding"
+    status = v.state.snapshot()["status"]
+    gaps = [b[0] - a[0] for a, b in zip(status, status[1:])]
+    assert max(gaps) < 0.5 * m["clock_hz"], gaps          # within the link timeout
