@@ -8,8 +8,9 @@ is the PC:
 ``omnisopc pc goals FILE.csv --connect HOST:PORT [--token T] [--keepalive S]``
     load the goals of a CSV file (columns ``r, phi, theta, hold``: m, rad,
     rad, s; one goal a line) as waypoints, start them, and keep the link
-    alive (a ``get_status`` every ``--keepalive`` seconds, so that the robot's
-    link timeout does not stop it) until the robot ends the connection.
+    alive (a ``get_status`` every ``--keepalive`` seconds, of the robot's time
+    when it runs faster than the wall clock, so that the robot's link timeout
+    does not stop it) until the robot ends the connection.
 ``omnisopc pc record --connect HOST:PORT --rate HZ --signals t,pose,U --out FILE.csv``
     subscribe to telemetry and write every frame as a CSV row (``cycle``, then
     one column per value: ``pose[0]``...) until the robot ends the connection
@@ -283,8 +284,12 @@ def _goals(args) -> int:
         c.load_waypoints(goals)
         c.start()
         print(f"omnisopc pc goals: {len(goals)} goals started on {args.connect}")
-        n = 0
-        while c.wait(args.keepalive):
+        # a get_status every --keepalive seconds of wall time, or of the
+        # robot's time when it runs faster (its link timeout counts there)
+        # (the first two at once and after keepalive / 8: the robot's speed)
+        n, wait, last = 0, 0.0, None
+        hz = c.info["clock_hz"]
+        while c.wait(wait):
             try:
                 st = c.status()
             except UserError:
@@ -292,6 +297,13 @@ def _goals(args) -> int:
             n += 1
             if args.until_idle and st["state"] in (0, 4):
                 break
+            now = time.monotonic()
+            if last is None:
+                wait = args.keepalive / 8
+            elif now > last[0]:
+                speed = (st["cycle"] - last[1]) / hz / (now - last[0])
+                wait = args.keepalive / max(speed, 1.0)
+            last = (now, st["cycle"])
         print(f"omnisopc pc goals: link ended after {n} keepalives")
     return 0
 

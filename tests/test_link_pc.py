@@ -2,6 +2,7 @@
 record`` against ``omnisopc run --listen``, over a real loopback socket."""
 
 import csv
+import json
 import math
 import threading
 
@@ -47,6 +48,23 @@ def test_pc_goals_loads_and_keeps_the_link_alive(tmp_path):
     ref = tel["ctrl_ref_pose"][0][-1]
     assert np.allclose(ref, (0.5 * math.cos(1.0), 0.5 * math.sin(1.0), 0.5))
     assert np.abs(tel["U"][0][-1]).max() > 0              # kept alive: still commanded
+
+
+def test_pc_goals_keeps_the_link_alive_in_the_robots_time(tmp_path):
+    # not --realtime: the robot runs faster than the wall clock, and 0.2 s of
+    # wall time between keepalives would be more than its 500 ms link timeout
+    # at 2.5x
+    goals = tmp_path / "goals.csv"
+    goals.write_text("r,phi,theta,hold\n0.3,0.2,0.0,0\n")
+    live, cmd = listen_run(tmp_path, ["pc", "goals", str(goals), "--connect", "ADDR",
+                                      "--keepalive", "0.2"], duration="4", client=Command)
+    assert cmd.rc == 0
+    m = json.loads((live / "metrics.json").read_text())
+    if m["real_time_factor"][0] < 2.5:
+        pytest.skip(f"the robot ran at {m['real_time_factor'][0]:.2f}x here, too slowly to "
+                    "tell the keepalive's time from the wall clock's")
+    link = m["firmware"]["link"]
+    assert link["timeouts"] == 0 and link["stop_reason"] is None and link["state"] == "tracking"
 
 
 def test_pc_record_writes_the_telemetry(tmp_path):

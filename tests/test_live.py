@@ -73,10 +73,12 @@ class Viewer(threading.Thread):
     """``omnisopc pc watch`` as the test drives it: the link thread and the page
     on a free loopback port; ``script(url, state)`` runs while the robot runs."""
 
+    status_hz = 10
+
     def __init__(self, address, script):
         super().__init__(daemon=True)
         self.state = LiveState()
-        self.watcher = LinkWatcher(address, self.state, rate_hz=25, status_hz=10)
+        self.watcher = LinkWatcher(address, self.state, rate_hz=25, status_hz=self.status_hz)
         self.server = LiveServer(("127.0.0.1", 0), self.state, self.watcher)
         self.script, self.error, self.result = script, None, None
 
@@ -254,7 +256,10 @@ def test_pc_watch_names_a_robot_that_is_not_there(capsys):
 def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
     # not --realtime: the robot runs several times faster than the wall clock,
     # so a status every 0.25 s of wall time alone would let its 500 ms link
-    # timeout stop it once it is commanded over the link
+    # timeout stop it once it is commanded over the link (at 2x or faster)
+    class Slow(Viewer):
+        status_hz = 4
+
     def script(url, state, watcher):
         wait_rows(state, 3)
         res = post(url, json.dumps(dict(name="set_goal", r=0.4, phi=0.5, theta=0.0,
@@ -262,12 +267,14 @@ def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
         watcher.join(120)
         return res
 
-    live, v = listen_run(tmp_path, script, duration="4", client=Viewer)
+    live, v = listen_run(tmp_path, script, duration="4", client=Slow)
     assert v.error is None, v.error
     assert v.result == (200, dict(ok=True))
     m = json.loads((live / "metrics.json").read_text())
     link = m["firmware"]["link"]
-    assert m["real_time_factor"][0] > 1.5, "the robot ran too slowly to test this here"
+    if m["real_time_factor"][0] < 2.5:
+        pytest.skip(f"the robot ran at {m['real_time_factor'][0]:.2f}x here, too slowly to "
+                    "tell the keepalive's time from the wall clock's")
     assert link["timeouts"] == 0 and link["stop_reason"] is None and link["state"] == "holding"
     status = v.state.snapshot()["status"]
     gaps = [b[0] - a[0] for a, b in zip(status, status[1:])]
