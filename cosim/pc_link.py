@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import os
 import socket
 import time
+import weakref
 from pathlib import Path
 
 from firmware.link import protocol as P
@@ -173,6 +175,23 @@ class Replay(LinkIO):
                 "not_delivered": len(self.pending)}
 
 
+#: the bridges of this process, whose sockets a forked child closes at once
+_BRIDGES: "weakref.WeakSet[TcpBridge]" = weakref.WeakSet()
+
+
+def _close_in_child() -> None:
+    """A forked child (the run's figure workers) has no business with the
+    link: without this its copies of the sockets would keep the port bound and
+    a client's connection open after the run has ended."""
+    for b in list(_BRIDGES):
+        for s in (getattr(b, "server", None), getattr(b, "client", None)):
+            if s is not None:
+                s.close()
+
+
+os.register_at_fork(after_in_child=_close_in_child)
+
+
 class TcpBridge(LinkIO):
     """A TCP endpoint at ``(host, port)`` (port 0: any free one, see
     :attr:`address`), one client at a time."""
@@ -200,6 +219,7 @@ class TcpBridge(LinkIO):
         self.wall0 = None
         self.start_cycle = None
         self.on_listen = on_listen
+        _BRIDGES.add(self)
 
     def attach(self, side, config):
         super().attach(side, config)

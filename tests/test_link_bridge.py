@@ -165,3 +165,46 @@ def test_parse_listen():
     assert parse_listen("0.0.0.0:7", "t") == ("0.0.0.0", 7)
     with pytest.raises(UserError, match="needs --token"):
         parse_listen("10.0.0.2:7", None)
+
+
+def test_the_runs_forked_workers_do_not_hold_the_links_port(tmp_path):
+    # The run forks its figure workers after the bridge is bound; their copies
+    # of the listening socket kept the port bound (a new --listen on it: "cannot
+    # bind") for as long as a worker lived after the run, here its ideal-mode runs.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from test_cosim import _children
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "rose", "--duration", "30",
+                          "--listen", f"127.0.0.1:{port}", "--out", str(tmp_path / "run")],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 60
+    while len(kids := _children(p.pid)) < 2 and time.monotonic() < end:
+        time.sleep(0.02)
+    if len(kids) < 2:
+        p.kill()
+        pytest.skip("the run forked no figure workers here (one CPU, or no fork)")
+    time.sleep(0.3)                       # the workers are past their start
+    p.kill()
+    p.wait(30)
+    try:
+        again = socket.socket()
+        again.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        again.bind(("127.0.0.1", port))
+        again.listen(1)
+        again.close()
+        bound = None
+    except OSError as e:
+        bound = e
+    finally:
+        for k in kids:
+            try:
+                os.kill(k, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert bound is None, f"port {port} still held by the run's workers: {bound}"
