@@ -143,10 +143,7 @@ def robot():
         f.thread.join(120)
 
 
-@settings(max_examples=BATCHES, deadline=None, derandomize=True, database=None,
-          suppress_health_check=list(HealthCheck))
-@given(st.lists(fuzzed(), min_size=BATCH, max_size=BATCH))
-def test_fuzzed_frames_into_the_running_firmware_change_nothing(robot, batch):
+def _fuzz_batch(robot, batch):
     replies, _, _ = robot.send(P.encode("get_status", 1))         # the link kept alive
     assert [m.name for m in replies] == ["status"]
     for frame in batch:
@@ -167,7 +164,15 @@ def test_fuzzed_frames_into_the_running_firmware_change_nothing(robot, batch):
             assert [m.name for m in robot.send(GOAL)[0]] == ["ack"]
 
 
-def test_the_fuzzed_firmware_ran_on(robot):
+def test_fuzzed_frames_into_the_running_firmware_change_nothing(robot):
+    # the batches and the check of the firmware after them in one test, so
+    # that the check never runs in another pytest-xdist worker than the batches
+    @settings(max_examples=BATCHES, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(st.lists(fuzzed(), min_size=BATCH, max_size=BATCH))
+    def batches(batch):
+        _fuzz_batch(robot, batch)
+    batches()
     assert FUZZ["frames"] >= BATCH * BATCHES
     app = robot.app
     robot.inbox.put(None)
