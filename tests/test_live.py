@@ -255,10 +255,10 @@ def test_pc_watch_names_a_robot_that_is_not_there(capsys):
 
 def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
     # not --realtime: the robot runs several times faster than the wall clock,
-    # so a status every 0.25 s of wall time alone would let its 500 ms link
-    # timeout stop it once it is commanded over the link (at 2x or faster)
+    # so a status every 1/3 s of wall time alone would let its 500 ms link
+    # timeout stop it once it is commanded over the link (at 1.5x or faster)
     class Slow(Viewer):
-        status_hz = 4
+        status_hz = 3
 
     def script(url, state, watcher):
         wait_rows(state, 3)
@@ -272,7 +272,7 @@ def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
     assert v.result == (200, dict(ok=True))
     m = json.loads((live / "metrics.json").read_text())
     link = m["firmware"]["link"]
-    if m["real_time_factor"][0] < 2.5:
+    if m["real_time_factor"][0] < 1.8:
         pytest.skip(f"the robot ran at {m['real_time_factor'][0]:.2f}x here, too slowly to "
                     "tell the keepalive's time from the wall clock's")
     assert link["timeouts"] == 0 and link["stop_reason"] is None and link["state"] == "holding"
