@@ -255,7 +255,7 @@ def test_the_figure_workers_draw_every_figure(tmp_path):
 
 
 def test_a_failed_figure_worker_leaves_its_figures_to_the_run(tmp_path, monkeypatch, capsys):
-    def broken(conn, names, ideal_args):
+    def broken(conn, names, ideal_args, parent_ends=()):
         conn.send((False, "RuntimeError: worker fault injected by the test"))
         conn.close()
 
