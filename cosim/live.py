@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import math
 import queue
 import threading
 import time
@@ -89,10 +90,13 @@ class LiveState:
         self.log = deque(maxlen=50)             # the page's commands and their results
 
     def add_row(self, cycle: int, values) -> None:
+        """One telemetry frame; a NaN or infinite value (a faulted run's) is
+        kept as None, JSON's null, which the page leaves out of its lines."""
+        row = [cycle] + [v if math.isfinite(v) else None for v in values]
         with self.lock:
             if len(self.rows) == self.rows.maxlen:
                 self.first += 1
-            self.rows.append([cycle, *values])
+            self.rows.append(row)
 
     def add_status(self, st: dict) -> None:
         with self.lock:

@@ -216,6 +216,10 @@ def test_live_state_answers_in_pieces_and_drops_the_oldest(monkeypatch):
     assert s.snapshot(7, 0)["status"] == [[10, "tracking", 15.0]]
     assert s.snapshot(7, 1)["status"] == [] and s.snapshot(7, 1)["status_next"] == 1
     assert MAX_ANSWER >= 1000 and VIEW_SIGNALS[0] == "t"
+    s.add_row(8, [float("nan")])                # a faulted run's values are null in JSON
+    s.add_row(9, [float("-inf")])
+    assert json.loads(json.dumps(s.snapshot(7), allow_nan=False))["rows"][-2:] == [
+        [8, None], [9, None]]
 
 
 def test_a_non_loopback_page_is_read_only():
