@@ -166,10 +166,15 @@ class LinkWatcher(threading.Thread):
             return dict(ok=False, error=f"the link is {self.state.link}")
         done = queue.Queue(maxsize=1)
         self.commands.put((name, fields, done))
-        try:
-            return done.get(timeout=timeout)
-        except queue.Empty:
-            return dict(ok=False, error=f"{name}: no answer from the link thread")
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                return done.get(timeout=0.2)
+            except queue.Empty:
+                if not self.is_alive():     # it ended after the check above
+                    return dict(ok=False, error="the link is closed")
+                if time.monotonic() >= end:
+                    return dict(ok=False, error=f"{name}: no answer from the link thread")
 
     def _carry_out(self, c: LinkClient) -> None:
         while True:
