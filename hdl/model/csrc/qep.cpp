@@ -780,6 +780,10 @@ struct QepModel::Checkpoint {
     qep::Channel ch[L::MAX_CHANNELS];
 };
 
+// Flattened: the group, edges_quiet, edges_take, logic (with no bus command) and
+// jump are inlined into the loop over the groups, ~65 instructions a pin event
+// fewer (callgrind, the rose) than the calls; the same operations, so the same state.
+[[gnu::flatten]]
 size_t QepModel::take_pin_run(const PinEvent* events, size_t k, size_t nev, const int* pin_of,
                               int64_t limit) {
     const int64_t start = cycle;
