@@ -520,7 +520,11 @@ private:
 
 }  // namespace
 
-void EncoderBank::extend(int64_t end, std::vector<PinEvent>& out) {
+// Flattened: run, the root solver, the Merger, merge and the fold are inlined
+// into the step's solve (~25 instructions a pin event fewer on the rose). Inlining
+// keeps every floating-point operation and its order (no contraction, no
+// fast-math), so the same bits.
+[[gnu::flatten]] void EncoderBank::extend(int64_t end, std::vector<PinEvent>& out) {
     if (!started_) return;
     // offsets below k are the cycles before end; a group closes when a later
     // offset comes, so each channel solves until one comes at or after k
