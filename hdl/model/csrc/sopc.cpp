@@ -282,6 +282,10 @@ int64_t SoPCModel::edges(int64_t end, const PinEvent* pins, size_t npins, size_t
     return at;
 }
 
+// Flattened: edges, settle, propagate, apply_pins, next_of, earliest and sync are
+// inlined into the event loop (the cores' own models stay virtual calls): ~15 % fewer
+// instructions around the QEP's fast path on the rose (callgrind).
+[[gnu::flatten]]
 Stop SoPCModel::run(int64_t end, const PinEvent* pins, size_t npins, bool stop_on_irq,
                     bool stop_on_output, size_t* kp) {
     size_t k = apply_pins(pins, npins, 0);
