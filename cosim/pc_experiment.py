@@ -83,13 +83,15 @@ def goal_pose(g) -> tuple:
 
 class Robot:
     """``omnisopc run SCENARIO --listen 127.0.0.1:0 --realtime`` in a process
-    of its own; :attr:`address` once it listens."""
+    of its own (``realtime=False``: as fast as it runs); :attr:`address` once
+    it listens."""
 
     def __init__(self, scenario: str, duration: float, out: Path, *, wait_client=60.0,
-                 extra=()):
+                 realtime: bool = True, extra=()):
         argv = [sys.executable, "-m", "cosim.cli", "run", str(scenario), "--listen",
-                "127.0.0.1:0", "--realtime", "--wait-client", str(wait_client), "--duration",
-                repr(float(duration)), "--out", str(out), "--no-ideal", "--quiet", *extra]
+                "127.0.0.1:0", *(["--realtime"] if realtime else []), "--wait-client",
+                str(wait_client), "--duration", repr(float(duration)), "--out", str(out),
+                "--no-ideal", "--quiet", *extra]
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
         self.lines = []

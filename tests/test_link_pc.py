@@ -12,10 +12,19 @@ import pytest
 from cosim.args import UserError
 from cosim.cli import main
 from cosim.pc import LinkClient, parse_address, read_goals
+from cosim.pc_experiment import Robot
 from cosim.pc_link import RECORD_NAME, read_record
 from firmware.link import protocol as P
 
 from test_link_bridge import listen_run
+
+
+#: The robot runs in this process, beside the client's thread, and it does not
+#: wait for the client's requests: a short run at several times real time
+#: could end before the client had sent them ("no reply from the robot
+#: (connection closed)", seen on a fast host). Paced to the wall clock it
+#: cannot.
+REALTIME = ["--realtime"]
 
 
 class Command(threading.Thread):
@@ -37,7 +46,8 @@ def test_pc_goals_loads_and_keeps_the_link_alive(tmp_path):
     goals = tmp_path / "goals.csv"
     goals.write_text("r,phi,theta,hold\n0.3,0.2,0.0,0.1\n\n0.5,1.0,0.5,0\n")
     live, cmd = listen_run(tmp_path, ["pc", "goals", str(goals), "--connect", "ADDR",
-                                      "--keepalive", "0.02"], duration="0.8", client=Command)
+                                      "--keepalive", "0.02"], duration="0.8", client=Command,
+                           extra=REALTIME)
     assert cmd.rc == 0
     rx = [P.decode(f, sender="pc") for d, c, f in read_record(live / RECORD_NAME) if d == "rx"]
     assert [m.name for m in rx[:3]] == ["hello", "load_waypoints", "start"]
@@ -53,13 +63,19 @@ def test_pc_goals_loads_and_keeps_the_link_alive(tmp_path):
 def test_pc_goals_keeps_the_link_alive_in_the_robots_time(tmp_path):
     # not --realtime: the robot runs faster than the wall clock, and 0.2 s of
     # wall time between keepalives would be more than its 500 ms link timeout
-    # at 2.5x
+    # at 2.5x. The robot runs in a process of its own: beside the client in
+    # this one, the GIL would delay the client's keepalives by more than the
+    # timeout's worth of the robot's time.
     goals = tmp_path / "goals.csv"
     goals.write_text("r,phi,theta,hold\n0.3,0.2,0.0,0\n")
-    live, cmd = listen_run(tmp_path, ["pc", "goals", str(goals), "--connect", "ADDR",
-                                      "--keepalive", "0.2"], duration="4", client=Command)
-    assert cmd.rc == 0
-    m = json.loads((live / "metrics.json").read_text())
+    robot = Robot("archimedes", 4.0, tmp_path / "live", realtime=False)
+    try:
+        assert main(["pc", "goals", str(goals), "--connect",
+                     f"{robot.address[0]}:{robot.address[1]}", "--keepalive", "0.2"]) == 0
+        robot.wait(120)
+    finally:
+        robot.kill()
+    m = json.loads((tmp_path / "live" / "metrics.json").read_text())
     if m["real_time_factor"][0] < 2.5:
         pytest.skip(f"the robot ran at {m['real_time_factor'][0]:.2f}x here, too slowly to "
                     "tell the keepalive's time from the wall clock's")
@@ -71,7 +87,7 @@ def test_pc_record_writes_the_telemetry(tmp_path):
     out = tmp_path / "tel.csv"
     live, cmd = listen_run(tmp_path, ["pc", "record", "--connect", "ADDR", "--rate", "100",
                                       "--signals", "job,pose", "--out", str(out)],
-                           duration="0.4", client=Command)
+                           duration="0.4", client=Command, extra=REALTIME)
     assert cmd.rc == 0
     rows = list(csv.reader(out.read_text().splitlines()))
     assert rows[0] == ["cycle", "job", "pose[0]", "pose[1]", "pose[2]"]
@@ -93,7 +109,7 @@ def test_pc_record_writes_the_telemetry(tmp_path):
 def test_a_rate_out_of_the_protocols_range_is_named_not_a_traceback(tmp_path, capsys):
     live, cmd = listen_run(tmp_path, ["pc", "record", "--connect", "ADDR", "--rate", "5000",
                                       "--out", str(tmp_path / "t.csv")],
-                           duration="0.2", client=Command)
+                           duration="0.2", client=Command, extra=REALTIME)
     assert cmd.error is None and cmd.rc == 2
     assert ("omnisopc pc: subscribe: rate_hz = 5000, expected a value in [0, 1000] Hz"
             in capsys.readouterr().err)

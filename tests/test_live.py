@@ -2,6 +2,7 @@
 Chromium against a co-simulated robot over a real loopback link, its data
 and command endpoints, and its bad input."""
 
+import csv
 import json
 import os
 import re
@@ -17,6 +18,7 @@ import pytest
 from cosim.args import UserError
 from cosim.cli import main
 from cosim.live import MAX_ANSWER, VIEW_SIGNALS, LinkWatcher, LiveServer, LiveState, parse_http
+from cosim.pc_experiment import Robot
 from cosim.pc_link import RECORD_NAME, read_record
 from firmware.link import protocol as P
 
@@ -271,7 +273,18 @@ def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
         watcher.join(120)
         return res
 
-    live, v = listen_run(tmp_path, script, duration="4", client=Slow)
+    # the robot in a process of its own: beside the watcher in this one, the
+    # GIL would delay the keepalives by more than the timeout's worth of the
+    # robot's time
+    live = tmp_path / "live"
+    robot = Robot("archimedes", 4.0, live, realtime=False)
+    try:
+        v = Slow(robot.address, script)
+        v.start()
+        v.join(120)
+        robot.wait(120)
+    finally:
+        robot.kill()
     assert v.error is None, v.error
     assert v.result == (200, dict(ok=True))
     m = json.loads((live / "metrics.json").read_text())
@@ -283,3 +296,28 @@ def test_the_keepalive_holds_in_the_robots_time_when_it_runs_fast(tmp_path):
     status = v.state.snapshot()["status"]
     gaps = [b[0] - a[0] for a, b in zip(status, status[1:])]
     assert max(gaps) < 0.5 * m["clock_hz"], gaps          # within the link timeout
+
+
+def test_pc_watch_records_what_it_shows(tmp_path, capsys):
+    from test_link_pc import Command
+    out = tmp_path / "watch.csv"
+    live, cmd = listen_run(tmp_path, ["pc", "watch", "--connect", "ADDR", "--http", "127.0.0.1:0",
+                                      "--rate", "50", "--record", str(out), "--linger", "0.1"],
+                           duration="0.6", client=Command, extra=["--realtime"])
+    assert cmd.error is None and cmd.rc == 0
+    rows = list(csv.reader(out.read_text().splitlines()))
+    assert rows[0][:4] == ["cycle", "t", "pose[0]", "pose[1]"] and len(rows[0]) == 17
+    tel = [m for m in (P.decode(f, sender="robot") for d, c, f in
+                       read_record(live / RECORD_NAME) if d == "tx") if m.name == "telemetry"]
+    assert len(rows) - 1 == len(tel) >= 10
+    for r, m in zip(rows[1:], tel):               # the values to the last bit
+        assert int(r[0]) == m.fields["cycle"]
+        assert [float(v) for v in r[1:]] == list(m.fields["values"])
+    assert f"after {len(tel)} telemetry frames (in {out})" in capsys.readouterr().out
+
+
+def test_pc_watch_names_an_unwritable_record_before_connecting(tmp_path, capsys):
+    bad = tmp_path / "no such folder" / "t.csv"
+    assert main(["pc", "watch", "--connect", "127.0.0.1:1", "--record", str(bad)]) == 2
+    assert f"--record {str(bad)!r}: cannot write it: No such file or directory" in \
+        capsys.readouterr().err
