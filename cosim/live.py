@@ -141,17 +141,20 @@ class LinkWatcher(threading.Thread):
         Point goals (``cosim.pc.read_goals``) loaded and started once subscribed.
     connect_wait : float
         Seconds to keep trying to connect.
+    record : cosim.pc.TelemetryCSV, optional
+        Where every telemetry frame is written as well (closed at the end).
     """
 
     def __init__(self, address, state: LiveState, *, rate_hz: int = 20,
                  status_hz: float = 4.0, token: str = "", goals=None,
-                 connect_wait: float = 0.0):
+                 connect_wait: float = 0.0, record=None):
         super().__init__(daemon=True, name="omnisopc-link")
         if status_hz <= 0:
             raise UserError(f"--status-hz {status_hz!r}: expected a rate > 0")
         self.address, self.state, self.rate_hz = address, state, rate_hz
         self.period = 1.0 / status_hz
         self.token, self.goals, self.connect_wait = token, goals, connect_wait
+        self.record = record
         self.commands = queue.Queue()
 
     def command(self, name: str, fields: dict, timeout: float = 30.0) -> dict:
@@ -211,6 +214,8 @@ class LinkWatcher(threading.Thread):
                                      address=f"{self.address[0]}:{self.address[1]}",
                                      rate_hz=self.rate_hz, columns=["cycle"] + cols)
                     s.link = "open"
+                if self.record is not None:
+                    self.record.header(cols)
                 if self.goals:
                     c.load_waypoints(self.goals)
                     c.start()
@@ -231,6 +236,8 @@ class LinkWatcher(threading.Thread):
                     fr = c.telemetry(timeout=max(min(due - time.monotonic(), 0.05), 0.0))
                     while fr is not None:
                         s.add_row(*fr)
+                        if self.record is not None:
+                            self.record.add(*fr)
                         if fr[0] - at >= every:
                             due = 0.0
                         fr = c.telemetry(timeout=0.0) if c.telemetry_frames else None
@@ -241,6 +248,8 @@ class LinkWatcher(threading.Thread):
                 else:
                     s.link, s.error = "failed", str(e)
         finally:
+            if self.record is not None:
+                self.record.close()
             with s.lock:
                 if s.link != "failed":
                     s.link = "closed"

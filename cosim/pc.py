@@ -15,12 +15,13 @@ is the PC:
     subscribe to telemetry and write every frame as a CSV row (``cycle``, then
     one column per value: ``pose[0]``...) until the robot ends the connection
     or ``--seconds`` of wall time.
-``omnisopc pc watch --connect HOST:PORT [--http IP:PORT] [--goals FILE.csv] [--rate HZ]``
+``omnisopc pc watch --connect HOST:PORT [--http IP:PORT] [--goals FILE.csv] [--record FILE.csv]``
     watch the robot live in a web browser: a page on this machine (default
     http://127.0.0.1:8765/) draws the path, the tracking errors, the
     voltages, the estimates and the CPU load as they arrive, and can send a
     point goal or ``stop`` (:mod:`cosim.live`); ``--goals`` loads and starts a
-    goals file first. The robot takes one client at a time: this is it.
+    goals file first, ``--record`` writes the telemetry as ``record`` does.
+    The robot takes one client at a time: this is it.
 ``omnisopc pc experiment3 [--goals N] [--hold S] [--settle S] [--out DIR]``
     the paper's experiment 3 over the link: the point scenario's goals sent
     one after another to ``omnisopc run point --listen``, each goal's settled
@@ -47,7 +48,7 @@ from firmware.link import protocol as P
 
 from .args import UserError, nonneg_seconds, positive_float, positive_int, seconds
 
-__all__ = ["LinkClient", "LinkRefused", "read_goals", "add_parser"]
+__all__ = ["LinkClient", "LinkRefused", "TelemetryCSV", "read_goals", "add_parser"]
 
 
 class LinkRefused(UserError):
@@ -308,18 +309,43 @@ def _goals(args) -> int:
     return 0
 
 
+class TelemetryCSV:
+    """Telemetry written as CSV, a row per frame: ``cycle``, then one column per
+    value (``pose[0]``... in the robot's signal order), each as ``repr`` of
+    its float (so read back bit for bit). The file is opened at once (an
+    unwritable path is a UserError naming ``option`` before anything is
+    sent); :meth:`header` writes the columns once they are known."""
+
+    def __init__(self, path, option: str = "--out"):
+        self.path = Path(path)
+        try:
+            self.fh = open(self.path, "w", newline="", encoding="utf-8")
+        except OSError as e:
+            raise UserError(f"{option} {str(path)!r}: cannot write it: "
+                            f"{e.strerror or e}") from None
+        self.writer = csv.writer(self.fh)
+        self.rows = 0
+
+    def header(self, columns) -> None:
+        self.writer.writerow(["cycle"] + list(columns))
+
+    def add(self, cycle: int, values) -> None:
+        self.writer.writerow([cycle] + [repr(v) for v in values])
+        self.rows += 1
+
+    def close(self) -> None:
+        self.fh.close()
+
+
 def _record(args) -> int:
     sig = [s.strip() for s in args.signals.split(",") if s.strip()]
     if not sig:
         raise UserError(f"--signals {args.signals!r}: expected signal names separated by commas")
-    out = Path(args.out)
-    with LinkClient(parse_address(args.connect), token=args.token or "") as c:
-        cols = c.subscribe(args.rate, sig)
-        end = None if args.seconds is None else time.monotonic() + args.seconds
-        rows = 0
-        with open(out, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["cycle"] + cols)
+    out = TelemetryCSV(args.out)
+    try:
+        with LinkClient(parse_address(args.connect), token=args.token or "") as c:
+            out.header(c.subscribe(args.rate, sig))
+            end = None if args.seconds is None else time.monotonic() + args.seconds
             while True:
                 left = None if end is None else end - time.monotonic()
                 if left is not None and left <= 0:
@@ -327,9 +353,10 @@ def _record(args) -> int:
                 fr = c.telemetry(left)
                 if fr is None:
                     break
-                w.writerow([fr[0]] + [repr(v) for v in fr[1]])
-                rows += 1
-    print(f"omnisopc pc record: {rows} telemetry frames in {out}")
+                out.add(*fr)
+    finally:
+        out.close()
+    print(f"omnisopc pc record: {out.rows} telemetry frames in {out.path}")
     return 0
 
 
@@ -340,9 +367,10 @@ def _watch(args) -> int:
     goals = read_goals(args.goals) if args.goals else None
     http = parse_http(args.http)
     state = LiveState()
+    record = TelemetryCSV(args.record, "--record") if args.record else None
     watcher = LinkWatcher(parse_address(args.connect), state, rate_hz=args.rate,
                           status_hz=args.status_hz, token=args.token or "", goals=goals,
-                          connect_wait=args.wait)
+                          connect_wait=args.wait, record=record)
     server = LiveServer(http, state, watcher)
     threading.Thread(target=server.serve_forever, daemon=True, name="omnisopc-http").start()
     print(f"omnisopc pc watch: the live view is at {server.url}"
@@ -356,7 +384,8 @@ def _watch(args) -> int:
         with state.lock:
             link, error, frames = state.link, state.error, state.first + len(state.rows)
         print(f"omnisopc pc watch: the link is {link} after {frames} telemetry frames"
-              f"{': ' + error if error else ''}", flush=True)
+              f"{f' (in {record.path})' if record else ''}{': ' + error if error else ''}",
+              flush=True)
         if link == "failed":
             raise UserError(error)
         if args.linger is None:
@@ -424,6 +453,9 @@ def add_parser(subparsers):
                                 "any free port); commands only on a loopback address")
             q.add_argument("--goals", default=None, metavar="FILE.csv",
                            help="load and start these goals first (as pc goals)")
+            q.add_argument("--record", default=None, metavar="FILE.csv",
+                           help="also write every telemetry frame to FILE.csv (as pc "
+                                "record: the robot takes one client, this one)")
             q.add_argument("--rate", type=positive_int, default=20,
                            help="telemetry rate, Hz (default 20)")
             q.add_argument("--status-hz", type=positive_float, default=4.0, metavar="HZ",
