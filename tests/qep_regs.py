@@ -25,3 +25,11 @@ def ctrl(**fields):
         f = MM.field("qep", "ch0_ctrl", name)
         v |= (value << f.shift) & f.mask
     return v
+
+
+def signed(reg, word):
+    """What a signed one-field channel register's ``word`` holds, sign-extended
+    from its field's width in the memory map (``pos`` 32 bits, ``ut_delta`` 24)."""
+    f = MM.field("qep", f"ch0_{reg}", "value")
+    v = (word >> f.shift) & ((1 << f.width) - 1)
+    return v - (1 << f.width) if v >> (f.width - 1) else v

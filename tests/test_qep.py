@@ -16,7 +16,7 @@ from hdl.model.qep import QEPModel
 from hdl.qep import QEP, QEPChannel
 from hdl.sopc import SoPCConfig, memory_map
 from tests.hdlsim import run
-from qep_regs import F, FWD, woff, ctrl
+from qep_regs import F, FWD, woff, ctrl, signed
 
 MM = memory_map()
 QMAP = MM["qep"]
@@ -82,8 +82,7 @@ class Lockstep:
         return await self.read("flags", ch) & ~CAP_FLAGS
 
     async def sread(self, reg, ch=None):
-        v = await self.read(reg, ch)
-        return v - (1 << 32) if v >> 31 else v
+        return signed(reg, await self.read(reg, ch))
 
     async def write_off(self, off, data, be=0xF):
         bus = self.dut.bus
@@ -418,6 +417,21 @@ def test_max_edge_rate():
 
 
 # -- velocity --------------------------------------------------------------
+
+def test_the_unit_timer_registers_are_ut_w_bits():
+    # issue 16: ut_period, ut_delta and snap_delta are UT_W (24) bits, not 32:
+    # a period up to 0.34 s at 50 MHz, a sum of up to 2^23 - 1 edges
+    async def t(ls):
+        await ls.write("ut_period", 0xFFFF_FFFF, ch=1)
+        assert await ls.read("ut_period", 1) == (1 << L.UT_W) - 1   # RTL and model alike
+        await ls.write("ut_period", 40, ch=1)
+        await ls.quad(1, -30, gap=1)
+        await ls.tick(40)
+        d = await ls.read("ut_delta", 1)
+        assert d >> L.UT_W == 0 and signed("ut_delta", d) < 0       # no bit above UT_W
+    assert L.UT_W == 24
+    sim(t)
+
 
 def test_unit_timer():
     async def t(ls):

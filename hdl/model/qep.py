@@ -28,14 +28,14 @@ from types import SimpleNamespace
 from hdl.spec.qep import (CAP_MAX, CAP_PERIOD, CAP_W, CH_BASE, CH_REGS, CH_STRIDE, CMD, CTRL,
                           FILT_W, FLAGS, GLOBAL_REGS, INFO, MAX_CHANNELS, MODE_DIR, MODE_X1,
                           MODE_X2, MODE_X4, NFLAGS, PERR_MAX, PERR_W, PRE_W, SNAP_CAP, STATUS,
-                          UPC_W, WD_W, check_channels, reg_offset)
+                          UPC_W, UT_W, WD_W, check_channels, reg_offset)
 
 from . import NativeModel, _cores
 
 __all__ = ["QEPModel", "QEPChannelState", "GLOBAL_REGS", "CH_REGS", "CH_BASE", "CH_STRIDE",
            "FLAGS", "NFLAGS", "CTRL", "STATUS", "CMD", "CAP_PERIOD", "SNAP_CAP", "INFO",
            "MODE_X4", "MODE_X2", "MODE_X1", "MODE_DIR", "MAX_CHANNELS", "CAP_MAX", "PERR_MAX",
-           "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W", "reg_offset"]
+           "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W", "UT_W", "reg_offset"]
 
 class QEPChannelState(SimpleNamespace):
     """A snapshot of one channel's state, under the RTL's names

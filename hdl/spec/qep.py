@@ -31,8 +31,11 @@ MAX_CHANNELS = 8
 #: Word offset of channel 0's register group, and the stride between groups.
 CH_BASE = 0x20
 CH_STRIDE = 0x20
-#: Widths of the internal counters that are not 32 bits.
-FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W = 8, 16, 24, 16, 7, 12
+#: Widths of the internal counters that are not 32 bits. UT_W: the unit timer's
+#: period and its edge sum (``ut_period``, ``ut_delta``, ``snap_delta``), 24 bits:
+#: a period up to 2^24 - 1 clocks (0.34 s at 50 MHz; a unit timer is set to
+#: ~1 ms), a signed sum of up to 2^23 - 1 edges in one period.
+FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W = 8, 16, 24, 16, 7, 12, 24
 #: Largest ``upps`` (unit position event every 2^upps edges) the UPC_W-bit counter supports.
 UPPS_MAX = 11
 #: Decode modes (``ctrl.mode``).
@@ -102,13 +105,13 @@ def _channel():
         Register("perr_count", "Channel {i}: phase errors counted (saturates at 0xFFFF)", [
             Field("value", PERR_W, R, desc="illegal transitions since clear")], offset=10),
         Register("ut_period", "Channel {i}: unit timer period", [
-            Field("value", 32, RW, desc="unit time-out every value clocks (0 = off)")],
+            Field("value", UT_W, RW, desc="unit time-out every value clocks (0 = off)")],
             offset=11),
         Register("ut_pos", "Channel {i}: position latched at the unit time-out", [
             Field("value", 32, R, desc="position at the last unit time-out", signed=True)],
             offset=12),
         Register("ut_delta", "Channel {i}: edges counted in the last unit period", [
-            Field("value", 32, R, desc="signed sum of the counted edges of the last unit "
+            Field("value", UT_W, R, desc="signed sum of the counted edges of the last unit "
                   "period (high-speed velocity)", signed=True)], offset=13),
         Register("cap_period", "Channel {i}: capture unit: period between unit position "
                  "events", [
@@ -124,7 +127,7 @@ def _channel():
         Register("snap_pos", "Channel {i}: position at the last snapshot", [
             Field("value", 32, R, desc="pos latched by snapshot", signed=True)], offset=16),
         Register("snap_delta", "Channel {i}: ut_delta at the last snapshot", [
-            Field("value", 32, R, desc="ut_delta latched by snapshot", signed=True)],
+            Field("value", UT_W, R, desc="ut_delta latched by snapshot", signed=True)],
             offset=17),
         Register("snap_cap", "Channel {i}: capture unit at the last snapshot", [
             Field("period", CAP_W, R, shift=0, desc="cap_period.period latched by snapshot"),

@@ -174,12 +174,13 @@ uint32_t Channel::logic(uint32_t na, uint32_t nb, uint32_t ni, const Commands* c
     // -- snapshot (the values a read in this cycle returns)
     if (cmd && cmd->snap) {
         snap_pos = pos;
-        snap_delta = ut_delta;
+        snap_delta = ut_delta;             // both UT_W bits
         snap_cap = cap_period << L::CH_SNAP_CAP_PERIOD_SHIFT | timer << L::CH_SNAP_CAP_TIMER_SHIFT;
     }
     // -- unit timer
     const uint32_t p = ut_period;
-    const uint32_t acc_inc = acc + inc;
+    // the edge sum is UT_W bits (the RTL's acc wraps there)
+    const uint32_t acc_inc = (acc + inc) & L::CH_UT_DELTA_VALUE_MASK;
     if (p == 0) {
         ut_cnt = 0;
         acc = acc_inc;
