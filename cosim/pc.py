@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import re
 import socket
 import threading
@@ -312,21 +313,28 @@ def _goals(args) -> int:
 class TelemetryCSV:
     """Telemetry written as CSV, a row per frame: ``cycle``, then one column per
     value (``pose[0]``... in the robot's signal order), each as ``repr`` of
-    its float (so read back bit for bit). The file is opened at once (an
-    unwritable path is a UserError naming ``option`` before anything is
-    sent); :meth:`header` writes the columns once they are known."""
+    its float (so read back bit for bit). The path is checked at once (a
+    folder that is missing or not writable is a UserError naming ``option``
+    before anything is sent); the file is written from :meth:`header` on,
+    once the columns are known, so a session that never starts leaves none."""
 
     def __init__(self, path, option: str = "--out"):
         self.path = Path(path)
+        folder = self.path.parent
+        why = ("is a folder" if self.path.is_dir() else
+               "its folder does not exist" if not folder.is_dir() else
+               "its folder is not writable" if not os.access(folder, os.W_OK) else None)
+        if why:
+            raise UserError(f"{option} {str(path)!r}: cannot write it: {why}")
+        self.option, self.fh, self.writer, self.rows = option, None, None, 0
+
+    def header(self, columns) -> None:
         try:
             self.fh = open(self.path, "w", newline="", encoding="utf-8")
         except OSError as e:
-            raise UserError(f"{option} {str(path)!r}: cannot write it: "
+            raise UserError(f"{self.option} {str(self.path)!r}: cannot write it: "
                             f"{e.strerror or e}") from None
         self.writer = csv.writer(self.fh)
-        self.rows = 0
-
-    def header(self, columns) -> None:
         self.writer.writerow(["cycle"] + list(columns))
 
     def add(self, cycle: int, values) -> None:
@@ -334,7 +342,8 @@ class TelemetryCSV:
         self.rows += 1
 
     def close(self) -> None:
-        self.fh.close()
+        if self.fh is not None:
+            self.fh.close()
 
 
 def _record(args) -> int:

@@ -133,7 +133,7 @@ def test_goal_files_are_checked_line_by_line(tmp_path):
         assert expected in str(e.value), str(e.value)
 
 
-def test_addresses_and_connections(capsys):
+def test_addresses_and_connections(capsys, tmp_path):
     assert parse_address("127.0.0.1:5") == ("127.0.0.1", 5)
     for bad in ("5555", "host:", "h:0", "h:70000"):
         with pytest.raises(UserError, match="expected HOST:PORT"):
@@ -145,9 +145,11 @@ def test_addresses_and_connections(capsys):
     s.close()                                   # nothing listens there now
     with pytest.raises(UserError, match=f"127.0.0.1:{port}: cannot connect"):
         LinkClient(("127.0.0.1", port), timeout=2)
-    assert main(["pc", "record", "--connect", f"127.0.0.1:{port}", "--out", "x.csv"]) == 2
+    out = tmp_path / "x.csv"
+    assert main(["pc", "record", "--connect", f"127.0.0.1:{port}", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("omnisopc pc: --connect 127.0.0.1:") and "cannot connect" in err
+    assert not out.exists()                     # no session, no file
 
 
 def test_a_robot_that_sends_garbage_is_a_clear_error():

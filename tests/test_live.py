@@ -319,5 +319,5 @@ def test_pc_watch_records_what_it_shows(tmp_path, capsys):
 def test_pc_watch_names_an_unwritable_record_before_connecting(tmp_path, capsys):
     bad = tmp_path / "no such folder" / "t.csv"
     assert main(["pc", "watch", "--connect", "127.0.0.1:1", "--record", str(bad)]) == 2
-    assert f"--record {str(bad)!r}: cannot write it: No such file or directory" in \
+    assert f"--record {str(bad)!r}: cannot write it: its folder does not exist" in \
         capsys.readouterr().err
