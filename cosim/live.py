@@ -37,6 +37,7 @@ import queue
 import threading
 import time
 from collections import deque
+from itertools import islice
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import parse_qs, urlsplit
@@ -44,7 +45,8 @@ from urllib.parse import parse_qs, urlsplit
 from firmware.link.comm import STATES
 
 from .args import UserError
-from .pc import LinkClient, LinkRefused
+from .pc import LinkClient
+from .pc_link import parse_bind
 
 __all__ = ["VIEW_SIGNALS", "LiveState", "LinkWatcher", "LiveServer", "parse_http"]
 
@@ -59,31 +61,52 @@ MAX_ANSWER = 20_000
 
 
 def parse_http(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` of ``--http`` (port 0: any free port)."""
-    host, sep, port = str(text).rpartition(":")
-    host = host.strip("[]")
-    if host == "localhost":
-        host = "127.0.0.1"
-    try:
-        ipaddress.ip_address(host)
-    except ValueError:
-        host = None
-    if not sep or host is None or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise UserError(f"--http {text!r}: expected IP:PORT with a port in 0..65535 "
-                        "(0: any free port), e.g. 127.0.0.1:8765")
-    return host, int(port)
+    """``IP:PORT`` of ``--http`` (port 0: any free port; any address may be
+    bound, a non-loopback one serves the page read-only)."""
+    host, port, _ = parse_bind(text, "--http", "127.0.0.1:8765")
+    return host, port
+
+
+class _Numbered:
+    """A bounded list whose entries keep the number they were added with (0,
+    1, ...), the oldest dropped beyond ``maxlen``: what the page asks for
+    with ``since``."""
+
+    def __init__(self, maxlen: int):
+        self.items = deque(maxlen=maxlen)
+        self.first = 0                          # the number of items[0]
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __iter__(self):
+        return iter(self.items)
+
+    @property
+    def end(self) -> int:
+        """The number the next entry gets."""
+        return self.first + len(self.items)
+
+    def append(self, item) -> None:
+        if len(self.items) == self.items.maxlen:
+            self.first += 1
+        self.items.append(item)
+
+    def since(self, n: int, limit: int | None = None) -> list:
+        """The entries numbered ``n`` on (``limit`` at most)."""
+        i = max(n - self.first, 0)
+        return list(islice(self.items, i, None if limit is None else i + limit))
 
 
 class LiveState:
-    """What the robot has sent, for the page: telemetry rows (numbered from 0
-    as they arrive), the status history, the session's facts, the command log."""
+    """What the robot has sent, for the page: telemetry rows and status
+    entries (each numbered from 0 as they arrive), the session's facts, the
+    command log."""
 
     def __init__(self):
         self.lock = threading.Lock()
-        self.rows = deque(maxlen=MAX_ROWS)      # [cycle, value, ...]
-        self.first = 0                          # the number of rows[0]
-        self.status = deque(maxlen=MAX_ROWS)    # [cycle, state's name, cpu_pct]
-        self.status_first = 0
+        self.rows = _Numbered(MAX_ROWS)         # [cycle, value, ...]
+        self.status = _Numbered(MAX_ROWS)       # [cycle, state's name, cpu_pct]
         self.session = {}                       # hello_reply's facts and the columns
         self.link = "connecting"                # connecting, open, closed, failed
         self.error = ""
@@ -94,14 +117,10 @@ class LiveState:
         kept as None, JSON's null, which the page leaves out of its lines."""
         row = [cycle] + [v if math.isfinite(v) else None for v in values]
         with self.lock:
-            if len(self.rows) == self.rows.maxlen:
-                self.first += 1
             self.rows.append(row)
 
     def add_status(self, st: dict) -> None:
         with self.lock:
-            if len(self.status) == self.status.maxlen:
-                self.status_first += 1
             self.status.append([st["cycle"], STATES[st["state"]], st["cpu_pct"]])
 
     def note(self, text: str) -> None:
@@ -113,13 +132,11 @@ class LiveState:
         ``next`` is the number to ask for next), the status entries from
         ``status_since`` on, the session, the link's state and the log."""
         with self.lock:
-            i = max(since - self.first, 0)
-            rows = [self.rows[j] for j in range(i, min(len(self.rows), i + MAX_ANSWER))]
-            end = self.first + i + len(rows)
-            st = list(self.status)[max(status_since - self.status_first, 0):]
-            return dict(first=self.first, next=end, rows=rows,
-                        more=end < self.first + len(self.rows),
-                        status_next=self.status_first + len(self.status), status=st,
+            rows = self.rows.since(since, MAX_ANSWER)
+            end = max(since, self.rows.first) + len(rows)
+            return dict(first=self.rows.first, next=end, rows=rows,
+                        more=end < self.rows.end,
+                        status_next=self.status.end, status=self.status.since(status_since),
                         session=self.session, link=self.link, error=self.error,
                         log=list(self.log))
 
@@ -188,9 +205,7 @@ class LinkWatcher(threading.Thread):
             try:
                 c.request(name, **fields)
                 res = dict(ok=True)
-            except LinkRefused as e:
-                res = dict(ok=False, error=str(e))
-            except UserError as e:          # a field's type or range (protocol.encode)
+            except UserError as e:          # the robot's refusal, or a field's type or range
                 res = dict(ok=False, error=str(e))
             self.state.note(f"{name} {json.dumps(fields)}: "
                             f"{'done' if res['ok'] else res['error']}")

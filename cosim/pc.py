@@ -391,7 +391,7 @@ def _watch(args) -> int:
     try:
         watcher.join()
         with state.lock:
-            link, error, frames = state.link, state.error, state.first + len(state.rows)
+            link, error, frames = state.link, state.error, state.rows.end
         print(f"omnisopc pc watch: the link is {link} after {frames} telemetry frames"
               f"{f' (in {record.path})' if record else ''}{': ' + error if error else ''}",
               flush=True)

@@ -38,8 +38,8 @@ from .args import UserError
 from .backend import LINK_KIND
 from .engine import LinkPort
 
-__all__ = ["LinkIO", "TcpBridge", "Replay", "parse_listen", "read_record", "RECORD_NAME",
-           "LISTENING"]
+__all__ = ["LinkIO", "TcpBridge", "Replay", "parse_bind", "parse_listen", "read_record",
+           "RECORD_NAME", "LISTENING"]
 
 #: the record of a link run, in its run folder
 RECORD_NAME = "link.jsonl"
@@ -47,11 +47,12 @@ RECORD_NAME = "link.jsonl"
 LISTENING = "omnisopc run: listening on "
 
 
-def parse_listen(text: str, token: str | None) -> tuple[str, int]:
-    """``HOST:PORT`` of ``--listen`` as ``(host, port)``; a non-loopback host
-    needs ``token`` (UserError naming the value otherwise)."""
+def parse_bind(text: str, option: str, example: str) -> tuple[str, int, bool]:
+    """``HOST:PORT`` to bind a server to (``option``'s value, e.g. ``--listen``):
+    ``(host, port, loopback)``, the host an IP address (``localhost`` is
+    127.0.0.1), port 0 any free one; UserError naming the value otherwise."""
     if not isinstance(text, str) or ":" not in text:
-        raise UserError(f"--listen {text!r}: expected HOST:PORT, e.g. 127.0.0.1:5555")
+        raise UserError(f"{option} {text!r}: expected HOST:PORT, e.g. {example}")
     host, _, port = text.rpartition(":")
     host = host.strip("[]")
     if host == "localhost":
@@ -59,15 +60,22 @@ def parse_listen(text: str, token: str | None) -> tuple[str, int]:
     try:
         addr = ipaddress.ip_address(host)
     except ValueError:
-        raise UserError(f"--listen {text!r}: host {host!r} is not an IP address "
+        raise UserError(f"{option} {text!r}: host {host!r} is not an IP address "
                         "(e.g. 127.0.0.1)") from None
     if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise UserError(f"--listen {text!r}: port {port!r}, expected an integer in 0..65535 "
+        raise UserError(f"{option} {text!r}: port {port!r}, expected an integer in 0..65535 "
                         "(0: any free port)")
-    if not addr.is_loopback and not token:
+    return host, int(port), addr.is_loopback
+
+
+def parse_listen(text: str, token: str | None) -> tuple[str, int]:
+    """``HOST:PORT`` of ``--listen`` as ``(host, port)``; a non-loopback host
+    needs ``token`` (UserError naming the value otherwise)."""
+    host, port, loopback = parse_bind(text, "--listen", "127.0.0.1:5555")
+    if not loopback and not token:
         raise UserError(f"--listen {text!r}: {host} is not a loopback address; binding it "
                         "needs --token (the client's hello must carry it)")
-    return host, int(port)
+    return host, port
 
 
 class LinkIO:

@@ -240,8 +240,10 @@ def test_a_non_loopback_page_is_read_only():
 
 
 @pytest.mark.parametrize("text, expected", [
-    ("8765", "expected IP:PORT"), ("host:80", "expected IP:PORT"),
-    ("127.0.0.1:70000", "port in 0..65535"), ("127.0.0.1:", "expected IP:PORT")])
+    ("8765", "expected HOST:PORT, e.g. 127.0.0.1:8765"),
+    ("host:80", "host 'host' is not an IP address"),
+    ("127.0.0.1:70000", "port '70000', expected an integer in 0..65535"),
+    ("127.0.0.1:", "port '', expected an integer in 0..65535")])
 def test_bad_http_addresses_are_named(text, expected):
     with pytest.raises(UserError, match=re.escape(expected)) as e:
         parse_http(text)
