@@ -149,13 +149,14 @@ class LinkClient:
     def send(self, name: str, **fields) -> int:
         """Send a request; its ``seq``. A field the protocol refuses (its type or
         range) is a UserError naming it, and nothing is sent."""
+        seq = self.seq % 0xFFFF + 1
         try:
-            frame = P.encode(name, self.seq % 0xFFFF + 1, **fields)
+            frame = P.encode(name, seq, **fields)
         except P.ProtocolError as e:
             raise UserError(f"{name}: {e}") from None
-        self.seq = self.seq % 0xFFFF + 1
+        self.seq = seq
         self.sock.sendall(frame)
-        return self.seq
+        return seq
 
     def request(self, name: str, **fields) -> dict:
         """Send a request and wait for its reply: the reply's fields (``{}``
