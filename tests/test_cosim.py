@@ -246,6 +246,24 @@ def _children(pid: int) -> set[int]:
     return out
 
 
+def run_with_figure_workers(args):
+    """``omnisopc run ARGS`` in a process of its own, once it has forked its
+    two figure workers: ``(process, worker pids)``; skips the test where it
+    forks none."""
+    import subprocess
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", *args],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 60
+    while len(kids := _children(p.pid)) < 2 and time.monotonic() < end:
+        time.sleep(0.02)
+    if len(kids) < 2:
+        p.kill()
+        pytest.skip("the run forked no figure workers here (one CPU, or no fork)")
+    return p, kids
+
+
 @pytest.mark.skipif(not __import__("os").path.isdir("/proc"), reason="needs /proc (Linux)")
 def test_a_killed_run_leaves_no_figure_worker_behind(tmp_path):
     # The two figure workers are forked with copies of the parent's ends of
@@ -253,18 +271,9 @@ def test_a_killed_run_leaves_no_figure_worker_behind(tmp_path):
     # live's trap, a job scheduler) is no EOF to them and they block for ever.
     import os
     import signal
-    import subprocess
-    import sys
     import time
-    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "point", "--duration", "15",
-                          "--no-ideal", "--out", str(tmp_path / "run")],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    end = time.monotonic() + 60
-    while len(kids := _children(p.pid)) < 2 and time.monotonic() < end:
-        time.sleep(0.05)
-    if len(kids) < 2:
-        p.kill()
-        pytest.skip("the run forked no figure workers here (one CPU, or no fork)")
+    p, kids = run_with_figure_workers(["point", "--duration", "15", "--no-ideal",
+                                       "--out", str(tmp_path / "run")])
     p.send_signal(signal.SIGTERM)
     p.wait(30)
     end = time.monotonic() + 60

@@ -173,22 +173,13 @@ def test_the_runs_forked_workers_do_not_hold_the_links_port(tmp_path):
     # bind") for as long as a worker lived after the run, here its ideal-mode runs.
     import os
     import signal
-    import subprocess
-    import sys
     import time
-    from test_cosim import _children
+    from test_cosim import run_with_figure_workers
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "rose", "--duration", "30",
-                          "--listen", f"127.0.0.1:{port}", "--out", str(tmp_path / "run")],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    end = time.monotonic() + 60
-    while len(kids := _children(p.pid)) < 2 and time.monotonic() < end:
-        time.sleep(0.02)
-    if len(kids) < 2:
-        p.kill()
-        pytest.skip("the run forked no figure workers here (one CPU, or no fork)")
+    p, kids = run_with_figure_workers(["rose", "--duration", "30", "--listen",
+                                       f"127.0.0.1:{port}", "--out", str(tmp_path / "run")])
     time.sleep(0.3)                       # the workers are past their start
     p.kill()
     p.wait(30)
