@@ -45,7 +45,7 @@ from urllib.parse import parse_qs, urlsplit
 from firmware.link.comm import STATES
 
 from .args import UserError
-from .pc import LinkClient
+from .pc import LinkClient, LinkClosed
 from .pc_link import parse_bind
 
 __all__ = ["VIEW_SIGNALS", "LiveState", "LinkWatcher", "LiveServer", "parse_http"]
@@ -259,7 +259,7 @@ class LinkWatcher(threading.Thread):
         except UserError as e:
             with s.lock:
                 if s.link == "open":      # a request lost to the robot's end of the run
-                    s.error = "" if "connection closed" in str(e) else str(e)
+                    s.error = "" if isinstance(e, LinkClosed) else str(e)
                 else:
                     s.link, s.error = "failed", str(e)
         finally:

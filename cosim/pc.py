@@ -49,7 +49,8 @@ from firmware.link import protocol as P
 
 from .args import UserError, nonneg_seconds, positive_float, positive_int, seconds
 
-__all__ = ["LinkClient", "LinkRefused", "TelemetryCSV", "read_goals", "add_parser"]
+__all__ = ["LinkClient", "LinkClosed", "LinkRefused", "TelemetryCSV", "read_goals",
+           "add_parser"]
 
 
 class LinkRefused(UserError):
@@ -61,6 +62,10 @@ class LinkRefused(UserError):
                          f"{', ' + fields['field'] if fields['field'] else ''}): "
                          f"{fields['message']}")
         self.code, self.field = code, fields["field"]
+
+
+class LinkClosed(UserError):
+    """A request the robot could not answer: it had closed the connection."""
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -172,8 +177,9 @@ class LinkClient:
                     return m.fields
             left = end - time.monotonic()
             if left <= 0 or self.closed or not self._read(left):
-                raise UserError(f"{name}: no reply from the robot "
-                                f"({'connection closed' if self.closed else 'timeout'})")
+                if self.closed:
+                    raise LinkClosed(f"{name}: no reply from the robot (connection closed)")
+                raise UserError(f"{name}: no reply from the robot (timeout)")
 
     # -- requests ------------------------------------------------------------------
     def set_goal(self, r, phi, theta, hold=0.0):
