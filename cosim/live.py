@@ -42,6 +42,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import parse_qs, urlsplit
 
+from firmware.link import protocol as P
 from firmware.link.comm import STATES
 
 from .args import UserError
@@ -52,8 +53,9 @@ __all__ = ["VIEW_SIGNALS", "LiveState", "LinkWatcher", "LiveServer", "parse_http
 
 #: the telemetry signals the page draws (a subset of the robot's hello_reply list)
 VIEW_SIGNALS = ("t", "pose", "ref_pose", "Ze", "U", "est")
-#: the page's commands and the fields each takes (the protocol checks the values)
-COMMANDS = {"set_goal": ("r", "phi", "theta", "hold"), "stop": ()}
+#: the page's commands and the fields each takes: the protocol's (which checks the values)
+COMMANDS = {name: tuple(f.name for f in P.message_type(name).fields)
+            for name in ("set_goal", "stop")}
 #: rows kept (the oldest are dropped beyond it): 1.4 h at 40 Hz
 MAX_ROWS = 200_000
 #: rows in one /data answer at most (the page asks again at once for the rest)
