@@ -23,8 +23,9 @@ export PATH := $(CURDIR)/$(BIN):$(PATH)
 SCENARIO   ?= limacon
 CONTROLLER ?= adaptive
 BACKEND    ?= model
-# what computes the control law in the firmware: python, or c (firmware/c/)
-FIRMWARE   ?= python
+# what computes the firmware's control job: c (firmware/c/, single precision:
+# the CLI's default) or python (its double-precision model); empty: the default
+FIRMWARE   ?=
 # simulated seconds (empty: the scenario's whole duration, 40 s for the Limacon)
 DURATION   ?=
 # co-simulated seconds per paper run (full: each scenario's whole duration) and workers
@@ -110,9 +111,7 @@ lint: verilog  ## verilator --lint-only on every generated Verilog file, no warn
 
 cosim: setup  ## the main job: closed-loop co-simulation (SCENARIO, CONTROLLER, BACKEND, DURATION, FIRMWARE)
 	$(BIN)/omnisopc run $(SCENARIO) --controller $(CONTROLLER) --backend $(BACKEND) \
-	  $(if $(DURATION),--duration $(DURATION),) \
-	  $(if $(filter-out python,$(FIRMWARE)),--firmware $(FIRMWARE) \
-	    --out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND)-$(FIRMWARE),--out runs/$(SCENARIO)-$(CONTROLLER)-$(BACKEND))
+	  $(if $(DURATION),--duration $(DURATION),) $(if $(FIRMWARE),--firmware $(FIRMWARE),)
 
 paper: setup  ## every paper result x every controller, co-simulated + ideal + ablations + robustness + control rates -> build/paper/report.md
 	$(BIN)/omnisopc rate --quiet --out $(BUILD)/paper/rate

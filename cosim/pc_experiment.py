@@ -118,8 +118,16 @@ class Robot:
             self.proc.communicate()
 
 
-def _near(a, b, tol=1e-9) -> bool:
-    return all(abs(x - y) <= tol for x, y in zip(a, b))
+def _ref_tol(v):
+    """How near the firmware's reference pose comes to a goal's ``v``: its
+    single-precision evaluation (the C firmware's float32 reference: the
+    goal's cosine, sine and products each rounded) is within a few float ulps
+    (4, 2^-21 relative), plus 1e-9 for a zero."""
+    return 1e-9 + abs(v) * 2.0 ** -21
+
+
+def _near(a, b) -> bool:
+    return all(abs(x - y) <= _ref_tol(y) for x, y in zip(a, b))
 
 
 def drive(client: LinkClient, goals, out_csv, *, rate_hz: int = 50,
@@ -188,7 +196,7 @@ def settled(t, ref_pose, pos_err, heading_err, goals, hold, settle, *, t_origin=
     rows, i = [], 0
     for g in goals:
         target = np.asarray(goal_pose(g))
-        hit = np.flatnonzero(np.all(np.abs(ref_pose[i:] - target) <= 1e-9, axis=1))
+        hit = np.flatnonzero(np.all(np.abs(ref_pose[i:] - target) <= _ref_tol(target), axis=1))
         if not len(hit):
             raise UserError(f"goal {g!r}: its reference is not in the run's telemetry")
         i += int(hit[0])

@@ -15,12 +15,14 @@ unless ``--token``; the frames delivered are recorded with their cycles in
 ``link.jsonl``) and ``--replay`` reproduces such a run bit for bit with no
 client (:mod:`cosim.pc_link`, ``docs/pc_link.md``).
 
-``--firmware c`` runs the controller (single precision,
-:class:`firmware.c.CController`), its reference trajectory and the odometry
-compiled from ``firmware/c/`` in the co-simulated firmware in place of the
-Python ones: the code one would flash. The firmware's cost model charges the
-same either way. Its run folder
-defaults to ``runs/<scenario>-<controller>-<backend>-c/``.
+``--firmware c`` (the default) runs the controller (:class:`firmware.c.CController`),
+its reference trajectory and the odometry compiled from ``firmware/c/``, in
+single precision, in the co-simulated firmware: the code one would flash,
+whose compiled control job the cost model's calibration measured.
+``--firmware python`` runs the Python model of the same code in double
+precision (the readable one; it is charged the same cycles, so it is a
+what-if of precision, not of timing). A ``--firmware python`` run folder
+defaults to ``runs/<scenario>-<controller>-<backend>-python/``.
 
 The run folder (default ``runs/<scenario>-<controller>-<backend>/``,
 :class:`cosim.runner.RunFolder`) holds: ``scenario.toml`` (copy),
@@ -71,10 +73,15 @@ from .runner import Progress, RunFolder, describe_error, gc_paused
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult", "FIRMWARES",
+           "DEFAULT_FIRMWARE",
            "firmware_controller"]
 
 #: what computes the control law in the co-simulated firmware (``--firmware``)
 FIRMWARES = ("python", "c")
+#: the firmware a co-simulation runs unless told: the C build, single precision,
+#: the code the cost model's calibration measured (``--firmware python`` runs the
+#: readable double-precision model of it, charged the same cycles)
+DEFAULT_FIRMWARE = "c"
 
 
 @dataclass
@@ -121,7 +128,7 @@ def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: f
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None, app_config=None,
-                   inject=None, firmware="python", link=None) -> tuple[dict, dict]:
+                   inject=None, firmware=DEFAULT_FIRMWARE, link=None) -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
@@ -172,7 +179,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                                       **dict(app_config or {}, **({"link": True} if link
                                                                    else {})))
         rebuild = None
-        if link is not None and firmware == "python":
+        if link is not None:
             params = sc.controller_params(controller)
 
             def rebuild(reference, gains):
@@ -275,7 +282,7 @@ def _assemble(truth, fw):
 
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
-              progress=True, cases=None, firmware="python", link=None,
+              progress=True, cases=None, firmware=DEFAULT_FIRMWARE, link=None,
               token=None, token_sha256=None) -> CoSimResult:
     """Co-simulate a scenario and write its run folder (see the module docs).
 
@@ -313,10 +320,10 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
         link_cfg = dict(link_timeout_ms=sc.link["timeout_ms"], link_ramp_ms=sc.link["ramp_ms"],
                         link_token_sha256=token_sha256 if token_sha256 is not None
                         else token_digest(token or ""))
-    # (the C firmware's folder and keys apart; a Python run's are as they always were)
-    c_fw = firmware != "python"
+    # (a run of the other firmware than the default's in a folder of its own)
+    other = firmware != DEFAULT_FIRMWARE
     out_dir = Path(out) if out else \
-        Path("runs") / f"{sc.name}-{controller}-{backend}{'-' + firmware if c_fw else ''}"
+        Path("runs") / f"{sc.name}-{controller}-{backend}{'-' + firmware if other else ''}"
     labels = [c.label or "main" for c in selected]
     head = {"scenario": sc.name, "controller": controller, "mode": "cosim", "backend": backend,
             "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "duration": duration,
@@ -328,8 +335,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                "waves": list(waves) if waves else None, "ideal_overlay": bool(ideal and plots)}
     if link_cfg is not None:
         options["link"] = dict(link_cfg, kind=type(link).__name__)
-    if c_fw:
-        head["control_code"] = options["control_code"] = firmware
+    # (a folder without it is a Python run of before the C was the default)
+    head["control_code"] = options["control_code"] = firmware
     folder = RunFolder(out_dir, head, sc.raw.get("_text", ""), options)
     # the figure workers start now: the ideal-mode runs of the overlay and
     # matplotlib's import go on beside the co-simulation
@@ -338,7 +345,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     error = None
     try:
         for i, case in enumerate(selected):
-            lab = f"{sc.name}/{controller}/{backend}" + (f"/{firmware}" if c_fw else "") + \
+            lab = f"{sc.name}/{controller}/{backend}" + (f"/{firmware}" if other else "") + \
                 (f" {case.label}" if case.label else "")
             prog = Progress(lab, duration, enabled=progress)
             sink = []
@@ -595,9 +602,10 @@ def add_parser(subparsers):
                    help="controller (default: the scenario's)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model",
                    help="hardware backend (default: model)")
-    p.add_argument("--firmware", choices=FIRMWARES, default="python",
-                   help="what computes the control law in the firmware: the Python law, or "
-                        "its C build (firmware/c/, single precision) (default: python)")
+    p.add_argument("--firmware", choices=FIRMWARES, default=DEFAULT_FIRMWARE,
+                   help="what computes the firmware's control job: its C build (firmware/c/, "
+                        "single precision, what the cost model measured) or the Python "
+                        f"model of it in double precision (default: {DEFAULT_FIRMWARE})")
     p.add_argument("--clock-hz", type=positive_int, default=None,
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
     p.add_argument("--control-hz", type=positive_int, default=None,

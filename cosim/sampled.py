@@ -67,19 +67,32 @@ from .metrics import run_metrics
 from .runner import Progress, RunFolder, describe_error, gc_paused, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
-__all__ = ["DEFAULT_LATENCY", "SampledLoop", "run_case_sampled", "run_sampled", "validate"]
+__all__ = ["DEFAULT_LATENCY", "law_latency", "SampledLoop", "run_case_sampled", "run_sampled", "validate"]
 
-#: release-to-LDAC span of the control job on the co-simulated SoPC (s)
-DEFAULT_LATENCY = 122e-6
+#: the output delay by default: the law's release-to-DAC latency on the
+#: co-simulated SoPC (its registry ``latency_cycles`` at the scenario's clock)
+DEFAULT_LATENCY = "law"
 
 
-def check_latency(latency, T) -> float:
-    """``latency`` (s, or ``"sample"``: ``T``) as a delay in ``[0, T]``, else UserError."""
+def law_latency(controller: str, clock_hz: int) -> float:
+    """The co-simulated latency of ``controller`` (s): its registry
+    ``latency_cycles`` at ``clock_hz``; 0 for a law that has none."""
+    from firmware.control import REGISTRY
+    spec = REGISTRY.get(controller)
+    cyc = spec.latency_cycles if spec is not None else None
+    return 0.0 if cyc is None else cyc / clock_hz
+
+
+def check_latency(latency, T, controller: str | None = None, clock_hz: int | None = None) -> float:
+    """``latency`` (s, ``"sample"``: ``T``, or ``"law"``: :func:`law_latency` of
+    ``controller`` at ``clock_hz``) as a delay in ``[0, T]``, else UserError."""
     if latency == "sample":
         return T
+    if latency == "law":
+        latency = law_latency(controller, clock_hz)
     if isinstance(latency, bool) or not isinstance(latency, (int, float)) or \
             not 0.0 <= latency <= T:
-        raise UserError(f"latency: expected a delay in [0, {T:g}] s or 'sample', got "
+        raise UserError(f"latency: expected a delay in [0, {T:g}] s, 'law' or 'sample', got "
                         f"{latency!r}")
     return float(latency)
 
@@ -100,8 +113,9 @@ class SampledLoop:
     case : Case
     ctrl : Controller
         Built with ``dt = sc.hardware.dt``.
-    latency : float or "sample"
-        Delay from the sample to the new voltages at the motors, s (0 <= latency <= T).
+    latency : float, "law" or "sample"
+        Delay from the sample to the new voltages at the motors, s (0 <= latency <= T);
+        "law": the controller's co-simulated latency (:func:`law_latency`).
     velocity_tau : float
         Low-pass of the velocity estimator, s (0: off, the firmware default).
     seed : int
@@ -115,7 +129,7 @@ class SampledLoop:
                  velocity_tau: float = 0.0, seed: int = 0, quantize: bool = True):
         hw = sc.hardware
         self.T = hw.dt
-        self.latency = check_latency(latency, self.T)
+        self.latency = check_latency(latency, self.T, getattr(ctrl, "name", None), hw.clock_hz)
         self.sc, self.ctrl, self.quantize = sc, ctrl, bool(quantize)
         self.params = sc.plant
         self._step = pl.native(sc.plant).step     # pl.step, in C++ (bit-identical)
@@ -324,8 +338,9 @@ def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed
         raise ScenarioError(f"case {case!r}, expected 0..{len(sc.cases) - 1}")
     if cosim_tel is None:
         from .run import run_case_cosim
+        # the Python firmware: the sampled mode is its chain (double precision)
         cosim_tel, _ = run_case_cosim(sc, sc.cases[case], controller, duration, backend="model",
-                                      seed=seed)
+                                      seed=seed, firmware="python")
     st = sampled_tel if sampled_tel is not None else run_case_sampled(
         sc, sc.cases[case], controller, duration, latency=latency, velocity_tau=velocity_tau,
         seed=seed)
@@ -347,10 +362,11 @@ def _arguments(p):
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
                    help="controller (default: the scenario's)")
     p.add_argument("--duration", type=seconds, default=None, help="simulated time, s")
-    p.add_argument("--latency", type=or_word(nonneg_seconds, "sample", "sample"),
+    p.add_argument("--latency", type=or_word(or_word(nonneg_seconds, "sample", "sample"),
+                                              "law", "law"),
                    default=DEFAULT_LATENCY,
-                   help="computation latency, s, or 'sample' (default: the firmware's "
-                        "measured release-to-DAC latency)")
+                   help="computation latency, s, 'sample' or 'law' (default: law, the "
+                        "law's co-simulated release-to-DAC latency)")
     p.add_argument("--velocity-tau", type=nonneg_seconds, default=0.0,
                    help="low-pass time constant of the velocity estimate, s")
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (encoder phases)")

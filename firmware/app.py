@@ -51,9 +51,10 @@ from itertools import chain
 import numpy as np
 
 from firmware.control import REGISTRY, Measurement
-from firmware.cost import CostMeter
+from firmware.cost import CostMeter, measured_job_cycles
 from firmware.drivers import DAC, QEP, InterruptController, IntervalTimer, SysID, Watchdog
-from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_rate_from_wheels
+from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_rate_float32, \
+    pose_rate_from_wheels
 from firmware.rtos import OS_FLAG_WAIT_SET_ANY, OS_ERR_TIMEOUT
 from hdl.spec.dac import BITS as DAC_BITS
 
@@ -273,6 +274,10 @@ class App:
             raise ValueError(f"memory-map clock {hal.mm.clock_hz} Hz, expected "
                              f"config.clock_hz {config.clock_hz}")
         name = controller_name or getattr(controller, "name", None)
+        #: the control job's computation (odometry to voltages) as measured on the
+        #: compiled C (firmware/calibration.json), or None: the hand counts
+        self.job_cycles = None if controller_ops is not None or config.velocity != "delta" \
+            else measured_job_cycles(name, kernel.cost)
         if controller_ops is None:
             if name not in REGISTRY:
                 raise ValueError(f"controller {name!r} has no op count, expected one of "
@@ -307,19 +312,30 @@ class App:
             raise ValueError(f"the robot needs 3 QEP and 3 DAC channels, the SoPC has "
                              f"{self.qep.channels} and {self.dac.channels}")
         self.code = code
-        self.odo, self.vel, self._pose_rate = dead_reckoning(config, code=code, meter=m)
+        #: the dead reckoning in single precision: with the C, or a float32 controller
+        self.float32 = code == "c" or bool(getattr(controller, "float32", False))
+        self.odo, self.vel, self._pose_rate = dead_reckoning(
+            config, code=code, meter=m if self.job_cycles is None else None,
+            float32=self.float32)
         self._irq_timer = self.timer.irq
         self._irq_qep = self.qep.irq
         self._irq_wd = self.wd.irq
         # the constant blocks of the tasks, priced once on the cost table
         cost = kernel.cost
         o = self.controller_ops
-        #: pose rate (9 mul, 6 add), the control law, motor volts -> DAC volts (3 mul)
-        self._law_cycles = CostMeter(cost).fops(mul=9, add=6).fops(
-            add=o.get("add", 0), mul=o.get("mul", 0), div=o.get("div", 0),
-            sqrt=o.get("sqrt", 0), cmp=o.get("cmp", 0), neg=o.get("neg", 0)).trig(
-            sin=o.get("sin", 0), cos=o.get("cos", 0), atan2=o.get("atan2", 0)).call(
-            o.get("calls", 0)).cycles(extra_cycles).fops(mul=3).take()
+        if self.job_cycles is not None:
+            #: the measured job (odometry, velocity, pose rate, reference, law),
+            #: motor volts -> DAC volts (3 mul)
+            self._law_cycles = CostMeter(cost).cycles(self.job_cycles).cycles(
+                extra_cycles).fops(mul=3).take()
+        else:
+            #: pose rate (9 mul, 6 add), the control law, motor volts -> DAC volts
+            #: (3 mul); the odometry and velocity charge their own counts
+            self._law_cycles = CostMeter(cost).fops(mul=9, add=6).fops(
+                add=o.get("add", 0), mul=o.get("mul", 0), div=o.get("div", 0),
+                sqrt=o.get("sqrt", 0), cmp=o.get("cmp", 0), neg=o.get("neg", 0)).trig(
+                sin=o.get("sin", 0), cos=o.get("cos", 0), atan2=o.get("atan2", 0)).call(
+                o.get("calls", 0)).cycles(extra_cycles).fops(mul=3).take()
         #: the telemetry record: one call, 8 stores
         self._record_cycles = CostMeter(cost).call(1).mem(store=8).take()
         #: ISR and supervisor dispatch: one call, 3 / 4 taken branches
@@ -678,6 +694,8 @@ class App:
         clk = self.cfg.clock_hz
         return {
             "controller": self.controller_name,
+            "job_cost": {"source": "hand count" if self.job_cycles is None else "calibrated",
+                         "cycles": self.job_cycles},
             "control_hz": self.cfg.control_hz,
             "period_cycles": self.cfg.period_cycles,
             "jobs": self.jobs,
@@ -715,20 +733,25 @@ class App:
         }
 
 
-def dead_reckoning(config: AppConfig, *, code: str = "python", meter: CostMeter | None = None):
+def dead_reckoning(config: AppConfig, *, code: str = "python", meter: CostMeter | None = None,
+                   float32: bool = False):
     """The firmware's odometry, velocity estimator and pose-rate function for
-    ``config``: ``(odometry, velocity, pose_rate)``, computed by the Python or,
-    with ``code="c"``, by the C firmware (:mod:`firmware.c`)."""
+    ``config``: ``(odometry, velocity, pose_rate)``, computed by the Python
+    (in double precision, or single with ``float32``) or, with ``code="c"``, by
+    the C firmware (:mod:`firmware.c`, single precision)."""
     op = OdometryParams(L=config.L, R=config.R, counts_per_rev=config.counts_per_rev,
                         gear_ratio=config.gear_ratio)
     odo_cls, vel_cls, pose_rate = Odometry, VelocityEstimator, pose_rate_from_wheels
+    kw = {}
     if code == "c":                 # the dead reckoning in C too (firmware/c)
-        from firmware.c import COdometry, CVelocityEstimator, c_pose_rate
-        odo_cls, vel_cls, pose_rate = COdometry, CVelocityEstimator, c_pose_rate
-    odo = odo_cls(op, config.pose0, meter=meter)
+        from firmware.c import COdometry, CPoseRate, CVelocityEstimator
+        odo_cls, vel_cls, pose_rate = COdometry, CVelocityEstimator, CPoseRate()
+    elif float32:
+        pose_rate, kw = pose_rate_float32, dict(float32=True)
+    odo = odo_cls(op, config.pose0, meter=meter, **kw)
     vel = vel_cls(op, 1.0 / config.control_hz, method=config.velocity,
                   tau=config.velocity_tau, clock_hz=config.clock_hz,
-                  upps=config.upps, ccps=config.ccps, meter=meter)
+                  upps=config.upps, ccps=config.ccps, meter=meter, **kw)
     return odo, vel, pose_rate
 
 

@@ -27,11 +27,20 @@ estimate, with the reasoning given). ``docs/rtos.md`` repeats the table.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
+import json
 import operator
 from dataclasses import dataclass
+from pathlib import Path
 
-__all__ = ["CpuCost", "NIOS2F_FPH2_50MHZ", "CostMeter"]
+__all__ = ["CpuCost", "NIOS2F_FPH2_50MHZ", "CostMeter", "CALIBRATION", "measured_job_cycles",
+           "hand_counts", "INSTRUCTION_FIELDS"]
+
+#: the measured cycles of the compiled control job (``make calibrate``,
+#: ``firmware/c/calibrate.py``; docs/firmware.md)
+CALIBRATION = Path(__file__).resolve().parent / "calibration.json"
 
 
 @dataclass(frozen=True)
@@ -97,14 +106,16 @@ class CpuCost:
     dsqrt: int = 900
     dcmp: int = 30
 
-    # ---- newlib libm, single precision with FPH2 (-mcustom-*) [estimate] --
-    # sinf/cosf: argument reduction + degree-9 polynomial, ~40-60 FP ops plus
-    # branches and a call: ~300 cycles. atan2f: quadrant logic + one fdiv +
-    # polynomial: ~450. expf/logf similar to sinf.
+    # ---- newlib libm, single precision with FPH2 (-mcustom-*) --------------
+    # sinf/cosf/atan2f [measured: make calibrate, newlib 3.3.0's fdlibm for the
+    # RV32 stand-in, call and return included]: sinf 113-335 and cosf 154-337
+    # up to 201 rad (the firmware wraps its arguments to [-pi, pi)), atan2f
+    # 183-326 (median 264). The hand counts' sinf/cosf 300 stands; atan2f was
+    # 450. tanf/expf/logf [estimate]: like sinf, ~300-420.
     sinf: int = 300
     cosf: int = 300
     tanf: int = 420
-    atan2f: int = 450
+    atan2f: int = 264
     expf: int = 320
     logf: int = 320
 
@@ -117,20 +128,22 @@ class CpuCost:
     exp: int = 5000
     log: int = 5000
 
-    # ---- MicroC/OS-II services on Nios II/f [estimate] --------------------
-    # Reference point: SEGGER quotes 13.5 us (1350 cycles at 100 MHz) for an
-    # embOS context switch on a Cyclone III Nios II eval kit (SDRAM, unknown
-    # core variant); an OSCtxSw that saves/restores ~30 registers from cached
-    # stack plus OS_Sched bookkeeping is ~150-300 instructions on /f.
-    os_ctx_sw: int = 300           # OS_Sched + OSCtxSw (task level)
-    os_int_ctx_sw: int = 250       # OSIntCtxSw (registers already saved on entry)
-    os_int_enter: int = 150        # HAL exception entry: save regs, alt_irq_handler, OSIntEnter
-    os_int_exit: int = 120         # OSIntExit + register restore + eret
+    # ---- MicroC/OS-II services on Nios II/f [port] ------------------------
+    # From the uC/OS-II Nios II port (Ports/NiosII/GNU/os_cpu_a.S, os_cpu.h)
+    # and the HAL's alt_exception_entry.S / alt_irq_handler.c, instruction by
+    # instruction at the figures above, and uC/OS-II V2.93 compiled for the
+    # RV32 stand-in and timed with the same prices (docs/firmware.md, "RTOS
+    # figures from the uC/OS-II Nios II port"; ../shared/reference/nios2-costs.md
+    # section 1e). They were 300 / 250 / 150 / 120 / 6, estimates, before.
+    os_ctx_sw: int = 100           # OS_Sched ~40-60 + OSCtxSw ~40 (task level)
+    os_int_ctx_sw: int = 100       # OSIntCtxSw (OSCtxSw's code) ~40 + the pend's tail ~60
+    os_int_enter: int = 70         # exception entry, 21-register save, dispatch, OSIntEnter
+    os_int_exit: int = 90          # OSIntExit ~50-68 + HAL restore and eret ~28
     os_time_tick: int = 80         # OSTimeTick fixed part
     os_time_tick_per_task: int = 15  # OSTimeTick walk over each TCB
     os_call: int = 100             # generic OS service (pend/post/accept/dly/create)
     os_flag_per_waiter: int = 40   # OSFlagPost per waiting node examined
-    os_critical: int = 6           # OS_ENTER_CRITICAL: rdctl+andi+wrctl (1+1+4)
+    os_critical: int = 8           # OS_ENTER_CRITICAL: rdctl 1 + its late result 2 + andi 1 + wrctl 4
 
     # ---- the PC link: lwIP (raw TCP over netconn) on Nios II/f [estimate] --
     # No published per-packet cycle figure of lwIP on a Nios II was found
@@ -342,3 +355,58 @@ class CostMeter:
         self._pending = 0
         self._taken += n
         return n
+
+
+#: False while :func:`hand_counts` is active
+_use_calibration = [True]
+
+
+@contextlib.contextmanager
+def hand_counts():
+    """Within it, :func:`measured_job_cycles` is ``None`` for every law: the
+    firmware charges the hand counts (the calibration records its inputs so,
+    so that the table it writes does not depend on the table it replaces)."""
+    _use_calibration.append(False)
+    try:
+        yield
+    finally:
+        _use_calibration.pop()
+
+
+@functools.cache
+def _calibrated_laws() -> dict:
+    try:
+        table = json.loads(CALIBRATION.read_text())
+    except FileNotFoundError:
+        return {}
+    return {law: v["cycles"]["max"] for law, v in table["variants"]["c"]["laws"].items()}
+
+
+#: the figures the calibration prices instructions with (firmware/c/calibrate.py
+#: Pricer): a cost table that changes one of them invalidates the measured jobs
+INSTRUCTION_FIELDS = ("alu", "load", "store", "late_result_stall", "branch_taken",
+                      "branch_not_taken", "branch_mispredict", "imul", "idiv", "call_insn",
+                      "jmp_insn", "fadd", "fsub", "fmul", "fdiv", "fsqrt", "fcmp", "fneg",
+                      "i2f", "f2i", "fp_dep_stall")
+
+
+def measured_job_cycles(law: str | None, model: CpuCost = NIOS2F_FPH2_50MHZ) -> int | None:
+    """The cycles of one control job of ``law`` (odometry, velocity estimate,
+    pose rate, reference, the law: from the QEP counts to the voltages) in
+    the C firmware as shipped, cross-compiled and priced on
+    :data:`NIOS2F_FPH2_50MHZ` instruction by instruction (``make
+    calibrate``): the **worst** job measured on the shipped scenarios.
+
+    A job's cycles depend on its arguments (libm paths, the laws' branches:
+    the improved law's jobs span 4,501-7,968 cycles over the shipped
+    scenarios, the others' within 15 %) and the firmware charges one figure
+    per law; the worst one, because the deadline and the improved law's
+    sampled-loop bound must hold for every job (what a WCET figure gives).
+    ``None`` for a law the table does not have, or for a ``model`` whose
+    :data:`INSTRUCTION_FIELDS` are not the calibration's (then the hand counts
+    are charged).
+    """
+    if not _use_calibration[-1] or any(getattr(model, f) != getattr(NIOS2F_FPH2_50MHZ, f)
+                                       for f in INSTRUCTION_FIELDS):
+        return None
+    return _calibrated_laws().get(law)

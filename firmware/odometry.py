@@ -30,6 +30,14 @@ Counts are 32-bit and wrap; deltas are taken modulo 2**32 (signed), so a
 wrap of the hardware counter is harmless as long as a wheel moves less than
 2**31 counts per sample.
 
+Precision: double by default (the readable model, fast in Python). With
+``float32=True`` the odometry, the velocity estimate and
+:func:`pose_rate_float32` compute in single precision as the firmware's C
+build does (``firmware/c/odometry.c``): the count deltas as 32-bit integers
+converted to float, every operation after them a ``float32`` one, the sines
+and cosines :mod:`firmware.float32`'s; the pose, rates and speeds they return
+are Python floats that hold single-precision values.
+
 Velocity estimation (an open choice of the paper)
 ------------------------------------------------
 :class:`VelocityEstimator`:
@@ -55,12 +63,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware import float32 as f32
 from firmware import kinematics as kin
 from firmware.cost import CostMeter
 from firmware.kinematics import pose_rate_from_wheels
 
 __all__ = ["OdometryParams", "Odometry", "VelocityEstimator", "INTEGRATIONS",
-           "VELOCITY_METHODS", "pose_rate_from_wheels"]
+           "VELOCITY_METHODS", "pose_rate_from_wheels", "pose_rate_float32"]
 
 INTEGRATIONS = ("midpoint", "arc", "euler")
 VELOCITY_METHODS = ("delta", "capture", "mt")
@@ -119,6 +128,26 @@ class OdometryParams:
 
 _S3 = kin.S3
 _K23 = kin.TWO_THIRDS
+F32 = f32.F
+
+
+def _normals32(s0, c0, S3):
+    """``(c1, s1, c2, s2)`` of ``kin.wheel_normals_sc`` in single precision, as
+    the C's ``omnifw_wheel_normals``."""
+    return (F32(-0.5) * c0 - S3 * s0, F32(-0.5) * s0 + S3 * c0,
+            F32(-0.5) * c0 + S3 * s0, F32(-0.5) * s0 - S3 * c0)
+
+
+def pose_rate_float32(theta: float, V, L: float) -> tuple:
+    """:func:`pose_rate_from_wheels` in single precision (``omnifw_pose_rate``):
+    ``q' = P^-1(theta) V`` of ``float32`` values, returned as Python floats."""
+    S3, K = F32(_S3), F32(_K23)
+    th = F32(theta)
+    v1, v2, v3 = F32(V[0]), F32(V[1]), F32(V[2])
+    s0, c0 = f32.sin(th), f32.cos(th)
+    c1, sn1, c2, sn2 = _normals32(s0, c0, S3)
+    return (float(K * (-s0 * v1 - sn1 * v2 - sn2 * v3)), float(K * (c0 * v1 + c1 * v2 + c2 * v3)),
+            float((v1 + v2 + v3) / (F32(3.0) * F32(L))))
 
 
 def _wrap_delta(new, old):
@@ -140,6 +169,8 @@ class Odometry:
     integration : {"midpoint", "arc", "euler"}
     meter : CostMeter, optional
         Charged per update (see :data:`UPDATE_OPS`).
+    float32 : bool
+        Single precision (module docs).
     """
 
     #: per-update operation count charged to the meter: 3 count deltas (ALU),
@@ -150,7 +181,7 @@ class Odometry:
 
     def __init__(self, params: OdometryParams = OdometryParams(), pose0=(0.0, 0.0, 0.0),
                  *, counts0=None, integration: str = "midpoint",
-                 meter: CostMeter | None = None):
+                 meter: CostMeter | None = None, float32: bool = False):
         if not isinstance(params, OdometryParams):
             raise ValueError(f"params {params!r}, expected an OdometryParams")
         if integration not in INTEGRATIONS:
@@ -159,6 +190,9 @@ class Odometry:
         self.params = params
         self.integration = integration
         self.meter = meter
+        self.float32 = bool(float32)
+        if self.float32:
+            f32.check_promotion()
         # constants of the per-update path (the params are frozen)
         self._m_per_count = params.m_per_count
         self._L = params.L
@@ -170,6 +204,8 @@ class Odometry:
         p = tuple(float(v) for v in pose)
         if len(p) != 3 or not all(math.isfinite(v) for v in p):
             raise ValueError(f"pose {pose!r}, expected 3 finite numbers")
+        if getattr(self, "float32", False):
+            p = tuple(float(F32(v)) for v in p)
         self.x, self.y, self.theta = p
         self.counts = None if counts is None else tuple(int(c) for c in counts)
         self.last_delta = (0, 0, 0)
@@ -203,7 +239,37 @@ class Odometry:
         self.counts = (n1, n2, n3)
         if old is None:
             return (self.x, self.y, self.theta)
+        if self.float32:
+            return self._advance_float32(old, n1, n2, n3)
         return self._advance(old, n1, n2, n3)
+
+    def _advance_float32(self, old, n1, n2, n3) -> tuple:
+        """:meth:`_advance` in single precision (``firmware/c/odometry.c``; the
+        subclass in :mod:`firmware.c` computes it in C)."""
+        d1, d2, d3 = _wrap_delta(n1, old[0]), _wrap_delta(n2, old[1]), _wrap_delta(n3, old[2])
+        self.last_delta = (d1, d2, d3)
+        self.updates += 1
+        k, L, S3, K = F32(self._m_per_count), F32(self._L), F32(_S3), F32(_K23)
+        s1, s2, s3 = k * F32(d1), k * F32(d2), k * F32(d3)
+        dth = (s1 + s2 + s3) / (F32(3.0) * L)
+        x, y, theta = F32(self.x), F32(self.y), F32(self.theta)
+        scale = None
+        if self.integration == "euler":
+            th = theta
+        else:
+            th = theta + F32(0.5) * dth
+            if self.integration == "arc" and dth != 0:
+                h = F32(0.5) * dth
+                scale = f32.sin(h) / h
+        s0, c0 = f32.sin(th), f32.cos(th)
+        c1, sn1, c2, sn2 = _normals32(s0, c0, S3)
+        dx = K * (-s0 * s1 - sn1 * s2 - sn2 * s3)
+        dy = K * (c0 * s1 + c1 * s2 + c2 * s3)
+        if self.integration != "midpoint":
+            sc = F32(1.0) if scale is None else scale
+            dx, dy = sc * dx, sc * dy
+        self.x, self.y, self.theta = float(x + dx), float(y + dy), float(theta + dth)
+        return (self.x, self.y, self.theta)
 
     def _advance(self, old, n1, n2, n3) -> tuple:
         """The pose moved by the counts ``n`` since the counts ``old`` (the
@@ -295,11 +361,13 @@ class VelocityEstimator:
     mt_switch : int
         ``"mt"``: counts per period below which the capture estimate is used.
     meter : CostMeter, optional
+    float32 : bool
+        The ``"delta"`` method in single precision (module docs).
     """
 
     def __init__(self, params: OdometryParams, dt: float, *, method: str = "delta",
                  tau: float = 0.0, clock_hz: int = 50_000_000, upps: int = 2, ccps: int = 4,
-                 mt_switch: int = 8, meter: CostMeter | None = None):
+                 mt_switch: int = 8, meter: CostMeter | None = None, float32: bool = False):
         if method not in VELOCITY_METHODS:
             raise ValueError(f"velocity method {method!r}, expected one of "
                              f"{list(VELOCITY_METHODS)}")
@@ -315,6 +383,7 @@ class VelocityEstimator:
         self.upps, self.ccps = upps, ccps
         self.mt_switch = mt_switch
         self.meter = meter
+        self.float32 = bool(float32)
         self.V = [0.0, 0.0, 0.0]
         self._sign = [1.0, 1.0, 1.0]
         # constants of the per-update path
@@ -352,6 +421,8 @@ class VelocityEstimator:
         """New estimate from the count deltas of the period (and the capture
         snapshot for ``"capture"``/``"mt"``); returns ``(V1, V2, V3)``."""
         k = self._k
+        if self.float32 and self.method == "delta":
+            return self._delta_float32(delta)
         if self.method == "delta":
             dn1, dn2, dn3 = delta
             out = [k * int(dn1), k * int(dn2), k * int(dn3)]
@@ -375,4 +446,16 @@ class VelocityEstimator:
             self.V = [y + a * (x - y) for x, y in zip(out, self.V)]
         else:
             self.V = out
+        return tuple(self.V)
+
+    def _delta_float32(self, delta) -> tuple:
+        """The ``"delta"`` method in single precision (``omnifw_velocity_delta``)."""
+        k, a = F32(self._k), F32(self.a)
+        out = [k * F32(int(d)) for d in delta]
+        meter = self.meter
+        if meter is not None:
+            meter.cycles(self._update_cost(meter))
+        if self.tau:
+            out = [F32(y) + a * (x - F32(y)) for x, y in zip(out, self.V)]
+        self.V = [float(v) for v in out]
         return tuple(self.V)

@@ -30,6 +30,10 @@ from typing import Callable
 
 import numpy as np
 
+from firmware import float32 as f32
+
+F32 = f32.F
+
 __all__ = [
     "RefSample", "PolarTrajectory",
     "Limacon", "Rose", "Archimedes", "ConstantRadius", "CurveFunctions",
@@ -70,6 +74,13 @@ class Limacon:
         c = math.cos(phi)
         return (self.a + self.b * c, -self.b * math.sin(phi), -self.b * c)
 
+    def eval_float32(self, phi) -> tuple:
+        """``(r, r', r'')`` at a ``float32`` angle, in single precision (the
+        firmware's float32 build, ``firmware/c/trajectory.c``)."""
+        a, b = F32(self.a), F32(self.b)
+        c = f32.cos(phi)
+        return (a + b * c, -b * f32.sin(phi), -b * c)
+
 
 @dataclass(frozen=True)
 class Rose:
@@ -109,6 +120,14 @@ class Rose:
         c = math.cos(kp)
         return (a + b * c, -b * k * math.sin(kp), -b * k ** 2 * c)
 
+    def eval_float32(self, phi) -> tuple:
+        """``(r, r', r'')`` at a ``float32`` angle, in single precision
+        (``k ** 2`` is one multiplication here)."""
+        a, b, k = F32(self.a), F32(self.b), F32(self.k)
+        kp = k * phi
+        c = f32.cos(kp)
+        return (a + b * c, -b * k * f32.sin(kp), -b * (k * k) * c)
+
 
 @dataclass(frozen=True)
 class Archimedes:
@@ -137,6 +156,11 @@ class Archimedes:
         """``(r, r', r'')`` at one angle, scalar."""
         return (self.a * phi + self.b, float(self.a), 0.0)
 
+    def eval_float32(self, phi) -> tuple:
+        """``(r, r', r'')`` at a ``float32`` angle, in single precision."""
+        a = F32(self.a)
+        return (a * phi + F32(self.b), a, F32(0.0))
+
 
 @dataclass(frozen=True)
 class ConstantRadius:
@@ -155,6 +179,9 @@ class ConstantRadius:
     def eval_scalar(self, phi: float) -> tuple:
         """``(r, r', r'')`` at one angle, scalar."""
         return (float(self.r0), 0.0, 0.0)
+
+    def eval_float32(self, phi) -> tuple:
+        return (F32(self.r0), F32(0.0), F32(0.0))
 
 
 @dataclass(frozen=True)
@@ -188,6 +215,11 @@ class Linear:
         """``(q, q', q'')`` at one time, scalar."""
         return (self.q0 + self.rate * t, float(self.rate), 0.0)
 
+    def eval_float32(self, t) -> tuple:
+        """``(q, q', q'')`` at a ``float32`` time, in single precision."""
+        rate = F32(self.rate)
+        return (F32(self.q0) + rate * t, rate, F32(0.0))
+
 
 @dataclass(frozen=True)
 class Constant:
@@ -206,6 +238,9 @@ class Constant:
     def eval_scalar(self, t: float) -> tuple:
         """``(q, q', q'')`` at one time, scalar."""
         return (float(self.q0), 0.0, 0.0)
+
+    def eval_float32(self, t) -> tuple:
+        return (F32(self.q0), F32(0.0), F32(0.0))
 
 
 @dataclass(frozen=True)
@@ -298,16 +333,33 @@ class PolarTrajectory:
             ph, dph, ddph = _scalar3(self.phi, "f", "df", "ddf", t)
             th, dth, ddth = _scalar3(self.theta, "f", "df", "ddf", t)
             rr, dr_, ddr_ = _scalar3(self.curve, "r", "dr", "ddr", ph)
-        dr_t = dr_ * dph
-        ddr_t = ddr_ * dph * dph + dr_ * ddph
-        c, s = math.cos(ph), math.sin(ph)
-        return ((rr, ph, th), (dr_t, dph, dth), (ddr_t, ddph, ddth), (rr * c, rr * s, th),
-                (dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth))
+        return _chain(ph, dph, ddph, th, dth, rr, dr_, ddr_, ddth, math.cos(ph), math.sin(ph))
 
     @cached_property
     def _scalar_pieces(self) -> bool:
         """Whether the curve and both time laws have ``eval_scalar``."""
         return all(hasattr(p, "eval_scalar") for p in (self.curve, self.phi, self.theta))
+
+    def at_float32(self, t) -> tuple:
+        """The reference at time ``t`` rounded to single precision, evaluated
+        in single precision as the firmware's float32 build does
+        (``firmware/c/trajectory.c``): the tuples of :meth:`at_scalar`, of
+        ``numpy.float32``. Every piece needs an ``eval_float32`` method
+        (:attr:`_float32_pieces`); the sines and cosines are
+        :mod:`firmware.float32`'s, after the phase wrap."""
+        if not self._float32_pieces:
+            raise ValueError(f"{self.name}: at_float32 needs pieces with eval_float32 "
+                             f"(the firmware.trajectory classes), not callables")
+        t = F32(t)
+        ph, dph, ddph = self.phi.eval_float32(t)
+        th, dth, ddth = self.theta.eval_float32(t)
+        rr, dr_, ddr_ = self.curve.eval_float32(ph)
+        return _chain(ph, dph, ddph, th, dth, rr, dr_, ddr_, ddth, f32.cos(ph), f32.sin(ph))
+
+    @cached_property
+    def _float32_pieces(self) -> bool:
+        """Whether the curve and both time laws have ``eval_float32``."""
+        return all(hasattr(p, "eval_float32") for p in (self.curve, self.phi, self.theta))
 
     def _at_scalar(self, t: float) -> RefSample:
         v = self.at_scalar(t)
@@ -317,6 +369,16 @@ class PolarTrajectory:
         if a.dtype != np.float64 or a.shape != (5, 3):
             return RefSample(*(np.array(x) for x in v))
         return RefSample(a[0], a[1], a[2], a[3], a[4])
+
+
+def _chain(ph, dph, ddph, th, dth, rr, dr_, ddr_, ddth, c, s) -> tuple:
+    """The reference's tuples from the time laws' and the curve's values (the
+    chain rule, the Cartesian pose and its rate), in the type they are of;
+    ``c, s`` = cos, sin of ``ph``."""
+    dr_t = dr_ * dph
+    ddr_t = ddr_ * dph * dph + dr_ * ddph
+    return ((rr, ph, th), (dr_t, dph, dth), (ddr_t, ddph, ddth), (rr * c, rr * s, th),
+            (dr_t * c - rr * dph * s, dr_t * s + rr * dph * c, dth))
 
 
 def _scalar3(obj, f, df, ddf, x: float) -> tuple:

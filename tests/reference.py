@@ -11,7 +11,11 @@ SHA-256 of its canonical bytes (dtype, shape, C-order data) and the SHA-256
 of each chunk of ``CHUNK`` rows, so a mismatch names the stream and the
 first chunk that differs while the files stay a few kB.
 
-The references in ``tests/data/reference/`` are R1: recorded with the scalar
+The references in ``tests/data/reference/`` are R2: recorded with the C
+firmware in single precision (the co-simulation's default since issue 20) and
+the calibrated cost model (the control job's measured cycles, the
+µC/OS-II port's RTOS figures), so every stream differs from R1's from the
+first job (the jobs end at other cycles). R1 was recorded with the scalar
 control laws (``firmware/control/``, issue 15). R0, recorded from commit
 6d98316 (the last commit before the speed work), held the numpy laws; R1
 has the same bus transfers, SoPC outputs and DAC latches as R0 in all 20

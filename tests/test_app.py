@@ -5,7 +5,8 @@ import pytest
 
 from firmware.app import AppConfig, build_app, CONTROLLER_OPS, EV_WATCHDOG, TELEMETRY_FIELDS
 from firmware.control import make_controller
-from firmware.cost import CostMeter, NIOS2F_FPH2_50MHZ
+from firmware.control import REGISTRY
+from firmware.cost import CostMeter, NIOS2F_FPH2_50MHZ, measured_job_cycles
 from firmware.hal import HAL
 from firmware.rtos import Kernel
 from firmware.trajectory import rose
@@ -74,14 +75,33 @@ def test_cycle_budget_of_the_adaptive_law():
         r = app.report()
         assert app.jobs == 1 and app.overruns == 0
         lat = r["latency_cycles_max"]                    # release -> DAC write
-        assert 5_000 < lat < 9_000
+        assert lat == REGISTRY["adaptive"].latency_cycles     # the calibrated job
         busy = r["rtos"]["cycles"] - [t for t in r["rtos"]["tasks"]
                                       if t["name"] == "uC/OS-II Idle"][0]["cycles"]
         # one period's work (start-up of the tasks included) over a 1 kHz period
         load_1khz = 100.0 * busy / 50_000
-        assert 8.0 < load_1khz < 20.0
+        assert 8.0 < load_1khz < 14.0
     finally:
         be.close()
+
+
+@pytest.mark.parametrize("firmware", ["c", "python"])
+@pytest.mark.parametrize("law", sorted(REGISTRY))
+def test_the_registry_latency_is_the_cosimulated_one(law, firmware):
+    """Each law's ``latency_cycles`` (the sampled mode's output delay, the
+    improved law's ``bound_latency``) is what the co-simulation measures, to
+    the cycle, on every job, with the calibrated cost charged either way."""
+    from cosim.run import run_case_cosim
+    from cosim.scenario import load_scenario
+    sc = load_scenario("limacon")
+    tel, rep = run_case_cosim(sc, sc.cases[0], law, 0.05, firmware=firmware)
+    lat = tel["dac_cycle"] - tel["release_cycle"]
+    assert rep["job_cost"] == {"source": "calibrated", "cycles": measured_job_cycles(law)}
+    assert set(lat.tolist()) == {REGISTRY[law].latency_cycles} and len(lat) == 49
+    if law == "improved":
+        from firmware.control.improved import ImprovedGains
+        assert ImprovedGains().bound_latency * sc.hardware.clock_hz == pytest.approx(
+            REGISTRY[law].latency_cycles, abs=1e-6)
 
 
 def test_overrun_is_detected_and_reported():

@@ -63,6 +63,10 @@ class _SwitchRef:
         return self.cur.at_scalar(t)
 
     def __getattr__(self, name):                       # curve, phi, theta (legacy)
+        if name in ("at_float32", "_float32_pieces"):
+            # the legacy laws round the double reference: so must the scalar law
+            # here (its float32 reference is tied to the C's in test_firmware_c)
+            raise AttributeError(name)
         return getattr(self.__dict__["cur"], name)
 
 

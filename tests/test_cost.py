@@ -23,18 +23,20 @@ def test_estimates_are_ordered_sensibly():
     c = NIOS2F_FPH2_50MHZ
     assert c.fadd < c.fdiv < c.sinf < c.sin            # hardware < libm single < soft double
     assert c.dadd > 10 * c.fadd
-    assert 100 <= c.os_ctx_sw <= 1000                   # "a few hundred cycles"
-    assert c.os_critical == c.alu + c.alu + c.wrctl     # rdctl + andi + wrctl
+    # the uC/OS-II Nios II port's figures (docs/firmware.md, "RTOS figures")
+    assert (c.os_ctx_sw, c.os_int_ctx_sw, c.os_int_enter, c.os_int_exit) == (100, 100, 70, 90)
+    # rdctl, its late result, andi, wrctl
+    assert c.os_critical == c.alu + c.late_result_stall + c.alu + c.wrctl
 
 
 def test_meter_example_from_brief():
     m = CostMeter()
     m.fops(add=12, mul=20, div=2).trig(sin=4, cos=4, atan2=1).call(3)
     fp = 12 * (5 + 2) + 20 * (4 + 2) + 2 * (16 + 2)     # each with 2 dependency stalls
-    libm = 4 * 300 + 4 * 300 + 450
-    assert m.pending == fp + libm + 3 * 18 == 3144
-    assert m.take() == 3144
-    assert m.pending == 0 and m.take() == 0 and m.total == 3144
+    libm = 4 * 300 + 4 * 300 + 264                      # atan2f: measured (make calibrate)
+    assert m.pending == fp + libm + 3 * 18 == 2958
+    assert m.take() == 2958
+    assert m.pending == 0 and m.take() == 0 and m.total == 2958
 
 
 def test_meter_other_blocks():
@@ -107,4 +109,4 @@ def test_meter_drives_rtos_compute():
     os.OSTaskCreate(t, 1)
     os.OSStart()
     os.run_until(10_000)
-    assert out == [3144]
+    assert out == [2958]

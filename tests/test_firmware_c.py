@@ -4,14 +4,17 @@
   the reference, near the origin where r is clamped, random estimates and
   integrators, with every switch of the laws' options): with the host's libm
   ("host": the double function rounded to float, what the Python float32
-  build calls) the C's outputs and next state are bit-identical to the
-  Python's; with the target's ("checked": sinf, cosf, atan2f, sqrtf, each
-  call compared with the host's) they are bit-identical in every step where
-  no libm call differed, and no call differs by more than 1 ulp.
-* The libm functions one by one, on random arguments: sinf, cosf, atan2f
-  within 1 ulp of ``(float) f((double) x)``, sqrtf equal to it (IEEE), tanh
-  the double function in both tables (glibc's tanhf is 2 ulp).
-* The reference trajectory (double) equal to the Python's at_scalar.
+  build calls, firmware.float32) the C's outputs and next state are
+  bit-identical to the Python's; with the target's ("checked": sinf, cosf,
+  atan2f, tanhf, sqrtf, each call compared with the host's) they are
+  bit-identical in every step where no libm call differed, and no call
+  differs by more than 1 ulp.
+* The libm functions one by one, on random arguments up to 10^5 rad (the
+  phase wrap first for a sine or cosine): sinf, cosf, atan2f within 1 ulp
+  of ``(float) f((double) x)``, sqrtf equal to it (IEEE), tanhf the same
+  function in both tables (the Python calls the host's tanhf).
+* The reference trajectory and the odometry (single precision) equal to the
+  Python's float32 paths (at_float32, Odometry(float32=True)) bit for bit.
 * Closed loop (``omnisopc run --firmware c``), co-simulated: bit-identical to
   the Python float32 firmware with the host's libm; with the target's, the
   same cycles charged and the true pose within the tolerance of
@@ -32,6 +35,7 @@ import firmware.c as fc
 from cosim.cli import main
 from cosim.run import run_case_cosim
 from cosim.scenario import load_scenario
+from firmware import float32 as f32
 from firmware import trajectory as tr
 from firmware.c import build as cbuild
 from firmware.control import REGISTRY, Measurement, make_controller
@@ -167,7 +171,7 @@ def test_step_by_step_with_the_targets_libm(law):
 def test_each_libm_call_within_one_ulp(name):
     rng = np.random.default_rng(5)
     n = 20000
-    scale = {"sin": 1e3, "cos": 1e3, "atan2": 10.0, "tanh": 30.0, "sqrt": 1e4}[name]
+    scale = {"sin": 1e5, "cos": 1e5, "atan2": 10.0, "tanh": 30.0, "sqrt": 1e4}[name]
     x = (rng.uniform(-1, 1, n) * scale * rng.choice([1e-3, 1.0], n)).astype(np.float32)
     y = (rng.uniform(-1, 1, n) * scale).astype(np.float32)
     if name == "sqrt":
@@ -177,9 +181,8 @@ def test_each_libm_call_within_one_ulp(name):
     h = np.array([fc.libm_call("host", name, float(a), float(b)) for a, b in zip(x, y)],
                  dtype=np.float32)
     # the host table is what the Python float32 laws compute
-    py = {"sin": math.sin, "cos": math.cos, "tanh": math.tanh, "sqrt": math.sqrt}
-    want = [np.float32(math.atan2(float(a), float(b))) if name == "atan2" else
-            np.float32(py[name](float(a))) for a, b in zip(x, y)]
+    want = [f32.atan2(a, b) if name == "atan2" else getattr(f32, name)(a)
+            for a, b in zip(x, y)]
     assert h.view(np.int32).tolist() == np.array(want, np.float32).view(np.int32).tolist()
 
     def ordered(v):
@@ -187,7 +190,7 @@ def test_each_libm_call_within_one_ulp(name):
         return np.where(i < 0, np.int64(-2**31) - i, i)
     ulps = np.abs(ordered(t) - ordered(h))
     if name in ("sqrt", "tanh"):
-        assert ulps.max() == 0      # sqrtf is correctly rounded; tanh is the double one
+        assert ulps.max() == 0      # sqrtf is correctly rounded; tanhf is the host's
     else:
         assert ulps.max() == 1      # they do differ, by one ulp at the most
         assert 0 < np.count_nonzero(ulps) < n // 4
@@ -196,9 +199,9 @@ def test_each_libm_call_within_one_ulp(name):
 @pytest.mark.parametrize("name", sorted(REFERENCES))
 def test_the_c_trajectory_is_the_pythons(name):
     ref = REFERENCES[name]
-    ct = fc.CTrajectory(ref)
+    ct = fc.CTrajectory(ref, libm="host")
     for t in np.linspace(0.0, 1500.0, 997).tolist():
-        assert ct.at_scalar(t) == ref.at_scalar(t), t
+        assert ct.at_float32(t) == tuple(tuple(map(float, v)) for v in ref.at_float32(t)), t
     assert not fc.CTrajectory.supports(tr.general((math.cos, math.sin, math.cos),
                                                   (math.sin, math.cos, math.sin),
                                                   (math.sin, math.cos, math.sin)))
@@ -206,14 +209,17 @@ def test_the_c_trajectory_is_the_pythons(name):
 
 @pytest.mark.parametrize("integration", ["midpoint", "euler", "arc"])
 def test_the_c_odometry_is_the_pythons(integration):
-    from firmware.kinematics import pose_rate_from_wheels
-    from firmware.odometry import Odometry, OdometryParams, VelocityEstimator
+    from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, \
+        pose_rate_float32
     rng = np.random.default_rng(3)
     op = OdometryParams(L=0.21, R=0.05)
-    py = Odometry(op, (0.3, -0.2, 1.0), counts0=(0, 2**32 - 5, 7), integration=integration)
-    c = fc.COdometry(op, (0.3, -0.2, 1.0), counts0=(0, 2**32 - 5, 7), integration=integration)
-    vp = VelocityEstimator(op, 1e-3, tau=0.004)
+    py = Odometry(op, (0.3, -0.2, 1.0), counts0=(0, 2**32 - 5, 7), integration=integration,
+                  float32=True)
+    c = fc.COdometry(op, (0.3, -0.2, 1.0), counts0=(0, 2**32 - 5, 7), integration=integration,
+                     libm="host")
+    vp = VelocityEstimator(op, 1e-3, tau=0.004, float32=True)
     vc = fc.CVelocityEstimator(op, 1e-3, tau=0.004)
+    pose_rate = fc.CPoseRate("host")
     counts = np.array([0, 2**32 - 5, 7], dtype=np.int64)
     for k in range(3000):
         counts = (counts + rng.integers(-60, 60, 3) * (k % 7 != 0)) % 2**32   # wraps, stops
@@ -221,7 +227,7 @@ def test_the_c_odometry_is_the_pythons(integration):
         assert a == b and py.last_delta == c.last_delta, k
         Va, Vb = vp.update(py.last_delta), vc.update(c.last_delta)
         assert Va == Vb, k
-        assert pose_rate_from_wheels(a[2], Va, op.L) == fc.c_pose_rate(b[2], Vb, op.L), k
+        assert pose_rate_float32(a[2], Va, op.L) == pose_rate(b[2], Vb, op.L), k
     assert py.updates == c.updates == 3000
     assert max(abs(v) for v in py.pose[:2]) > 0.01
 
@@ -239,7 +245,7 @@ KEYS = ("x", "odo_pose", "counts", "dac_value", "U", "U_demand", "est", "Ze", "p
 @pytest.mark.parametrize("law", ["improved", "adaptive"])
 def test_closed_loop_bit_identical_with_the_hosts_libm(law, monkeypatch):
     sc = load_scenario("limacon")
-    a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 0.4)
+    a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 0.4, firmware="python")
     monkeypatch.setattr(fc, "DEFAULT_LIBM", "host")
     b, rb = run_case_cosim(sc, sc.cases[0], law, 0.4, firmware="c")
     assert len(a["t"]) == len(b["t"]) == 399
@@ -257,7 +263,8 @@ def test_closed_loop_with_the_targets_libm_within_tolerance(law):
     one-ulp difference moves a voltage across a DAC code the runs see
     different quantisation, and the loop keeps them a few counts apart)."""
     sc = load_scenario("limacon")
-    a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 3.0)
+    a, ra = run_case_cosim(_float32_python(sc, law), sc.cases[0], law, 3.0,
+                            firmware="python")
     b, rb = run_case_cosim(sc, sc.cases[0], law, 3.0, firmware="c")
     for k in ("release_cycle", "snap_cycle", "dac_cycle"):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
@@ -311,7 +318,7 @@ def test_a_missing_compiler_is_one_line(tmp_path, monkeypatch, capsys):
 def test_the_cost_model_charges_the_registry_ops_either_way():
     # the C controller is charged what the Python law of its name is charged
     sc = load_scenario("limacon")
-    _, rp = run_case_cosim(sc, sc.cases[0], "polar", 0.05)
+    _, rp = run_case_cosim(sc, sc.cases[0], "polar", 0.05, firmware="python")
     _, rc = run_case_cosim(sc, sc.cases[0], "polar", 0.05, firmware="c")
     assert rp["latency_cycles_max"] == rc["latency_cycles_max"] > sum(
         REGISTRY["polar"].ops.values())

@@ -108,7 +108,7 @@ def test_boundary_layer_from_bound():
     sc = load_scenario("archimedes")
     c = make_controller("improved", sc.cases[0].reference, 1e-3, 24.0,
                         **sc.controller_params("improved"))
-    assert c.G_rot == pytest.approx(1524.7, rel=1e-3)
+    assert c.G_rot == pytest.approx(1437.58, rel=1e-3)      # at the 168.4 us latency
     assert c.eps >= 2 * c.gains.v_resolution
     assert max(c.bound_use) <= c.gains.bound_margin
     with pytest.raises(ValueError, match=r"exceeds 0.5 of the sampled bound"):

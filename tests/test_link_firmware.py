@@ -147,7 +147,9 @@ def test_session_replies_and_refusals_change_nothing():
     assert lk["errors"] == 9 and lk["gains"] == {} and lk["subscribed_hz"] == 0
     # nothing changed: the firmware follows the scenario's reference throughout
     ref = SC.cases[0].reference
-    want = [ref.at_scalar(c / SC.hardware.clock_hz)[3] for c in tel["snap_cycle"]]
+    from firmware.c import CTrajectory                # the C firmware's reference, float32
+    at = CTrajectory(ref).at_float32
+    want = [at(c / SC.hardware.clock_hz)[3] for c in tel["snap_cycle"]]
     np.testing.assert_array_equal(tel["ctrl_ref_pose"], np.array(want))
 
 

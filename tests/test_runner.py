@@ -119,8 +119,10 @@ def test_a_failing_run_leaves_the_error_and_the_periods_done(mode, tmp_path, mon
     module = {"ideal": ideal, "sampled": sampled, "cosim": run}[mode]
     monkeypatch.setattr(module, "make_controller", _flaky_factory(4))
     out = tmp_path / mode
+    # (the fault is in the Python law: the co-simulation runs the Python firmware)
+    kw = {"firmware": "python"} if mode == "cosim" else {}
     with pytest.raises(RuntimeError, match="fault injected"):
-        fn(out)
+        fn(out, **kw)
     m = json.loads((out / "metrics.json").read_text())
     assert m["complete"] is False
     assert m["error"] == "RuntimeError: controller fault injected by the test"
@@ -186,7 +188,10 @@ def test_sampled_validate_from_the_command_line(tmp_path, capsys):
     assert v["samples"] == 49 and v["case"] == 0
     assert "vs co-simulation (case 0, 49 samples): position diff rms" in line
     assert 0 <= v["pos_diff_rms"] <= v["pos_diff_max"] < 1e-4
-    assert v["U_diff_max"] < 1.0
+    # the voltages: a one-count difference between the two runs' velocity
+    # estimates (8 mm/s) moves the improved law's start-up voltage by ~2.6 V
+    # (its velocity gain); the position, which integrates them, stays within 0.1 mm
+    assert v["U_diff_rms"] < 1.0 and v["U_diff_max"] < 5.0
 
 
 def test_sampled_measurement_chain_is_the_firmwares_sample_for_sample():
@@ -196,7 +201,8 @@ def test_sampled_measurement_chain_is_the_firmwares_sample_for_sample():
     hw = replace(sc.hardware, clock_hz=CLOCK, control_hz=RATE)
     sc = replace(sc, hardware=hw)
     case = sc.cases[0]
-    tel, _ = run.run_case_cosim(sc, case, "improved", 0.4, hw=hw, seed=3)
+    # the Python firmware: the sampled chain is its (double precision)
+    tel, _ = run.run_case_cosim(sc, case, "improved", 0.4, hw=hw, seed=3, firmware="python")
     counts = tel["counts"]
     assert np.all(np.ptp(counts, axis=0) > 100)          # the wheels turn
     ctrl = make_controller("improved", case.reference, hw.dt, hw.u_max,

@@ -1,7 +1,7 @@
 """The control code in C: the four controllers, the reference trajectory and
 the odometry of ``firmware/c/*.c``, loaded with :mod:`ctypes`, in place of the
 Python ones (:class:`CController`, :class:`CTrajectory`, :class:`COdometry`,
-:class:`CVelocityEstimator`, :func:`c_pose_rate`).
+:class:`CVelocityEstimator`, :class:`CPoseRate`).
 
 Usage (what ``omnisopc run --firmware c`` does in :mod:`cosim.run`)::
 
@@ -27,10 +27,12 @@ The library is built by ``make setup`` (``setup.py``'s ``build_ext``) or on
 first use (:mod:`firmware.c.build`, the host's C compiler); a missing
 compiler is a :class:`~firmware.c.build.CBuildError` with one line that says
 so. ``libm="target"`` (default) calls ``sinf``, ``cosf``, ``atan2f``,
-``sqrtf`` as the firmware would (tanh in double: glibc's ``tanhf`` is 2 ulp);
+``tanhf``, ``sqrtf`` as the firmware would;
 ``libm="host"`` the double functions rounded to float, as the Python float32
 build does (then the C output is bit-identical to the Python's;
-``docs/firmware.md`` gives the measured differences of the two).
+``docs/firmware.md`` gives the measured differences of the two). Both take a
+sine's or cosine's argument back to [-pi, pi) first (the phase wrap) and use
+the host's ``tanhf``.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from firmware.odometry import Odometry, VelocityEstimator
 from . import build as _build
 from .build import HERE, LIBRARY, CBuildError, source_hash
 
-__all__ = ["CController", "CTrajectory", "COdometry", "CVelocityEstimator", "c_pose_rate",
+__all__ = ["CController", "CTrajectory", "COdometry", "CVelocityEstimator", "CPoseRate",
            "CBuildError", "library", "param_values", "param_names", "libm_call", "libm_stats",
            "LIBM_MODES", "LIBM_FUNCTIONS", "DEFAULT_LIBM"]
 
@@ -61,16 +63,15 @@ DEFAULT_LIBM = "target"
 #: the libm functions the laws call, and their arity
 LIBM_FUNCTIONS = {"sin": 1, "cos": 1, "atan2": 2, "tanh": 1, "sqrt": 1}
 
-_V3 = ctypes.c_double * 3
 _F3 = ctypes.c_float * 3
 
 
 class _Meas(ctypes.Structure):
-    _fields_ = [("pose", _V3), ("pose_rate", _V3), ("wheel_speed", _V3)]
+    _fields_ = [("pose", _F3), ("pose_rate", _F3), ("wheel_speed", _F3)]
 
 
 class _Ref(ctypes.Structure):
-    _fields_ = [("Zd", _V3), ("dZd", _V3), ("ddZd", _V3), ("pose", _V3), ("pose_rate", _V3)]
+    _fields_ = [("Zd", _F3), ("dZd", _F3), ("ddZd", _F3), ("pose", _F3), ("pose_rate", _F3)]
 
 
 class _Out(ctypes.Structure):
@@ -85,13 +86,15 @@ _lib = None
 
 def _declare(lib):
     P, D, I, S = ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_char_p
-    L3 = ctypes.POINTER(ctypes.c_longlong)
+    F, Fp = ctypes.c_float, ctypes.POINTER(ctypes.c_float)
+    U3, I3 = ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_int)
     sig = {
         "omnifw_source_hash": (S, ()),
         "omnifw_controllers": (S, ()),
         "omnifw_param_names": (S, (S,)),
         "omnifw_libm_call": (ctypes.c_float, (S, S, ctypes.c_float, ctypes.c_float)),
         "omnifw_libm_stats": (None, (ctypes.POINTER(ctypes.c_long), I)),
+        "omnifw_libm_get": (P, (S,)),
         "omnifw_ctrl_new": (P, (S, D, I, S)),
         "omnifw_ctrl_free": (None, (P,)),
         "omnifw_ctrl_reset": (None, (P,)),
@@ -99,15 +102,13 @@ def _declare(lib):
                                       ctypes.POINTER(_Out))),
         "omnifw_ctrl_state": (I, (P, D)),
         "omnifw_ctrl_set_state": (I, (P, D, I)),
-        "omnifw_traj_new": (P, (S, D, I, S, D, I, S, D, I)),
+        "omnifw_traj_new": (P, (S, D, I, S, D, I, S, D, I, S)),
         "omnifw_traj_free": (None, (P,)),
-        "omnifw_traj_at": (None, (P, ctypes.c_double, ctypes.POINTER(_Ref))),
-        "omnifw_control_step": (None, (P, P, ctypes.c_double, ctypes.POINTER(_Meas),
-                                       ctypes.POINTER(_Out))),
-        "omnifw_odometry_update": (None, (D, D, L3, L3, L3)),
-        "omnifw_velocity_delta": (None, (ctypes.c_double, ctypes.c_double, I, L3, D)),
-        "omnifw_pose_rate": (None, (ctypes.c_double, D, ctypes.c_double, ctypes.c_double,
-                                    ctypes.c_double, D)),
+        "omnifw_traj_at": (None, (P, F, ctypes.POINTER(_Ref))),
+        "omnifw_control_step": (None, (P, P, F, ctypes.POINTER(_Meas), ctypes.POINTER(_Out))),
+        "omnifw_odometry_update": (None, (P, Fp, Fp, U3, U3, I3)),
+        "omnifw_velocity_delta": (None, (F, F, I, I3, Fp)),
+        "omnifw_pose_rate": (None, (P, F, Fp, F, F, F, Fp)),
     }
     for name, (res, args) in sig.items():
         f = getattr(lib, name)
@@ -213,12 +214,24 @@ def _doubles(values):
     return (ctypes.c_double * max(1, len(values)))(*values)
 
 
-class CTrajectory:
-    """The C reference (``trajectory.c``) of a :class:`firmware.trajectory.PolarTrajectory`
-    whose curve and time laws are pieces the C has; :meth:`supports` says
-    whether it can be built."""
+def _libm_table(mode: str | None = None) -> int:
+    """The address of the C's libm table ``mode`` (default :data:`DEFAULT_LIBM`,
+    read at the call, so that the tests may set it)."""
+    mode = DEFAULT_LIBM if mode is None else mode
+    if mode not in LIBM_MODES:
+        raise ValueError(f"libm {mode!r}, expected one of {list(LIBM_MODES)}")
+    return library().omnifw_libm_get(mode.encode())
 
-    def __init__(self, reference):
+
+class CTrajectory:
+    """The C reference (``trajectory.c``, single precision) of a
+    :class:`firmware.trajectory.PolarTrajectory` whose curve and time laws are
+    pieces the C has; :meth:`supports` says whether it can be built."""
+
+    def __init__(self, reference, *, libm: str | None = None):
+        libm = DEFAULT_LIBM if libm is None else libm
+        if libm not in LIBM_MODES:
+            raise ValueError(f"libm {libm!r}, expected one of {list(LIBM_MODES)}")
         if not self.supports(reference):
             raise ValueError(f"reference {reference!r}: the C trajectory has only the pieces "
                              f"of firmware.trajectory (Limacon, Rose, ...), not callables")
@@ -229,7 +242,7 @@ class CTrajectory:
             vals = param_values(name, piece)
             args += [name.encode(), _doubles(vals), len(vals)]
         self._lib = lib
-        self._p = lib.omnifw_traj_new(*args)
+        self._p = lib.omnifw_traj_new(*args, libm.encode())
         if not self._p:
             raise ValueError(f"reference {reference!r}: the C trajectory refused its pieces")
         self._ref = _Ref()
@@ -243,8 +256,8 @@ class CTrajectory:
                    and lib.omnifw_param_names(type(p).__name__.encode()) is not None
                    for p in pieces)
 
-    def at_scalar(self, t: float) -> tuple:
-        """As :meth:`firmware.trajectory.PolarTrajectory.at_scalar`."""
+    def at_float32(self, t: float) -> tuple:
+        """As :meth:`firmware.trajectory.PolarTrajectory.at_float32` (floats)."""
         r = self._ref
         self._lib.omnifw_traj_at(self._p, float(t), ctypes.byref(r))
         return (tuple(r.Zd), tuple(r.dZd), tuple(r.ddZd), tuple(r.pose), tuple(r.pose_rate))
@@ -296,11 +309,11 @@ class CController:
         if not self._p:
             raise ValueError(f"the C library refused controller {python.name!r} "
                              f"({len(vals)} parameters)")
-        self._traj = CTrajectory(self.reference) if reference == "c" and \
+        self._traj = CTrajectory(self.reference, libm=libm) if reference == "c" and \
             CTrajectory.supports(self.reference) else None
         #: who evaluates the reference: "c" or "python"
         self.reference_in = "c" if self._traj is not None else "python"
-        self._at = python._at
+        self._at = python._ref
         self._meas = _Meas()
         self._ref = _Ref()
         self._out = _Out()
@@ -355,30 +368,32 @@ def _three(v) -> list:
     return [float(v[0]), float(v[1]), float(v[2])]
 
 
-_LL3 = ctypes.c_longlong * 3
+_U3, _I3 = ctypes.c_uint * 3, ctypes.c_int * 3
+_MASK32 = 0xFFFF_FFFF
 
 
 class COdometry(Odometry):
     """:class:`firmware.odometry.Odometry` with its arithmetic in C
-    (``odometry.c``, double precision as the Python): the same interface,
-    counts, pose and cost charged (its :meth:`update` is the Python's up to
-    the integration, :meth:`_advance`)."""
+    (``odometry.c``, single precision as the Python's ``float32=True``): the
+    same interface, counts, pose and cost charged (its :meth:`update` is the
+    Python's up to the integration, :meth:`_advance_float32`)."""
 
-    def __init__(self, *args, **kw):
-        super().__init__(*args, **kw)
+    def __init__(self, *args, libm: str | None = None, **kw):
+        super().__init__(*args, float32=True, **kw)
         self._lib = library()
+        self._m = _libm_table(libm)
         vals = param_values("odometry", self)
-        self._cp = _doubles(vals)
-        self._pose = (ctypes.c_double * 3)()
-        self._old, self._now, self._delta = _LL3(), _LL3(), _LL3()
+        self._cp = (ctypes.c_float * len(vals))(*vals)
+        self._pose = _F3()
+        self._old, self._now, self._delta = _U3(), _U3(), _I3()
 
-    def _advance(self, old, n1, n2, n3) -> tuple:
+    def _advance_float32(self, old, n1, n2, n3) -> tuple:
         pose = self._pose
         pose[:] = (self.x, self.y, self.theta)
-        self._old[:] = old
-        self._now[:] = (n1, n2, n3)
+        self._old[:] = (old[0] & _MASK32, old[1] & _MASK32, old[2] & _MASK32)
+        self._now[:] = (n1 & _MASK32, n2 & _MASK32, n3 & _MASK32)
         d = self._delta
-        self._lib.omnifw_odometry_update(self._cp, pose, self._old, self._now, d)
+        self._lib.omnifw_odometry_update(self._m, self._cp, pose, self._old, self._now, d)
         self.last_delta = (d[0], d[1], d[2])
         self.updates += 1
         self.x, self.y, self.theta = pose[0], pose[1], pose[2]
@@ -387,13 +402,13 @@ class COdometry(Odometry):
 
 class CVelocityEstimator(VelocityEstimator):
     """:class:`firmware.odometry.VelocityEstimator` with the ``"delta"``
-    method in C (the capture methods stay the Python's)."""
+    method in C, single precision (the capture methods stay the Python's)."""
 
     def __init__(self, *args, **kw):
-        super().__init__(*args, **kw)
+        super().__init__(*args, float32=True, **kw)
         self._lib = library()
-        self._dn = _LL3()
-        self._V = (ctypes.c_double * 3)()
+        self._dn = _I3()
+        self._V = _F3()
 
     def update(self, delta, cap_period=None, cap_timer=None) -> tuple:
         if self.method != "delta":
@@ -409,21 +424,19 @@ class CVelocityEstimator(VelocityEstimator):
         return tuple(self.V)
 
 
-class _PoseRate:
-    """:func:`firmware.kinematics.pose_rate_from_wheels` in C (its buffers kept)."""
+class CPoseRate:
+    """:func:`firmware.odometry.pose_rate_float32` in C (its buffers kept), with
+    the libm table ``libm`` (default :data:`DEFAULT_LIBM` when it is made)."""
 
-    def __init__(self):
-        self._fn = None
-        self._v, self._out = (ctypes.c_double * 3)(), (ctypes.c_double * 3)()
+    def __init__(self, libm: str | None = None):
+        lib = library()
+        self._fn = lib.omnifw_pose_rate
+        self._m = _libm_table(libm)
+        self._v, self._out = _F3(), _F3()
 
     def __call__(self, theta: float, V, L: float) -> tuple:
-        if self._fn is None:
-            self._fn = library().omnifw_pose_rate
         v, out = self._v, self._out
         v[:] = (float(V[0]), float(V[1]), float(V[2]))
-        self._fn(float(theta), v, float(L), kinematics.S3, kinematics.TWO_THIRDS, out)
+        self._fn(self._m, float(theta), v, float(L), kinematics.S3, kinematics.TWO_THIRDS,
+                 out)
         return (out[0], out[1], out[2])
-
-
-#: ``q' = P^-1(theta) V`` in C: ``c_pose_rate(theta, V, L)``
-c_pose_rate = _PoseRate()

@@ -83,7 +83,7 @@ import tarfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from firmware.cost import NIOS2F_FPH2_50MHZ, CpuCost
+from firmware.cost import NIOS2F_FPH2_50MHZ, CpuCost, hand_counts
 
 from .build import CFLAGS, HEADERS, HERE, SOURCES, source_hash
 
@@ -122,17 +122,11 @@ NEWLIB_FLAGS = ("-std=gnu99", "-fno-builtin", "-D_IEEE_LIBM")
 TARGET_SOURCE = "target.c"
 RUNTIME_FLAGS = ("-ffreestanding", "-fno-tree-loop-distribute-patterns")
 
-#: the builds measured: the C as shipped (the reference and the odometry in
-#: double, as the Python evaluates them), and the same C with every double made a
-#: float (a what-if: the float32 build the cost model charges for; the header is
-#: written into the build folder and -included in every firmware unit, after the
-#: C library's headers, which are compiled with -fsingle-precision-constant). The
-#: QEP count deltas stay ``long long`` (the Python's ints), so their conversion
-#: to float is libgcc's __floatdisf in both builds.
-VARIANTS = {"c": "", "float32": "#include <math.h>\n#include <stdlib.h>\n#include <string.h>\n"
-                                "#define double float\n#define sin sinf\n#define cos cosf\n"
-                                "#define pow powf\n#define tanh tanhf\n#define sqrt sqrtf\n"
-                                "#define atan2 atan2f\n"}
+#: the builds measured, by name: the header -included in every firmware unit
+#: (after the C library's headers) that makes it ("" for the C as shipped:
+#: single precision throughout, the count deltas 32-bit ints, the phase wrap,
+#: the firmware the co-simulation charges). A what-if build is one more entry.
+VARIANTS = {"c": ""}
 
 #: the float32 variant's own flags (its constants single too: 0.5 * x stays a float
 #: multiply)
@@ -375,8 +369,9 @@ class Target:
         from unicorn import riscv_const as rc
         self.elf = Path(elf)
         self.variant = variant
-        #: the struct format of the C's "double" in this build
-        self.real = "f" if VARIANTS[variant] else "d"
+        #: the struct format of the firmware's reals (the odometry, the reference
+        #: and the job's state are floats; the creation parameters are doubles)
+        self.real = "f"
         self.rc = rc
         data = self.elf.read_bytes()
         self.uc = uc = Uc(UC_ARCH_RISCV, UC_MODE_RISCV32)
@@ -611,11 +606,12 @@ def _app_config(sc, case):
 
 def record(scenario: str, law: str, seconds: float = RECORD_SECONDS) -> dict:
     """The inputs of every control job of a short co-simulation (model backend,
-    C firmware): the QEP counts, the sample cycle, and the first job's pose and
+    C firmware, the cost model's hand counts charged): the QEP counts, the sample cycle, and the first job's pose and
     wheel speeds (the replay starts from them)."""
     from cosim.run import run_case_cosim
     sc = _scenario(scenario)
-    tel, _ = run_case_cosim(sc, sc.cases[0], law, seconds, firmware="c")
+    with hand_counts():         # not the table this run replaces
+        tel, _ = run_case_cosim(sc, sc.cases[0], law, seconds, firmware="c")
     counts = [[int(v) for v in row] for row in tel["counts"]]
     return {"scenario": scenario, "law": law, "seconds": seconds,
             "clock_hz": sc.hardware.clock_hz,
@@ -641,7 +637,7 @@ class Replay:
         vals = param_values(law, py)
         tg = target
         d = tg.real
-        ctrl, *_ = tg.call("omnifw_ctrl_new", tg.cstr(law), tg.put(f"{len(vals)}{d}", *vals),
+        ctrl, *_ = tg.call("omnifw_ctrl_new", tg.cstr(law), tg.put(f"{len(vals)}d", *vals),
                            len(vals), tg.cstr("target"), trace=False)
         if not ctrl:
             raise RuntimeError(f"the emulated omnifw_ctrl_new refused {law!r}")
@@ -650,10 +646,10 @@ class Replay:
         for piece in (ref.curve, ref.phi, ref.theta):
             pv = param_values(type(piece).__name__, piece)
             names.append(tg.cstr(type(piece).__name__))
-            ps.append(tg.put(f"{max(1, len(pv))}{d}", *(pv or [0.0])))
+            ps.append(tg.put(f"{max(1, len(pv))}d", *(pv or [0.0])))
             ns.append(len(pv))
         traj, *_ = tg.call("omnifw_cal_traj", tg.put("3I", *names), tg.put("3I", *ps),
-                           tg.put("3i", *ns), trace=False)
+                           tg.put("3i", *ns), tg.cstr("target"), trace=False)
         if not traj:
             raise RuntimeError(f"the emulated omnifw_cal_traj refused {ref!r}")
         from firmware.app import dead_reckoning
@@ -666,8 +662,8 @@ class Replay:
         self.cfg = tg.put(f"{len(cfg)}{d}", *cfg)
         self.t_addr = self.cfg + struct.calcsize(d) * (len(cfg) - 1)
         self.state = tg.put(f"6{d}", *inputs["pose0"], *inputs["V0"])
-        self.counts = tg.put("3q", *inputs["counts"][0])
-        self.now = tg.alloc(24)
+        self.counts = tg.put("3I", *(c & 0xFFFF_FFFF for c in inputs["counts"][0]))
+        self.now = tg.alloc(12)
         self.out = tg.alloc(4 * 28)
         self.ctrl, self.traj = ctrl, traj
         self.clock = inputs["clock_hz"]
@@ -676,8 +672,8 @@ class Replay:
         self.h_odo, self.h_vel, self.h_rate = odo, vel, None
         odo.reset(tuple(inputs["pose0"]), tuple(inputs["counts"][0]))
         vel.V = list(inputs["V0"])
-        from firmware.c import c_pose_rate
-        self.h_rate = c_pose_rate
+        from firmware.c import CPoseRate
+        self.h_rate = CPoseRate()
         self.L = sc.plant.L
 
     def job(self, k: int) -> dict:
@@ -687,7 +683,7 @@ class Replay:
         tg = self.t
         now = self.inputs["counts"][k]
         t = self.inputs["snap_cycle"][k] / self.clock
-        tg.write(self.now, "3q", *now)
+        tg.write(self.now, "3I", *(c & 0xFFFF_FFFF for c in now))
         tg.write(self.t_addr, tg.real, t)
         *_, blocks = tg.call(JOB, self.ctrl, self.traj, self.cfg, self.nodo, self.state,
                              self.counts, self.now, self.out)
@@ -698,7 +694,7 @@ class Replay:
         rate = self.h_rate(pose[2], V, self.L)
         hu = self.host.update(Measurement(pose, rate, V), t).U
         diff = max(abs(a - b) for a, b in zip(U, hu))
-        if tg.real == "d" and not diff <= U_TOLERANCE:
+        if not diff <= U_TOLERANCE:
             raise RuntimeError(f"job {k} of {self.inputs['scenario']}/{self.inputs['law']}: "
                                f"the emulated U {U} differs from the host C build's {tuple(hu)} "
                                f"by {diff:.3g} V, expected at most {U_TOLERANCE}")

@@ -9,27 +9,49 @@
 
 const float omnifw_nan = NAN;
 
+/* numpy's float32 remainder (npy_divmodf), the Python's `%`: the floor modulo */
+float omnifw_remainder(float a, float b)
+{
+    float mod = fmodf(a, b);
+    if (mod != 0.0f) {
+        if ((b < 0.0f) != (mod < 0.0f))
+            mod += b;
+    } else {
+        mod = copysignf(0.0f, b);
+    }
+    return mod;
+}
+
 /* ---------------------------------------------------------------- libm */
 
-static float t_sin(float x) { return sinf(x); }
-static float t_cos(float x) { return cosf(x); }
+/* the phase wrap before a sine or cosine: an argument beyond pi is taken
+ * back to [-pi, pi) (wrap_arg, the Python's common._wrap_arg), so that
+ * the single-precision sinf and cosf stay on their short argument
+ * reduction (fdlibm's Payne-Hanek path above 2^7 pi/2 = 201 rad costs ten
+ * times as much; the reference phase 0.2 t passes it after 1,005 s) */
+static float wrap_arg(float x)
+{
+    const float pi = (float)3.14159265358979323846, two_pi = (float)6.28318530717958647692;
+    return fabsf(x) > pi ? omnifw_remainder(x + pi, two_pi) - pi : x;
+}
+
+static float t_sin(float x) { return sinf(wrap_arg(x)); }
+static float t_cos(float x) { return cosf(wrap_arg(x)); }
 static float t_atan2(float y, float x) { return atan2f(y, x); }
+static float t_tanh(float x) { return tanhf(x); }
 static float t_sqrt(float x) { return sqrtf(x); }
 
-/* the Python float32 build: the double function of the float argument, rounded */
-static float h_sin(float x) { return (float)sin((double)x); }
-static float h_cos(float x) { return (float)cos((double)x); }
+/* the Python float32 build: the double function of the float argument,
+ * rounded, but tanh, which the Python takes from the host's tanhf too
+ * (fdlibm's algorithm in glibc and newlib alike: up to 2 ulp from the
+ * correctly rounded value, so it cannot be the double one rounded) */
+static float h_sin(float x) { return (float)sin((double)wrap_arg(x)); }
+static float h_cos(float x) { return (float)cos((double)wrap_arg(x)); }
 static float h_atan2(float y, float x) { return (float)atan2((double)y, (double)x); }
-static float h_tanh(float x) { return (float)tanh((double)x); }
 static float h_sqrt(float x) { return (float)sqrt((double)x); }
 
-/* tanh is the double function in both tables: glibc's tanhf (fdlibm's
- * algorithm, newlib's too) is up to 2 ulp from the correctly rounded value
- * (5.4 % of the floats in [0, 10] differ from (float)tanh((double)x), 2 ulp
- * at the most), beyond the 1 ulp the C may differ from the Python by; the
- * firmware pays a software double tanh for it (docs/firmware.md) */
-static const omnifw_libm TARGET = {t_sin, t_cos, t_atan2, h_tanh, t_sqrt};
-static const omnifw_libm HOST = {h_sin, h_cos, h_atan2, h_tanh, h_sqrt};
+static const omnifw_libm TARGET = {t_sin, t_cos, t_atan2, t_tanh, t_sqrt};
+static const omnifw_libm HOST = {h_sin, h_cos, h_atan2, t_tanh, h_sqrt};
 
 /* "checked": the target's result, each call compared with the host's (the
  * tests' per-call ulp count; one set of counters, not for threads) */
@@ -228,14 +250,14 @@ void omnifw_ctrl_update(omnifw_ctrl *c, const omnifw_ref *ref, const omnifw_meas
                         omnifw_out *out)
 {
     float r[5][3], q[3][3], sdot[OMNIFW_MAX_STATE];
-    const double *rs[5] = {ref->Zd, ref->dZd, ref->ddZd, ref->pose, ref->pose_rate};
-    const double *ms[3] = {m->pose, m->pose_rate, m->wheel_speed};
+    const float *rs[5] = {ref->Zd, ref->dZd, ref->ddZd, ref->pose, ref->pose_rate};
+    const float *ms[3] = {m->pose, m->pose_rate, m->wheel_speed};
     for (int i = 0; i < 5; i++)
         for (int j = 0; j < 3; j++)
-            r[i][j] = (float)rs[i][j];
+            r[i][j] = rs[i][j];
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
-            q[i][j] = (float)ms[i][j];
+            q[i][j] = ms[i][j];
     for (int i = 0; i < 3; i++) {
         out->est[i] = out->eta[i] = out->v_cmd[i] = omnifw_nan;
         out->ref_pose[i] = r[3][i];
@@ -247,7 +269,7 @@ void omnifw_ctrl_update(omnifw_ctrl *c, const omnifw_ref *ref, const omnifw_meas
         c->state[i] = c->state[i] + dt * sdot[i];
 }
 
-void omnifw_control_step(omnifw_ctrl *c, const omnifw_traj *tr, double t,
+void omnifw_control_step(omnifw_ctrl *c, const omnifw_traj *tr, float t,
                          const omnifw_meas *m, omnifw_out *out)
 {
     omnifw_ref ref;
@@ -256,19 +278,6 @@ void omnifw_control_step(omnifw_ctrl *c, const omnifw_traj *tr, double t,
 }
 
 /* ---------------------------------------------------------- shared pieces */
-
-/* numpy's float32 remainder (npy_divmodf), the Python's `%`: the floor modulo */
-static float py_remainder(float a, float b)
-{
-    float mod = fmodf(a, b);
-    if (mod != 0.0f) {
-        if ((b < 0.0f) != (mod < 0.0f))
-            mod += b;
-    } else {
-        mod = copysignf(0.0f, b);
-    }
-    return mod;
-}
 
 int omnifw_polar_measure(omnifw_ctrl *c, const float pose[3], const float rate[3],
                          float phi_ref, float Z[3], float Zdot[3])
@@ -283,7 +292,7 @@ int omnifw_polar_measure(omnifw_ctrl *c, const float pose[3], const float rate[3
     float phi;
     if (!clamped) {
         float pi = p[C_PI];
-        phi = prev + (py_remainder(c->m->atan2(y, x) - prev + pi, p[C_TWO_PI]) - pi);
+        phi = prev + (omnifw_remainder(c->m->atan2(y, x) - prev + pi, p[C_TWO_PI]) - pi);
     } else {
         phi = prev;
     }

@@ -58,8 +58,7 @@ void omnifw_wheel_pi(const float v_cmd[3], const float v_meas[3], const float in
                      float kp, float ki, float kff, int conditional, float um, float U[3],
                      float Ud[3], float idot[3]);
 
-/* kin.wheel_normals_sc: (c0, s0, c1, s1, c2, s2), in the type T: the laws'
- * float omnifw_wheel_normals, the odometry's double omnifw_wheel_normals_d */
+/* kin.wheel_normals_sc: (c0, s0, c1, s1, c2, s2), in the type T */
 #define OMNIFW_WHEEL_NORMALS(name, T) \
     static inline void name(T s0, T c0, T S3, T n[6]) \
     { \
@@ -71,7 +70,6 @@ void omnifw_wheel_pi(const float v_cmd[3], const float v_meas[3], const float in
         n[5] = (T)-0.5 * s0 - S3 * c0; \
     }
 OMNIFW_WHEEL_NORMALS(omnifw_wheel_normals, float)
-OMNIFW_WHEEL_NORMALS(omnifw_wheel_normals_d, double)
 
 /* kin.Gamma: (Gamma_1, Gamma_2) of eq. 5 from cos phi, sin phi, r, r', phi' */
 static inline void omnifw_gamma(float c, float s, float r, float rd, float phid, float G[2])
@@ -95,6 +93,9 @@ static inline float omnifw_clip(float u, float um)
 #define omnifw_abs fabsf
 
 extern const float omnifw_nan;
+
+/* numpy's float32 `%` (the floor modulo; common.c) */
+float omnifw_remainder(float a, float b);
 
 /* the parameter list of a trajectory piece, or 0 (trajectory.c) */
 const char *omnifw_traj_param_names(const char *piece);

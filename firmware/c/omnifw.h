@@ -6,17 +6,19 @@
  * rounded to float on entry, every operation is one IEEE single operation in
  * the Python's order (compile with -ffp-contract=off, no fast-math), libm
  * calls go through an omnifw_libm table, chosen by name: "target" (sinf,
- * cosf, atan2f, sqrtf, the single-precision functions the Nios II's libm
- * gives; on the host, its own; tanh in double, see common.c) or "host" (the
- * double function of the float argument rounded to float: what the Python
- * float32 build computes).
+ * cosf, atan2f, tanhf, sqrtf, the single-precision functions the Nios II's
+ * libm gives; on the host, its own) or "host" (the double function of the
+ * float argument rounded to float, tanhf but for that: what the Python
+ * float32 build computes, common.c).
  *
  * The reference trajectory and the odometry are translated from
- * firmware/trajectory.py and firmware/odometry.py in double precision, as the
- * Python evaluates them (the controller rounds the reference on entry).
+ * firmware/trajectory.py and firmware/odometry.py, in single precision too
+ * (their float32 paths: PolarTrajectory.at_float32, Odometry with
+ * float32=True), the count deltas as 32-bit integers. The sines and cosines
+ * take their argument back to [-pi, pi) first (the phase wrap, common.c).
  *
  * No gain or constant is typed here: each object takes its parameters at
- * creation as an array of doubles, in the order of its parameter list
+ * creation as an array of doubles (rounded to float on entry), in the order of its parameter list
  * (omnifw_param_names), each entry of which names where the Python finds the
  * value (firmware/c/__init__.py resolves them). */
 #ifndef OMNIFW_H
@@ -50,14 +52,14 @@ float omnifw_libm_call(const char *mode, const char *name, float a, float b);
 /* the SHA-256 prefix of the sources and flags the library was built from */
 const char *omnifw_source_hash(void);
 
-/* what the controller is given (doubles: the firmware's odometry is double) */
+/* what the controller is given (the odometry's floats) */
 typedef struct {
-    double pose[3], pose_rate[3], wheel_speed[3];
+    float pose[3], pose_rate[3], wheel_speed[3];
 } omnifw_meas;
 
 /* the reference at one time: Zd, dZd, ddZd, pose, pose_rate (trajectory.py) */
 typedef struct {
-    double Zd[3], dZd[3], ddZd[3], pose[3], pose_rate[3];
+    float Zd[3], dZd[3], ddZd[3], pose[3], pose_rate[3];
 } omnifw_ref;
 
 /* one controller update (common.py ControlOutput + Diagnostics); fields a
@@ -95,29 +97,29 @@ int omnifw_ctrl_set_state(omnifw_ctrl *c, const double *s, int n);
 
 /* the reference trajectory: a polar curve and two time laws (trajectory.py) */
 typedef struct omnifw_traj omnifw_traj;
-/* the pieces by class name with their parameters (omnifw_param_names of each);
- * 0 for an unknown piece or a wrong count */
+/* the pieces by class name with their parameters (omnifw_param_names of each,
+ * rounded to float) and a libm mode; 0 for an unknown piece, a wrong count or
+ * an unknown mode */
 omnifw_traj *omnifw_traj_new(const char *curve, const double *cp, int nc,
                              const char *phi, const double *pp, int np_,
-                             const char *theta, const double *tp, int nt);
+                             const char *theta, const double *tp, int nt, const char *libm);
 void omnifw_traj_free(omnifw_traj *tr);
-/* PolarTrajectory.at_scalar(t) */
-void omnifw_traj_at(const omnifw_traj *tr, double t, omnifw_ref *out);
+/* PolarTrajectory.at_float32(t) */
+void omnifw_traj_at(const omnifw_traj *tr, float t, omnifw_ref *out);
 
-/* Odometry._advance: the pose moved by the counts now since old (doubles);
- * params in the order of omnifw_param_names("odometry"); delta gets the
- * signed count deltas modulo 2^32 */
-void omnifw_odometry_update(const double *params, double pose[3], const long long old[3],
-                            const long long now[3], long long delta[3]);
+/* Odometry._advance_float32: the pose moved by the counts now since old;
+ * params in the order of omnifw_param_names("odometry"), as floats; delta
+ * gets the signed count deltas modulo 2^32 */
+void omnifw_odometry_update(const omnifw_libm *m, const float *params, float pose[3],
+                            const unsigned old[3], const unsigned now[3], int delta[3]);
 /* VelocityEstimator.update, method "delta", in place on V */
-void omnifw_velocity_delta(double k, double a, int filtered, const long long dn[3],
-                           double V[3]);
+void omnifw_velocity_delta(float k, float a, int filtered, const int dn[3], float V[3]);
 /* kinematics.pose_rate_from_wheels: q' = P^-1(theta) V, with kin.S3, kin.TWO_THIRDS */
-void omnifw_pose_rate(double theta, const double V[3], double L, double S3, double K,
-                      double out[3]);
+void omnifw_pose_rate(const omnifw_libm *m, float theta, const float V[3], float L, float S3,
+                      float K, float out[3]);
 
 /* one control job's law: the reference at t, then the controller update */
-void omnifw_control_step(omnifw_ctrl *c, const omnifw_traj *tr, double t,
+void omnifw_control_step(omnifw_ctrl *c, const omnifw_traj *tr, float t,
                          const omnifw_meas *m, omnifw_out *out);
 
 #ifdef __cplusplus

@@ -113,40 +113,40 @@ void omnifw_cal_return(void)
         __asm__ volatile("ebreak");
 }
 
-/* a trajectory from its three pieces (omnifw_traj_new with its nine
- * arguments as three arrays: the calibration passes everything in the eight
+/* a trajectory from its three pieces (omnifw_traj_new with its ten
+ * arguments as arrays: the calibration passes everything in the eight
  * argument registers) */
 omnifw_traj *omnifw_cal_traj(const char *const names[3], const double *const p[3],
-                             const int n[3])
+                             const int n[3], const char *libm)
 {
-    return omnifw_traj_new(names[0], p[0], n[0], names[1], p[1], n[1], names[2], p[2], n[2]);
+    return omnifw_traj_new(names[0], p[0], n[0], names[1], p[1], n[1], names[2], p[2], n[2],
+                           libm);
 }
 
 /* cfg: the odometry's parameters (omnifw_param_names("odometry")), then these */
-enum { CAL_VEL_K, CAL_VEL_A, CAL_FILTERED, CAL_L, CAL_S3, CAL_K23, CAL_N };
+enum { CAL_VEL_K, CAL_VEL_A, CAL_FILTERED, CAL_L, CAL_S3, CAL_K23, CAL_T, CAL_N };
 
 /* one control job of the firmware's control task (firmware/app.py
  * _control_task) from the QEP counts to the wheel voltages: odometry,
- * velocity, pose rate, the reference at t, the controller update.
- * state: pose[3], V[3]; counts: the previous snapshot, replaced by now */
-void omnifw_cal_job(omnifw_ctrl *c, const omnifw_traj *tr, const double *cfg, int nodo,
-                    double *state, long long counts[3], const long long now[3],
-                    omnifw_out *out)
+ * velocity, pose rate, the reference at t, the controller update, with the
+ * controller's libm table. state: pose[3], V[3]; counts: the previous
+ * snapshot, replaced by now */
+void omnifw_cal_job(omnifw_ctrl *c, const omnifw_traj *tr, const float *cfg, int nodo,
+                    float *state, unsigned counts[3], const unsigned now[3], omnifw_out *out)
 {
-    const double *v = cfg + nodo;
-    double t = v[CAL_N];
-    long long d[3];
+    const float *v = cfg + nodo;
+    int d[3];
     omnifw_ref ref;
     omnifw_meas m;
-    omnifw_odometry_update(cfg, state, counts, now, d);
+    omnifw_odometry_update(c->m, cfg, state, counts, now, d);
     for (int i = 0; i < 3; i++)
         counts[i] = now[i];
-    omnifw_velocity_delta(v[CAL_VEL_K], v[CAL_VEL_A], v[CAL_FILTERED] != 0.0, d, state + 3);
+    omnifw_velocity_delta(v[CAL_VEL_K], v[CAL_VEL_A], v[CAL_FILTERED] != 0.0f, d, state + 3);
     for (int i = 0; i < 3; i++) {
         m.pose[i] = state[i];
         m.wheel_speed[i] = state[3 + i];
     }
-    omnifw_pose_rate(state[2], state + 3, v[CAL_L], v[CAL_S3], v[CAL_K23], m.pose_rate);
-    omnifw_traj_at(tr, t, &ref);
+    omnifw_pose_rate(c->m, state[2], state + 3, v[CAL_L], v[CAL_S3], v[CAL_K23], m.pose_rate);
+    omnifw_traj_at(tr, v[CAL_T], &ref);
     omnifw_ctrl_update(c, &ref, &m, out);
 }

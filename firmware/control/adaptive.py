@@ -366,4 +366,5 @@ CONTROLLER_SPECS = (ControllerSpec(
     # P^-T F / alpha, W, m/J/c updates, clip, Euler update (3 states)
     ops=ops_sum(REF_OPS, POLAR_OPS, dict(add=57, mul=89, div=8, cmp=12, neg=3, sin=2, cos=2,
                                          calls=10)),
-    summary="the paper's adaptive polar backstepping law (eq. 13, laws 17-19)"),)
+    summary="the paper's adaptive polar backstepping law (eq. 13, laws 17-19)",
+    latency_cycles=4760),)

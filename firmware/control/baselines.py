@@ -159,11 +159,12 @@ CONTROLLER_SPECS = (
         shared=("model", "wheel_pi"),
         # polar kinematic [14] + wheel PI: Ze, zc, Phi@zc, P@(...), PI, clip, anti-windup
         ops=ops_sum(REF_OPS, POLAR_OPS, dict(add=24, mul=32, cmp=12, sin=2, cos=2, calls=8)),
-        summary="non-adaptive polar kinematic controller [14] + wheel PI"),
+        summary="non-adaptive polar kinematic controller [14] + wheel PI",
+        latency_cycles=4308),
     ControllerSpec(
         name="cartesian", cls=CartesianPIController, gains=CartesianPIGains,
         shared=("model", "wheel_pi"), options=("r_eps",),
         # Cartesian PI [7] + wheel PI: e, qc, P@qc, PI, clip, integrators (6 states)
         ops=ops_sum(REF_OPS, dict(add=31, mul=39, cmp=12, sin=1, cos=1, calls=6)),
-        summary="Cartesian PI controller [7] + wheel PI"),
+        summary="Cartesian PI controller [7] + wheel PI", latency_cycles=4122),
 )

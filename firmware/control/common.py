@@ -33,13 +33,13 @@ recorders turn them into arrays. Robot kinematics (eq. 1, 2, 5) come from
 (measurement, reference, gains, model, state, ``dt``, ``u_max``) is rounded
 to ``numpy.float32`` on entry and every operation then stays in single
 precision (numpy >= 2 scalar promotion: a Python constant takes the
-``float32`` type of the other operand). A libm call is the double-precision
-function of the single-precision argument, rounded to single
-(``(float) sin((double) x)``): the correctly rounded ``sinf`` except for
-rare double-rounding cases, so it can differ from the target's ``sinf`` in
-the last bit. The reference is evaluated in double precision and then
-rounded, as before. This path is slow (numpy scalars); it exists to measure
-the effect of single precision, not for speed.
+``float32`` type of the other operand). The libm calls are
+:mod:`firmware.float32`'s (the double function of the single argument
+rounded, after the phase wrap for a sine or cosine; the host's ``tanhf``),
+and the reference is the trajectory's single-precision evaluation
+(:meth:`~firmware.trajectory.PolarTrajectory.at_float32`) where it has one.
+This path is slow (numpy scalars): it is the golden model of the C firmware
+(``firmware/c``), which computes the same bits fast.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from firmware import float32 as f32
 from firmware import kinematics as kin
 
 from .params import CHOICE, NUMBER, gains_dataclass, param
@@ -195,12 +196,9 @@ class Arith:
             self.sin, self.cos, self.atan2 = math.sin, math.cos, math.atan2
             self.tanh, self.sqrt = math.tanh, math.sqrt
         else:
-            # the double libm result of the single argument, rounded to single
-            self.sin = lambda x: F(math.sin(x))
-            self.cos = lambda x: F(math.cos(x))
-            self.atan2 = lambda y, x: F(math.atan2(y, x))
-            self.tanh = lambda x: F(math.tanh(x))
-            self.sqrt = lambda x: F(math.sqrt(x))
+            # the firmware's float32 libm (firmware.float32: the phase wrap, tanhf)
+            self.sin, self.cos, self.atan2 = f32.sin, f32.cos, f32.atan2
+            self.tanh, self.sqrt = f32.tanh, f32.sqrt
         self.zero, self.one = F(0.0), F(1.0)
         self.pi, self.two_pi = F(math.pi), F(2.0 * math.pi)
 
@@ -221,9 +219,7 @@ def arith(float32: bool | type = False) -> Arith:
     """
     if not (float32 is True or float32 is np.float32):
         return _F64
-    if type(np.float32(1.0) * 1.5) is not np.float32:
-        raise ValueError(f"float32=True needs numpy >= 2 (NEP 50 scalar promotion), "
-                         f"found numpy {np.__version__}")
+    f32.check_promotion()
     return _F32
 
 
@@ -452,12 +448,16 @@ class Controller:
         return out
 
     def _ref(self, t):
-        """The reference at ``t`` as 3-tuples of the controller's type."""
-        ref = self._at(float(t))
+        """The reference at ``t`` as 3-tuples of the controller's type (in single
+        precision: the reference's own float32 evaluation at ``t`` rounded,
+        where it has one; else its double values rounded)."""
         if not self.float32:
-            return ref
+            return self._at(float(t))
+        at32 = getattr(self.reference, "at_float32", None)
+        if at32 is not None and getattr(self.reference, "_float32_pieces", False):
+            return at32(t)
         F = self.num.F
-        return tuple(tuple(F(v) for v in part) for part in ref)
+        return tuple(tuple(F(v) for v in part) for part in self._at(float(t)))
 
     def _meas(self, meas: Measurement):
         """``(x, y, theta), (x', y', theta')`` of the controller's type."""

@@ -60,6 +60,7 @@ from __future__ import annotations
 import numpy as np
 
 from firmware import kinematics as kin
+from firmware.cost import NIOS2F_FPH2_50MHZ
 
 from .common import (NAN3, POLAR_OPS, REF_OPS, Controller, ControlOutput, Diagnostics,
                      Measurement, ModelParams, PolarMeasure, ops_sum)
@@ -73,6 +74,11 @@ __all__ = ["ImprovedGains", "ImprovedAdaptiveController", "sampled_gain_bound",
            "loop_matrix", "ABLATIONS", "CONTROLLER_SPECS"]
 
 #: the switchable changes (ImprovedGains boolean fields)
+#: the control job's latency (release to DAC write) the co-simulation measures
+#: for this law with the shipped firmware and its calibrated cost, cycles
+#: (ControllerSpec.latency_cycles; tests/test_app.py ties it to the co-simulation)
+LATENCY_CYCLES = 8418
+
 ABLATIONS = ("dcal", "keep_damping", "friction", "physical_robust", "projection",
              "anti_windup", "governor", "transient_freeze")
 
@@ -166,8 +172,9 @@ class ImprovedGains:
     bound_margin: float = param(0.5, NUMBER, gt=0, le=1,
                                 doc="Fraction of the sampled-loop bound the total velocity "
                                     "gain may use.")
-    bound_latency: float = param(122e-6, NUMBER, ge=0, unit="s",
-                                 doc="Output latency the bound is derived for.")
+    bound_latency: float = param(LATENCY_CYCLES / NIOS2F_FPH2_50MHZ.clock_hz, NUMBER, ge=0,
+                                 unit="s", doc="Output latency the bound is derived for "
+                                               "(default: the law's co-simulated latency).")
     bound_tau: float = param(0.0, NUMBER, ge=0, unit="s",
                              doc="Velocity low-pass the bound is derived for.")
     v_resolution: float = param(0.008, NUMBER, gt=0, unit="m/s",
@@ -456,4 +463,5 @@ CONTROLLER_SPECS = (ControllerSpec(
     # P^-T F / alpha, clip, 5 updates, projection (5 clamps)
     ops=ops_sum(REF_OPS, POLAR_OPS, dict(add=110, mul=150, div=12, sqrt=1, cmp=30, neg=6,
                                          sin=4, cos=4, calls=12)),
-    summary="the redesigned adaptive law for the sampled loop (docs/controller.md)"),)
+    summary="the redesigned adaptive law for the sampled loop (docs/controller.md)",
+    latency_cycles=LATENCY_CYCLES),)

@@ -64,6 +64,13 @@ class ControllerSpec:
         scenario table).
     summary : str
         One line for listings.
+    latency_cycles : int or None
+        The control job's latency (the timer's release to the DAC write) the
+        co-simulation measures for this law with the shipped firmware and its
+        calibrated cost (``firmware/calibration.json``), CPU cycles; the
+        sampled mode's default output delay and, for the improved law, the
+        latency its sampled-loop bound is derived for. ``tests/test_app.py``
+        requires it of the co-simulation to the cycle. None: not measured.
     """
     name: str
     cls: type
@@ -72,6 +79,7 @@ class ControllerSpec:
     shared: tuple = ("model",)
     options: tuple = ()
     summary: str = ""
+    latency_cycles: int | None = None
 
     def __post_init__(self):
         from .common import SHARED_SECTIONS, Controller
@@ -94,6 +102,10 @@ class ControllerSpec:
         if unknown:
             raise ValueError(f"controller {self.name!r}: shared = {self.shared!r}, expected "
                              f"some of {sorted(SHARED_SECTIONS)}")
+        if self.latency_cycles is not None and not (
+                isinstance(self.latency_cycles, int) and self.latency_cycles > 0):
+            raise ValueError(f"controller {self.name!r}: latency_cycles = "
+                             f"{self.latency_cycles!r}, expected an integer > 0 or None")
         object.__setattr__(self, "ops", dict(self.ops))
         object.__setattr__(self, "shared", tuple(self.shared))
         object.__setattr__(self, "options", tuple(self.options))
