@@ -33,7 +33,7 @@ def compare(scenario: str, law: str, duration: float) -> dict:
     sc = load_scenario(scenario)
     py32 = dataclasses.replace(sc, gains={**sc.gains, law: dict(sc.gains[law], float32=True)})
     dur = min(duration, sc.duration)
-    a, _ = run_case_cosim(py32, py32.cases[0], law, dur)
+    a, _ = run_case_cosim(py32, py32.cases[0], law, dur, firmware="python")
     b, _ = run_case_cosim(sc, sc.cases[0], law, dur, firmware="c")
     cycles = all(np.array_equal(a[k], b[k]) for k in ("release_cycle", "snap_cycle",
                                                       "dac_cycle"))
