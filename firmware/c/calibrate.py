@@ -83,7 +83,7 @@ import tarfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from firmware.cost import NIOS2F_FPH2_50MHZ, CpuCost, hand_counts
+from firmware.cost import CALIBRATION, NIOS2F_FPH2_50MHZ, CpuCost, hand_counts
 
 from .build import CFLAGS, HEADERS, HERE, SOURCES, source_hash
 
@@ -91,8 +91,6 @@ __all__ = ["CalibrationUnavailable", "toolchain", "build_target", "Target", "Pri
            "Replay", "calibrate", "check", "CALIBRATION", "LIBM_POINTS"]
 
 ROOT = HERE.parent.parent
-#: the generated table
-CALIBRATION = ROOT / "firmware" / "calibration.json"
 #: the cross compiler's prefix (``$OMNIFW_CROSS`` overrides)
 CROSS = os.environ.get("OMNIFW_CROSS", "riscv64-unknown-elf-")
 ARCH = ("-march=rv32imf", "-mabi=ilp32f")
@@ -114,7 +112,7 @@ NEWLIB_LIBM = (
     "math/s_floor.c", "common/s_scalbn.c", "common/s_copysign.c", "math/e_pow.c",
     "math/w_pow.c", "math/e_sqrt.c", "math/w_sqrt.c", "math/e_atan2.c", "math/w_atan2.c",
     "math/s_atan.c", "common/s_nan.c", "common/math_err.c",
-    # powf (the float32 variant's trajectory)
+    # powf (a what-if build that calls it)
     "math/ef_pow.c", "math/wf_pow.c", "common/sf_nan.c",
 )
 NEWLIB_FLAGS = ("-std=gnu99", "-fno-builtin", "-D_IEEE_LIBM")
@@ -128,8 +126,8 @@ RUNTIME_FLAGS = ("-ffreestanding", "-fno-tree-loop-distribute-patterns")
 #: the firmware the co-simulation charges). A what-if build is one more entry.
 VARIANTS = {"c": ""}
 
-#: the float32 variant's own flags (its constants single too: 0.5 * x stays a float
-#: multiply)
+#: a what-if build's own flags (e.g. one that makes every double a float: its
+#: constants single too, so 0.5 * x stays a float multiply)
 VARIANT_FLAGS = ("-fsingle-precision-constant",)
 
 #: libm functions priced alone at these arguments (rad; atan2: y, x)
