@@ -73,13 +73,14 @@ from .runner import Progress, RunFolder, describe_error, gc_paused
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult", "FIRMWARES",
-           "DEFAULT_FIRMWARE",
+           "DEFAULT_FIRMWARE", "resolve_firmware",
            "firmware_controller"]
 
 #: what computes the control law in the co-simulated firmware (``--firmware``)
 FIRMWARES = ("python", "c")
-#: the firmware a co-simulation runs unless told: the C build, single precision,
-#: the code the cost model's calibration measured (``--firmware python`` runs the
+#: the firmware a co-simulation runs unless told (``firmware=None``): the C
+#: build, single precision, the code the cost model's calibration measured, for
+#: a law the C has (:func:`resolve_firmware`; ``--firmware python`` runs the
 #: readable double-precision model of it, charged the same cycles)
 DEFAULT_FIRMWARE = "c"
 
@@ -113,6 +114,36 @@ def _check_firmware(firmware, *, load=False):
     return firmware
 
 
+def _c_laws() -> list:
+    """The controllers the C firmware (``firmware/c``) has a build of; none
+    where the C library cannot be built."""
+    from firmware.c import CBuildError, library
+    try:
+        return library().omnifw_controllers().decode().split(";")
+    except CBuildError:
+        return []
+
+
+def resolve_firmware(firmware, controller: str) -> str:
+    """The firmware a run of ``controller`` runs: ``firmware`` as asked (one of
+    :data:`FIRMWARES`; ``"c"`` for a law the C has no build of is a
+    :class:`UserError`), or for ``None`` :data:`DEFAULT_FIRMWARE` where the C has
+    the law, else ``"python"`` (a controller added in Python only, or no C
+    compiler: a note on standard error says so)."""
+    if firmware is not None:
+        _check_firmware(firmware, load=True)
+        if firmware == "c" and controller not in _c_laws():
+            raise UserError(f"firmware: the C firmware has no build of controller "
+                            f"{controller!r} (firmware/c has {_c_laws()}); run it with "
+                            f"--firmware python")
+        return firmware
+    if controller in _c_laws():
+        return DEFAULT_FIRMWARE
+    print(f"note: controller {controller!r} has no C build (firmware/c) or the C firmware "
+          f"cannot be built: the Python firmware runs it", file=sys.stderr)
+    return "python"
+
+
 def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: float,
                         params: dict):
     """The controller the firmware runs: the Python law (``"python"``, as
@@ -128,7 +159,7 @@ def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: f
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None, app_config=None,
-                   inject=None, firmware=DEFAULT_FIRMWARE, link=None) -> tuple[dict, dict]:
+                   inject=None, firmware=None, link=None) -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
@@ -141,11 +172,13 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     firmware's :class:`firmware.app.AppConfig`. ``inject`` (the fault campaign,
     :mod:`cosim.faults`): ``inject.arm(side, app, hal)`` before the firmware
     starts, ``inject.period(t)`` after every control period. ``firmware``:
-    :data:`FIRMWARES` (:func:`firmware_controller`). ``link``: a
+    one of :data:`FIRMWARES` (:func:`firmware_controller`), or None for the
+    default (:func:`resolve_firmware`). ``link``: a
     :class:`cosim.pc_link.LinkIO` (the TCP bridge, a replay): the firmware runs
     its PC link (``app_config`` gives its settings) and the loop calls
     ``link.period`` at every control-period boundary.
     """
+    firmware = resolve_firmware(firmware, controller)
     hw = _check_dac(hw or sc.hardware)
     clock, rate = hw.clock_hz, hw.control_hz
     period = clock // rate
@@ -282,7 +315,7 @@ def _assemble(truth, fw):
 
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
-              progress=True, cases=None, firmware=DEFAULT_FIRMWARE, link=None,
+              progress=True, cases=None, firmware=None, link=None,
               token=None, token_sha256=None) -> CoSimResult:
     """Co-simulate a scenario and write its run folder (see the module docs).
 
@@ -294,7 +327,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     one case is run (the first, or ``cases[0]``) and the run folder gets
     ``link.jsonl`` (every frame in and out, with its cycle).
     """
-    _check_firmware(firmware, load=True)
+    if firmware is not None:
+        _check_firmware(firmware)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if link is None and sc.link.get("enabled"):
         from .pc_link import LinkIO
@@ -307,6 +341,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
     if backend not in BACKENDS:
         raise UserError(f"backend {backend!r}, expected one of {sorted(BACKENDS)}")
+    firmware = resolve_firmware(firmware, controller)
     hw = _check_dac(with_rates(sc, clock_hz, control_hz))
     duration = sc.duration if duration is None else check_seconds(duration)
     if waves:
@@ -602,10 +637,11 @@ def add_parser(subparsers):
                    help="controller (default: the scenario's)")
     p.add_argument("--backend", choices=sorted(BACKENDS), default="model",
                    help="hardware backend (default: model)")
-    p.add_argument("--firmware", choices=FIRMWARES, default=DEFAULT_FIRMWARE,
+    p.add_argument("--firmware", choices=FIRMWARES, default=None,
                    help="what computes the firmware's control job: its C build (firmware/c/, "
                         "single precision, what the cost model measured) or the Python "
-                        f"model of it in double precision (default: {DEFAULT_FIRMWARE})")
+                        f"model of it in double precision (default: {DEFAULT_FIRMWARE} for a "
+                        "law the C has, else python)")
     p.add_argument("--clock-hz", type=positive_int, default=None,
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
     p.add_argument("--control-hz", type=positive_int, default=None,

@@ -322,3 +322,24 @@ def test_the_cost_model_charges_the_registry_ops_either_way():
     _, rc = run_case_cosim(sc, sc.cases[0], "polar", 0.05, firmware="c")
     assert rp["latency_cycles_max"] == rc["latency_cycles_max"] > sum(
         REGISTRY["polar"].ops.values())
+
+
+def test_the_default_firmware_is_the_c_where_it_has_the_law(monkeypatch, capsys, tmp_path):
+    from cosim import run as R
+    from cosim.args import UserError
+    assert R.resolve_firmware(None, "improved") == "c"
+    assert R.resolve_firmware("python", "improved") == "python"
+    # a controller added in Python only: the default falls back, with a note
+    monkeypatch.setattr(R, "_c_laws", lambda: ["adaptive"])
+    assert R.resolve_firmware(None, "mine") == "python"
+    assert "note: controller 'mine' has no C build" in capsys.readouterr().err
+    with pytest.raises(UserError, match=r"^firmware: the C firmware has no build of controller "
+                                        r"'mine' \(firmware/c has \['adaptive'\]\); run it "
+                                        r"with --firmware python$"):
+        R.resolve_firmware("c", "mine")
+    # and a run of such a law says which firmware ran it
+    out = tmp_path / "run"
+    assert main(["run", "limacon", "--controller", "polar", "--duration", "0.01", "--out",
+                 str(out), "--quiet", "--no-ideal"]) == 0
+    import json
+    assert json.loads((out / "metrics.json").read_text())["control_code"] == "python"

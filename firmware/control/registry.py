@@ -15,7 +15,9 @@ Adding a controller: a module ``firmware/control/<mine>.py`` with a
 with :func:`~firmware.control.params.gains_dataclass`, and
 ``CONTROLLER_SPECS = (ControllerSpec(...),)``; optionally a
 ``[controller.<name>]`` table in a scenario (missing keys take the gains'
-defaults). Nothing else names it.
+defaults). Nothing else names it. It co-simulates in the Python firmware,
+charged its ``ops`` (the C firmware, the co-simulation's default, runs the
+laws it has a build of: ``firmware/c``, measured by ``make calibrate``).
 """
 
 from __future__ import annotations
