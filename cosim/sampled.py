@@ -1,12 +1,16 @@
 """Implementation-faithful fast mode: the firmware's measurement and output
 chain without the RTL.
 
-``omnisopc sampled SCENARIO [--controller NAME] [--duration S]
-[--latency S|sample] [--velocity-tau S] [--seed N] [--out DIR] [--validate]
-[--quiet]`` (or ``python -m cosim.sampled``)
+``omnisopc sampled SCENARIO [--controller NAME] [--firmware c|python]
+[--duration S] [--latency S|law|sample] [--velocity-tau S] [--seed N]
+[--out DIR] [--validate] [--quiet]`` (or ``python -m cosim.sampled``)
 
 What the controller sees and does at every control sample ``t_k = k T``
-(``T = 1 / hardware.control_hz``), built like :mod:`firmware.app`:
+(``T = 1 / hardware.control_hz``), built as :mod:`firmware.app` builds it
+(:func:`firmware.app.dead_reckoning`, :func:`cosim.run.firmware_controller`),
+by the firmware the co-simulation runs: the C build in single precision by
+default, the Python one in double with ``--firmware python``
+(:func:`cosim.run.resolve_firmware`):
 
 1. **Encoder counts**: ``n_i = floor(psi_i * counts_per_wheel_rev / 2 pi)``
    from the plant's wheel angle (an ideal x4 decoder; the initial phase of
@@ -23,8 +27,8 @@ What the controller sees and does at every control sample ``t_k = k T``
    :meth:`firmware.drivers.dac.DAC.volts_to_value`), converted back to motor
    volts and clamped to the drive rails (``cosim.analog``).
 6. **Latency**: the new voltages reach the motors ``latency`` after ``t_k``
-   (default 122 µs, the control job's measured release-to-LDAC span on the
-   co-simulated SoPC; ``"sample"``: one full period); until then the previous
+   (default ``"law"``: the law's co-simulated release-to-DAC latency,
+   :func:`law_latency`; ``"sample"``: one full period); until then the previous
    voltages hold.  The plant is integrated by RK4 (:func:`cosim.plant.step`,
    exact payload breakpoints) on ``[t_k, t_k + latency]`` and
    ``[t_k + latency, t_{k+1}]``.
@@ -56,14 +60,15 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware.control import Measurement, make_controller
-from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_rate_from_wheels
+from firmware.app import AppConfig, dead_reckoning
+from firmware.control import Measurement
 
 from . import plant as pl
 from .ideal import _alloc, _record
 from .args import UserError, check_seconds, nonneg_int, nonneg_seconds, or_word, out_folder, \
     seconds
 from .metrics import run_metrics
+from .run import FIRMWARES, firmware_controller, resolve_firmware, run_case_cosim
 from .runner import Progress, RunFolder, describe_error, gc_paused, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -123,6 +128,10 @@ class SampledLoop:
     quantize : bool
         False: exact pose and pose rate, unquantised output (ideal-mode
         measurements with the latency kept) -- for ablations.
+
+    The dead reckoning is the firmware's of the controller's kind: the C's
+    for a :class:`firmware.c.CController`, the Python's (of the controller's
+    precision) for a Python law.
     """
 
     def __init__(self, sc: Scenario, case, ctrl, *, latency=DEFAULT_LATENCY,
@@ -133,15 +142,16 @@ class SampledLoop:
         self.sc, self.ctrl, self.quantize = sc, ctrl, bool(quantize)
         self.params = sc.plant
         self._step = pl.native(sc.plant).step     # pl.step, in C++ (bit-identical)
-        op = OdometryParams(L=sc.plant.L, R=sc.plant.R, counts_per_rev=hw.counts_per_rev,
-                            gear_ratio=float(hw.gear_ratio))
-        self.cpw = op.counts_per_wheel_rev
+        cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0),
+                                      velocity_tau=velocity_tau)
+        self.code = _code_of(ctrl)
+        self.odo, self.vel, self._pose_rate = dead_reckoning(
+            cfg, code=self.code, float32=bool(getattr(ctrl, "float32", False)))
+        self.cpw = self.odo.params.counts_per_wheel_rev
         self.x = pl.initial_state(case.pose0, params=sc.plant)
         rng = random.Random(seed)
         self.x[6:9] = [rng.random() * 2 * np.pi / self.cpw for _ in range(3)]
-        self.odo = Odometry(op, case.pose0)
         self.odo.reset(case.pose0, self._counts())
-        self.vel = VelocityEstimator(op, self.T, method="delta", tau=velocity_tau)
         self.gain = hw.u_max / hw.dac_vref
         self.lsb = hw.dac_vref / (1 << (hw.dac_bits - 1))
         self.lo, self.hi = -(1 << (hw.dac_bits - 1)), (1 << (hw.dac_bits - 1)) - 1
@@ -166,7 +176,7 @@ class SampledLoop:
         for sample on a co-simulated run)."""
         pose = self.odo.update(counts)
         V = self.vel.update(self.odo.last_delta)
-        rate = pose_rate_from_wheels(pose[2], V, self.sc.plant.L)
+        rate = self._pose_rate(pose[2], V, self.sc.plant.L)
         return Measurement(np.array(pose), np.array(rate), np.array(V))
 
     def dac_values(self, U) -> list:
@@ -203,6 +213,12 @@ class SampledLoop:
         return t, x, meas, out, Ua
 
 
+def _code_of(ctrl) -> str:
+    """``"c"`` for a controller the C firmware computes, else ``"python"``."""
+    from firmware.c import CController
+    return "c" if isinstance(ctrl, CController) else "python"
+
+
 #: telemetry beyond the ideal mode's (:func:`cosim.ideal._alloc`)
 _KEYS3 = ("odo_pose", "odo_rate", "wheel_speed_est", "U_applied")
 
@@ -210,10 +226,12 @@ _KEYS3 = ("odo_pose", "odo_rate", "wheel_speed_est", "U_applied")
 def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
                      latency=DEFAULT_LATENCY, velocity_tau: float = 0.0, seed: int = 0,
                      quantize: bool = True, params: dict | None = None, progress=None,
-                     sink=None) -> dict:
+                     sink=None, firmware=None) -> dict:
     """Run one case in sampled mode; return its telemetry.
 
     ``params`` overrides controller parameters (``make_controller`` keywords).
+    ``firmware``: as the co-simulation's (:func:`cosim.run.resolve_firmware`;
+    None: the C where it has the law).
     ``sink`` (a list) receives ``(telemetry, done)`` up front, ``done[0]`` the
     number of samples recorded, so that a caller can save a partial run.
     """
@@ -221,7 +239,8 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
     n = int(round(duration / dt))
     kw = sc.controller_params(controller)
     kw.update(params or {})
-    ctrl = make_controller(controller, case.reference, dt, sc.hardware.u_max, **kw)
+    ctrl = firmware_controller(resolve_firmware(firmware, controller), controller,
+                               case.reference, dt, sc.hardware.u_max, kw)
     loop = SampledLoop(sc, case, ctrl, latency=latency, velocity_tau=velocity_tau, seed=seed,
                        quantize=quantize)
     tel = _alloc(n)
@@ -248,7 +267,7 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
 def run_sampled(scenario: Scenario | str, controller: str | None = None, *, duration=None,
                 out=None, latency=DEFAULT_LATENCY, velocity_tau: float = 0.0, seed: int = 0,
                 quantize: bool = True, params: dict | None = None, cases=None,
-                progress: bool = True) -> dict:
+                progress: bool = True, firmware=None) -> dict:
     """Run a scenario (all or the selected cases) in sampled mode.
 
     Returns the metrics dict (as :func:`cosim.ideal.run_ideal`'s
@@ -262,7 +281,8 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
         raise ScenarioError(f"controller {controller!r}, expected one of {list(CONTROLLER_NAMES)}")
     duration = sc.duration if duration is None else check_seconds(duration)
     velocity_tau = check_seconds(velocity_tau, "velocity_tau", zero=True)
-    check_latency(latency, sc.hardware.dt)
+    check_latency(latency, sc.hardware.dt, controller, sc.hardware.clock_hz)
+    firmware = resolve_firmware(firmware, controller)
     sel = list(sc.cases) if cases is None else [sc.cases[i] for i in cases]
     labels = [c.label or "main" for c in sel]
     head = {"scenario": sc.name, "controller": controller, "mode": "sampled",
@@ -272,7 +292,9 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
     options = {"mode": "sampled", "controller": controller, "duration": duration,
                "latency": latency, "velocity_tau": velocity_tau, "seed": seed,
                "quantize": bool(quantize), "params": dict(params or {}),
-               "control_hz": sc.hardware.control_hz, "cases": labels}
+               "control_hz": sc.hardware.control_hz, "cases": labels,
+               "control_code": firmware}
+    head["control_code"] = firmware
     folder = RunFolder(out, head, sc.raw.get("_text", ""), options)
     tels = []
     error = None
@@ -287,7 +309,7 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
                                              velocity_tau=velocity_tau, seed=seed + i,
                                              quantize=quantize, params=params,
                                              progress=prog if prog.active else None,
-                                             sink=sink))
+                                             sink=sink, firmware=firmware))
             except BaseException:
                 if sink:
                     tel, done = sink
@@ -323,8 +345,10 @@ def _window_metrics(tel, u_max, t_from=0.0):
 
 def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed: int = 0,
              case: int = 0, latency=DEFAULT_LATENCY, velocity_tau: float = 0.0,
-             cosim_tel: dict | None = None, sampled_tel: dict | None = None) -> dict:
-    """Sampled mode vs the co-simulation (model backend) on one case.
+             cosim_tel: dict | None = None, sampled_tel: dict | None = None,
+             firmware=None) -> dict:
+    """Sampled mode vs the co-simulation (model backend) on one case, both
+    with ``firmware`` (:func:`cosim.run.resolve_firmware`).
 
     Returns both sets of window metrics, and the RMS and max over the window
     of the difference of the true positions (m) and of the commanded voltages
@@ -336,14 +360,13 @@ def validate(sc: Scenario | str, controller: str, duration: float = 2.0, *, seed
     check_validate(sc, duration)
     if not 0 <= case < len(sc.cases):
         raise ScenarioError(f"case {case!r}, expected 0..{len(sc.cases) - 1}")
+    firmware = resolve_firmware(firmware, controller)
     if cosim_tel is None:
-        from .run import run_case_cosim
-        # the Python firmware: the sampled mode is its chain (double precision)
         cosim_tel, _ = run_case_cosim(sc, sc.cases[case], controller, duration, backend="model",
-                                      seed=seed, firmware="python")
+                                      seed=seed, firmware=firmware)
     st = sampled_tel if sampled_tel is not None else run_case_sampled(
         sc, sc.cases[case], controller, duration, latency=latency, velocity_tau=velocity_tau,
-        seed=seed)
+        seed=seed, firmware=firmware)
     n = min(len(st["t"]), len(cosim_tel["t"]))
     # cosim truth row k is at the end of period k; sampled row k at its start
     xs = np.asarray(st["x"])[1:n]
@@ -361,6 +384,9 @@ def _arguments(p):
     p.add_argument("scenario", help="scenario path or shipped name (e.g. archimedes)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
                    help="controller (default: the scenario's)")
+    p.add_argument("--firmware", choices=FIRMWARES, default=None,
+                   help="the firmware's chain: its C build (single precision) or the Python "
+                        "one (double) (default: the C for a law it has, as the co-simulation)")
     p.add_argument("--duration", type=seconds, default=None, help="simulated time, s")
     p.add_argument("--latency", type=or_word(or_word(nonneg_seconds, "sample", "sample"),
                                               "law", "law"),
@@ -386,8 +412,10 @@ def _run(a) -> int:
     out = a.out or Path("runs") / f"{sc.name}-{controller}-sampled"
     if a.validate:       # its minimum length, checked before the run
         check_validate(sc, sc.duration if a.duration is None else a.duration)
+    firmware = resolve_firmware(a.firmware, controller)
     m = run_sampled(sc, controller, duration=a.duration, out=out, latency=a.latency,
-                    velocity_tau=a.velocity_tau, seed=a.seed, progress=not a.quiet)
+                    velocity_tau=a.velocity_tau, seed=a.seed, progress=not a.quiet,
+                    firmware=firmware)
     tels = m.pop("telemetry")
     s = m["steady"]
     line = (f"{out}: {m['scenario']}/{m['controller']} sampled: steady rms {s['rms_pos_err']} "
@@ -396,7 +424,7 @@ def _run(a) -> int:
             f"{m['final_c_hat']}, wall {m['wall_time_s']:.1f} s")
     if a.validate:
         v = validate(sc, controller, m["duration"], seed=a.seed, latency=a.latency,
-                     velocity_tau=a.velocity_tau, sampled_tel=tels[0])
+                     velocity_tau=a.velocity_tau, sampled_tel=tels[0], firmware=firmware)
         m["validation"] = v
         write_json(Path(out) / "metrics.json", m)
         line += (f"; vs co-simulation (case 0, {v['samples']} samples): position diff rms "

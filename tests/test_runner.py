@@ -37,9 +37,9 @@ def _ideal(out, controller="cartesian", duration=0.05):
                            progress=False, plots=False)
 
 
-def _sampled(out, controller="improved", duration=0.05):
+def _sampled(out, controller="improved", duration=0.05, **kw):
     return sampled.run_sampled("archimedes", controller, duration=duration, out=out,
-                               latency="sample", seed=4, progress=False)
+                               latency="sample", seed=4, progress=False, **kw)
 
 
 MODES = {
@@ -116,11 +116,12 @@ def _flaky_factory(after):
 @pytest.mark.parametrize("mode", sorted(MODES))
 def test_a_failing_run_leaves_the_error_and_the_periods_done(mode, tmp_path, monkeypatch):
     fn, _ = MODES[mode]
-    module = {"ideal": ideal, "sampled": sampled, "cosim": run}[mode]
+    # (the sampled mode builds its controller as the co-simulation does)
+    module = {"ideal": ideal, "sampled": run, "cosim": run}[mode]
     monkeypatch.setattr(module, "make_controller", _flaky_factory(4))
     out = tmp_path / mode
-    # (the fault is in the Python law: the co-simulation runs the Python firmware)
-    kw = {"firmware": "python"} if mode == "cosim" else {}
+    # (the fault is in the Python law: the firmware that runs it is the Python one)
+    kw = {"firmware": "python"} if mode != "ideal" else {}
     with pytest.raises(RuntimeError, match="fault injected"):
         fn(out, **kw)
     m = json.loads((out / "metrics.json").read_text())
@@ -194,20 +195,23 @@ def test_sampled_validate_from_the_command_line(tmp_path, capsys):
     assert v["U_diff_rms"] < 1.0 and v["U_diff_max"] < 5.0
 
 
-def test_sampled_measurement_chain_is_the_firmwares_sample_for_sample():
+@pytest.mark.parametrize("firmware", ["c", "python"])
+def test_sampled_measurement_chain_is_the_firmwares_sample_for_sample(firmware):
     """Same QEP counts in as the firmware on the co-simulated SoPC got: the same
-    pose, pose rate, wheel speeds and DAC requests out, bit for bit."""
+    pose, pose rate, wheel speeds and DAC requests out, bit for bit, with
+    either firmware (the sampled loop takes the dead reckoning of its
+    controller's kind: the C's, single precision, or the Python's, double)."""
     sc = load_scenario("limacon")
     hw = replace(sc.hardware, clock_hz=CLOCK, control_hz=RATE)
     sc = replace(sc, hardware=hw)
     case = sc.cases[0]
-    # the Python firmware: the sampled chain is its (double precision)
-    tel, _ = run.run_case_cosim(sc, case, "improved", 0.4, hw=hw, seed=3, firmware="python")
+    tel, _ = run.run_case_cosim(sc, case, "improved", 0.4, hw=hw, seed=3, firmware=firmware)
     counts = tel["counts"]
     assert np.all(np.ptp(counts, axis=0) > 100)          # the wheels turn
-    ctrl = make_controller("improved", case.reference, hw.dt, hw.u_max,
-                           **sc.controller_params("improved"))
+    ctrl = run.firmware_controller(firmware, "improved", case.reference, hw.dt, hw.u_max,
+                                   sc.controller_params("improved"))
     loop = sampled.SampledLoop(sc, case, ctrl, seed=3)
+    assert loop.code == firmware
     loop.odo.reset(tel["odo_pose"][0], counts[0])
     for k in range(1, len(counts)):
         meas = loop.measure_counts(counts[k])
