@@ -73,7 +73,7 @@ from .runner import Progress, RunFolder, describe_error, gc_paused
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult", "FIRMWARES",
-           "DEFAULT_FIRMWARE", "resolve_firmware",
+           "DEFAULT_FIRMWARE", "resolve_firmware", "case_config",
            "firmware_controller"]
 
 #: what computes the control law in the co-simulated firmware (``--firmware``)
@@ -144,6 +144,14 @@ def resolve_firmware(firmware, controller: str) -> str:
     return "python"
 
 
+def case_config(sc: Scenario, case, hw=None, **overrides) -> AppConfig:
+    """The firmware's :class:`firmware.app.AppConfig` for a case of a scenario:
+    its hardware (``hw``, default the scenario's), the robot's geometry and
+    the case's start pose, with ``overrides`` of its fields."""
+    return AppConfig.from_hardware(hw or sc.hardware, L=sc.plant.L, R=sc.plant.R,
+                                   pose0=tuple(case.pose0), **overrides)
+
+
 def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: float,
                         params: dict):
     """The controller the firmware runs: the Python law (``"python"``, as
@@ -208,9 +216,8 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         hal = HAL(side, be.memory_map if be is not None else memory_map(config))
         ctrl = firmware_controller(firmware, controller, case.reference, 1.0 / rate, hw.u_max,
                                    sc.controller_params(controller))
-        cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0),
-                                      **dict(app_config or {}, **({"link": True} if link
-                                                                   else {})))
+        cfg = case_config(sc, case, hw, **dict(app_config or {},
+                                                **({"link": True} if link else {})))
         rebuild = None
         if link is not None:
             params = sc.controller_params(controller)

@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware.app import AppConfig, dead_reckoning
+from firmware.app import dead_reckoning
 from firmware.control import Measurement
 
 from . import plant as pl
@@ -68,7 +68,8 @@ from .ideal import _alloc, _record
 from .args import UserError, check_seconds, nonneg_int, nonneg_seconds, or_word, out_folder, \
     seconds
 from .metrics import run_metrics
-from .run import FIRMWARES, firmware_controller, resolve_firmware, run_case_cosim
+from .run import FIRMWARES, case_config, firmware_controller, resolve_firmware, \
+    run_case_cosim
 from .runner import Progress, RunFolder, describe_error, gc_paused, write_json
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
@@ -142,8 +143,7 @@ class SampledLoop:
         self.sc, self.ctrl, self.quantize = sc, ctrl, bool(quantize)
         self.params = sc.plant
         self._step = pl.native(sc.plant).step     # pl.step, in C++ (bit-identical)
-        cfg = AppConfig.from_hardware(hw, L=sc.plant.L, R=sc.plant.R, pose0=tuple(case.pose0),
-                                      velocity_tau=velocity_tau)
+        cfg = case_config(sc, case, velocity_tau=velocity_tau)
         self.code = _code_of(ctrl)
         self.odo, self.vel, self._pose_rate = dead_reckoning(
             cfg, code=self.code, float32=bool(getattr(ctrl, "float32", False)))

@@ -312,11 +312,10 @@ class App:
             raise ValueError(f"the robot needs 3 QEP and 3 DAC channels, the SoPC has "
                              f"{self.qep.channels} and {self.dac.channels}")
         self.code = code
-        #: the dead reckoning in single precision: with the C, or a float32 controller
-        self.float32 = code == "c" or bool(getattr(controller, "float32", False))
+        # (the dead reckoning of the controller's precision; the C's is single)
         self.odo, self.vel, self._pose_rate = dead_reckoning(
             config, code=code, meter=m if self.job_cycles is None else None,
-            float32=self.float32)
+            float32=bool(getattr(controller, "float32", False)))
         self._irq_timer = self.timer.irq
         self._irq_qep = self.qep.irq
         self._irq_wd = self.wd.irq

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-__all__ = ["F", "PI", "TWO_PI", "wrap_arg", "sin", "cos", "atan2", "tanh", "sqrt",
+__all__ = ["F", "PI", "TWO_PI", "wrap_pi", "wrap_arg", "sin", "cos", "atan2", "tanh", "sqrt",
            "check_promotion"]
 
 F = np.float32
@@ -49,12 +49,16 @@ def check_promotion() -> None:
                          f"found numpy {np.__version__}")
 
 
+def wrap_pi(x):
+    """``x`` (a ``float32``) wrapped to ``[-pi, pi)``: ``(x + pi) % 2 pi - pi``
+    in single precision (numpy's floor modulo, the C's ``omnifw_remainder``)."""
+    return (x + PI) % TWO_PI - PI
+
+
 def wrap_arg(x):
     """A sine's or cosine's argument (a ``float32``) beyond pi taken back to
-    ``[-pi, pi)``: ``(x + pi) % 2 pi - pi`` in single precision (numpy's
-    floor modulo, the C's ``omnifw_remainder``); within ``[-pi, pi]`` ``x``
-    itself."""
-    return (x + PI) % TWO_PI - PI if abs(x) > PI else x
+    ``[-pi, pi)`` (:func:`wrap_pi`); within ``[-pi, pi]`` ``x`` itself."""
+    return wrap_pi(x) if abs(x) > PI else x
 
 
 def sin(x):

@@ -131,23 +131,20 @@ _K23 = kin.TWO_THIRDS
 F32 = f32.F
 
 
-def _normals32(s0, c0, S3):
-    """``(c1, s1, c2, s2)`` of ``kin.wheel_normals_sc`` in single precision, as
-    the C's ``omnifw_wheel_normals``."""
-    return (F32(-0.5) * c0 - S3 * s0, F32(-0.5) * s0 + S3 * c0,
-            F32(-0.5) * c0 + S3 * s0, F32(-0.5) * s0 - S3 * c0)
+def _normals32(theta):
+    """:func:`firmware.kinematics.wheel_normals` of a ``float32`` heading in
+    single precision (:mod:`firmware.float32`'s sine and cosine; the kinematics'
+    constants take the type of the float32 operands), as the C's
+    ``omnifw_wheel_normals``."""
+    return kin.wheel_normals_sc(f32.sin(theta), f32.cos(theta))
 
 
 def pose_rate_float32(theta: float, V, L: float) -> tuple:
     """:func:`pose_rate_from_wheels` in single precision (``omnifw_pose_rate``):
     ``q' = P^-1(theta) V`` of ``float32`` values, returned as Python floats."""
-    S3, K = F32(_S3), F32(_K23)
-    th = F32(theta)
-    v1, v2, v3 = F32(V[0]), F32(V[1]), F32(V[2])
-    s0, c0 = f32.sin(th), f32.cos(th)
-    c1, sn1, c2, sn2 = _normals32(s0, c0, S3)
-    return (float(K * (-s0 * v1 - sn1 * v2 - sn2 * v3)), float(K * (c0 * v1 + c1 * v2 + c2 * v3)),
-            float((v1 + v2 + v3) / (F32(3.0) * F32(L))))
+    q = kin.pose_rate_from_wheels_n(_normals32(F32(theta)), F32(L), F32(V[0]), F32(V[1]),
+                                    F32(V[2]))
+    return (float(q[0]), float(q[1]), float(q[2]))
 
 
 def _wrap_delta(new, old):
@@ -204,7 +201,7 @@ class Odometry:
         p = tuple(float(v) for v in pose)
         if len(p) != 3 or not all(math.isfinite(v) for v in p):
             raise ValueError(f"pose {pose!r}, expected 3 finite numbers")
-        if getattr(self, "float32", False):
+        if self.float32:
             p = tuple(float(F32(v)) for v in p)
         self.x, self.y, self.theta = p
         self.counts = None if counts is None else tuple(int(c) for c in counts)
@@ -249,25 +246,18 @@ class Odometry:
         d1, d2, d3 = _wrap_delta(n1, old[0]), _wrap_delta(n2, old[1]), _wrap_delta(n3, old[2])
         self.last_delta = (d1, d2, d3)
         self.updates += 1
-        k, L, S3, K = F32(self._m_per_count), F32(self._L), F32(_S3), F32(_K23)
+        k, L = F32(self._m_per_count), F32(self._L)
         s1, s2, s3 = k * F32(d1), k * F32(d2), k * F32(d3)
         dth = (s1 + s2 + s3) / (F32(3.0) * L)
         x, y, theta = F32(self.x), F32(self.y), F32(self.theta)
-        scale = None
-        if self.integration == "euler":
-            th = theta
-        else:
-            th = theta + F32(0.5) * dth
+        th = theta if self.integration == "euler" else theta + F32(0.5) * dth
+        dx, dy, _ = kin.pose_rate_from_wheels_n(_normals32(th), L, s1, s2, s3)
+        if self.integration != "midpoint":
+            scale = F32(1.0)
             if self.integration == "arc" and dth != 0:
                 h = F32(0.5) * dth
                 scale = f32.sin(h) / h
-        s0, c0 = f32.sin(th), f32.cos(th)
-        c1, sn1, c2, sn2 = _normals32(s0, c0, S3)
-        dx = K * (-s0 * s1 - sn1 * s2 - sn2 * s3)
-        dy = K * (c0 * s1 + c1 * s2 + c2 * s3)
-        if self.integration != "midpoint":
-            sc = F32(1.0) if scale is None else scale
-            dx, dy = sc * dx, sc * dy
+            dx, dy = scale * dx, scale * dy
         self.x, self.y, self.theta = float(x + dx), float(y + dy), float(theta + dth)
         return (self.x, self.y, self.theta)
 

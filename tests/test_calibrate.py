@@ -82,6 +82,16 @@ def test_figures_come_from_the_table_given():
     assert _price([FMUL(1, 2, 3), FADD(4, 1, 5)], slow)["cycles"] == 17
 
 
+def test_the_priced_figures_are_the_ones_a_cost_table_must_keep():
+    # a cost table that changes a figure the Pricer uses (the instruction classes'
+    # cycles and latencies, the branch outcomes) invalidates the measured jobs:
+    # firmware.cost.INSTRUCTION_FIELDS must name exactly those
+    from firmware.cost import INSTRUCTION_FIELDS
+    used = {f for pair in cal.CLASSES.values() for f in pair if f}
+    used |= {"branch_taken", "branch_not_taken", "branch_mispredict"}
+    assert used == set(INSTRUCTION_FIELDS)
+
+
 def test_branch_predictor_learns():
     # beq x0, x0 at 0x1000 jumps to 0x1008 (taken), twice: a cold counter
     # mispredicts, then the taken counter predicts it

@@ -214,13 +214,18 @@ def _doubles(values):
     return (ctypes.c_double * max(1, len(values)))(*values)
 
 
-def _libm_table(mode: str | None = None) -> int:
-    """The address of the C's libm table ``mode`` (default :data:`DEFAULT_LIBM`,
-    read at the call, so that the tests may set it)."""
+def _libm_mode(mode: str | None) -> str:
+    """``mode`` of :data:`LIBM_MODES` (None: :data:`DEFAULT_LIBM`, read at the
+    call, so that the tests may set it), else ValueError."""
     mode = DEFAULT_LIBM if mode is None else mode
     if mode not in LIBM_MODES:
         raise ValueError(f"libm {mode!r}, expected one of {list(LIBM_MODES)}")
-    return library().omnifw_libm_get(mode.encode())
+    return mode
+
+
+def _libm_table(mode: str | None = None) -> int:
+    """The address of the C's libm table ``mode`` (:func:`_libm_mode`)."""
+    return library().omnifw_libm_get(_libm_mode(mode).encode())
 
 
 class CTrajectory:
@@ -229,9 +234,7 @@ class CTrajectory:
     pieces the C has; :meth:`supports` says whether it can be built."""
 
     def __init__(self, reference, *, libm: str | None = None):
-        libm = DEFAULT_LIBM if libm is None else libm
-        if libm not in LIBM_MODES:
-            raise ValueError(f"libm {libm!r}, expected one of {list(LIBM_MODES)}")
+        libm = _libm_mode(libm)
         if not self.supports(reference):
             raise ValueError(f"reference {reference!r}: the C trajectory has only the pieces "
                              f"of firmware.trajectory (Limacon, Rose, ...), not callables")
@@ -286,12 +289,10 @@ class CController:
     """
 
     def __init__(self, python, *, libm: str | None = None, reference: str = "c"):
-        libm = DEFAULT_LIBM if libm is None else libm
         if not getattr(python, "float32", False):
             raise ValueError(f"CController({python!r}): expected a controller built with "
                              f"float32=True (the C computes in single precision)")
-        if libm not in LIBM_MODES:
-            raise ValueError(f"libm {libm!r}, expected one of {list(LIBM_MODES)}")
+        libm = _libm_mode(libm)
         if reference not in ("c", "python"):
             raise ValueError(f"reference {reference!r}, expected 'c' or 'python'")
         lib = library()

@@ -589,19 +589,6 @@ def _scenario(name):
     return load_scenario(name)
 
 
-def _python_controller(sc, law, case):
-    from firmware.control import make_controller
-    hw = sc.hardware
-    return make_controller(law, case.reference, 1.0 / hw.control_hz, hw.u_max,
-                           **dict(sc.controller_params(law), float32=True))
-
-
-def _app_config(sc, case):
-    from firmware.app import AppConfig
-    return AppConfig.from_hardware(sc.hardware, L=sc.plant.L, R=sc.plant.R,
-                                   pose0=tuple(case.pose0))
-
-
 def record(scenario: str, law: str, seconds: float = RECORD_SECONDS) -> dict:
     """The inputs of every control job of a short co-simulation (model backend,
     C firmware, the cost model's hand counts charged): the QEP counts, the sample cycle, and the first job's pose and
@@ -625,14 +612,17 @@ class Replay:
     :meth:`job` per recorded control period."""
 
     def __init__(self, target: Target, pricer: Pricer, inputs: dict):
-        from firmware.c import CController, param_values
+        from cosim.run import case_config, firmware_controller
+        from firmware.c import param_values
         self.t, self.p = target, pricer
         sc = _scenario(inputs["scenario"])
         case = sc.cases[0]
         law = inputs["law"]
-        py = _python_controller(sc, law, case)
-        self.host = CController(py)                     # the host C build: the check
-        vals = param_values(law, py)
+        hw = sc.hardware
+        # the host C build (the check), as the co-simulation builds it
+        self.host = firmware_controller("c", law, case.reference, 1.0 / hw.control_hz,
+                                        hw.u_max, sc.controller_params(law))
+        vals = param_values(law, self.host.python)
         tg = target
         d = tg.real
         ctrl, *_ = tg.call("omnifw_ctrl_new", tg.cstr(law), tg.put(f"{len(vals)}d", *vals),
@@ -651,7 +641,7 @@ class Replay:
         if not traj:
             raise RuntimeError(f"the emulated omnifw_cal_traj refused {ref!r}")
         from firmware.app import dead_reckoning
-        odo, vel, _ = dead_reckoning(_app_config(sc, case), code="c")
+        odo, vel, rate = dead_reckoning(case_config(sc, case), code="c")
         from firmware import kinematics
         ov = param_values("odometry", odo)
         self.nodo = len(ov)
@@ -667,11 +657,9 @@ class Replay:
         self.clock = inputs["clock_hz"]
         self.inputs = inputs
         # the host C on the same inputs: its odometry and controller
-        self.h_odo, self.h_vel, self.h_rate = odo, vel, None
+        self.h_odo, self.h_vel, self.h_rate = odo, vel, rate
         odo.reset(tuple(inputs["pose0"]), tuple(inputs["counts"][0]))
         vel.V = list(inputs["V0"])
-        from firmware.c import CPoseRate
-        self.h_rate = CPoseRate()
         self.L = sc.plant.L
 
     def job(self, k: int) -> dict:

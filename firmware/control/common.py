@@ -229,7 +229,7 @@ def wrap_angle(a):
     Works on floats, ``numpy.float32`` scalars (single-precision constants)
     and arrays."""
     if isinstance(a, np.float32):
-        return (a + _F32.pi) % _F32.two_pi - _F32.pi
+        return f32.wrap_pi(a)
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
@@ -426,6 +426,9 @@ class Controller:
         self._dt = self.num.F(self.dt)
         self._um = self.num.F(self.u_max)
         self._at = _scalar_reference(reference)
+        #: the reference's own single-precision evaluation, where it has one
+        self._at32 = reference.at_float32 if self.float32 and getattr(
+            reference, "_float32_pieces", False) else None
         self.state = self._initial_state()
 
     def reset(self):
@@ -453,9 +456,8 @@ class Controller:
         where it has one; else its double values rounded)."""
         if not self.float32:
             return self._at(float(t))
-        at32 = getattr(self.reference, "at_float32", None)
-        if at32 is not None and getattr(self.reference, "_float32_pieces", False):
-            return at32(t)
+        if self._at32 is not None:
+            return self._at32(t)
         F = self.num.F
         return tuple(tuple(F(v) for v in part) for part in self._at(float(t)))
 
