@@ -282,6 +282,29 @@ def test_filter_latency():
     sim(t)
 
 
+@pytest.mark.parametrize("old,new", [(4, 1), (4, 2), (1, 4), (3, 0), (2, 5)])
+def test_filter_length_written_while_a_change_is_pending(old, new):
+    """A write of ``ctrl.filt`` at every point of a pending change, RTL and model
+    compared at every edge: the filters decide a cycle ahead with the length
+    the write leaves (the RW port's ``next``). Deciding with the stored length
+    instead (a shorter path, and what random writes never caught) fails here."""
+    async def t(ls):
+        for k in range(8):
+            await ls.write("ctrl", ctrl(filt=old), ch=0)
+            await ls.settle()
+            await ls.write("load", 0, ch=0)
+            ls.set_pins(0, a=1 - ls.p[0][0], b=ls.p[0][1])
+            await ls.tick(k)
+            await ls.write("ctrl", ctrl(filt=new), ch=0)
+            for _ in range(10):
+                rtl = ls.ctx.get(ls.dut.cores[0].pos)
+                assert rtl == ls.model.ch[0].pos & 0xFFFF_FFFF, (k, ls.cycles)
+                await ls.tick()
+            assert abs(await ls.sread("pos", 0)) == 1       # counted, whichever way
+            await ls.read("status", 0)
+    sim(t)
+
+
 # -- position counter ----------------------------------------------------------
 
 def test_max_wrap_flags():
