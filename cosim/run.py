@@ -46,6 +46,7 @@ two counts); the same scenario and seed give bit-identical results.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import random
 import sys
 import time
@@ -69,7 +70,7 @@ from .engine import fill_waves, hardware_side
 from .metrics import run_metrics
 from .args import UserError, check_seconds, check_window, nonneg_int, out_folder, positive_int, \
     seconds, window
-from .runner import Progress, RunFolder, describe_error, gc_paused
+from .runner import Progress, RunFolder, describe_error, gc_paused, profiled, write_profile
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult", "FIRMWARES",
@@ -90,6 +91,8 @@ class CoSimResult:
     out_dir: Path | None
     metrics: dict
     telemetry: list = field(default_factory=list)
+    #: ``--profile``'s summary (:func:`cosim.runner.write_profile`), else None
+    profile: str | None = None
 
 
 def _check_dac(hw):
@@ -167,7 +170,8 @@ def firmware_controller(firmware: str, name: str, reference, dt: float, u_max: f
 def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, backend="model",
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None, app_config=None,
-                   inject=None, firmware=None, link=None) -> tuple[dict, dict]:
+                   inject=None, firmware=None, link=None,
+                   profile=None) -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
@@ -184,7 +188,8 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     default (:func:`resolve_firmware`). ``link``: a
     :class:`cosim.pc_link.LinkIO` (the TCP bridge, a replay): the firmware runs
     its PC link (``app_config`` gives its settings) and the loop calls
-    ``link.period`` at every control-period boundary.
+    ``link.period`` at every control-period boundary. ``profile``: a
+    :class:`cProfile.Profile` enabled around the loop.
     """
     firmware = resolve_firmware(firmware, controller)
     hw = _check_dac(hw or sc.hardware)
@@ -242,7 +247,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                 return app.ctrl.reference.at_scalar(t)
             link.attach(side, config)
         wall0 = time.perf_counter()
-        with gc_paused():
+        with gc_paused(), profiled(profile):
             app.main()
             start = side.now()
             run_until, now, state_into = kernel.run_until, side.now, side.state_into
@@ -323,7 +328,7 @@ def _assemble(truth, fw):
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
               progress=True, cases=None, firmware=None, link=None,
-              token=None, token_sha256=None) -> CoSimResult:
+              token=None, token_sha256=None, profile=False) -> CoSimResult:
     """Co-simulate a scenario and write its run folder (see the module docs).
 
     ``link``: a :class:`cosim.pc_link.LinkIO` (:class:`~cosim.pc_link.TcpBridge`,
@@ -332,7 +337,10 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     enabled``); ``token``: the token a ``hello`` must carry (``token_sha256``:
     its digest, as a replay has it from the recorded options). With the link,
     one case is run (the first, or ``cases[0]``) and the run folder gets
-    ``link.jsonl`` (every frame in and out, with its cycle).
+    ``link.jsonl`` (every frame in and out, with its cycle). ``profile``: the
+    loops run under cProfile, and the folder gets ``profile.txt`` and
+    ``profile.pstats`` (:func:`cosim.runner.write_profile`; the summary is
+    ``CoSimResult.profile``).
     """
     if firmware is not None:
         _check_firmware(firmware)
@@ -385,6 +393,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     figures = _Figures(sc, selected, controller, duration, ideal) if plots else None
     tels, reports = [], []
     error = None
+    prof = cProfile.Profile() if profile else None
     try:
         for i, case in enumerate(selected):
             lab = f"{sc.name}/{controller}/{backend}" + (f"/{firmware}" if other else "") + \
@@ -404,7 +413,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                                           hw=hw, seed=seed + i,
                                           progress=prog if prog.active else None, sink=sink,
                                           waves=rec, firmware=firmware, link=link,
-                                          app_config=link_cfg)
+                                          app_config=link_cfg, profile=prof)
             except BaseException:
                 if len(sink) == 2 and sink[0]["n"]:
                     tels.append(_assemble(sink[0], sink[1].telemetry()))
@@ -443,7 +452,8 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                      hw.u_max)
     elif figures is not None:
         figures.cancel()
-    return CoSimResult(out_dir, m, tels)
+    summary = write_profile(prof, out_dir) if prof is not None else None
+    return CoSimResult(out_dir, m, tels, summary)
 
 
 def _ideal_runs(sc, cases, controller, duration):
@@ -618,7 +628,7 @@ def _cmd(args) -> int:
     scenario = kw.pop("scenario")
     try:
         res = run_cosim(scenario, waves=args.waves, ideal=not args.no_ideal,
-                        progress=not args.quiet, **kw)
+                        progress=not args.quiet, profile=args.profile, **kw)
     finally:
         if kw["link"] is not None:
             kw["link"].close()
@@ -631,6 +641,8 @@ def _cmd(args) -> int:
     print(f"{res.out_dir}: backend {m['backend']}, rms pos err {w.get('rms_pos_err', 0):.4f} m "
           f"(steady {steady}), peak |U| {m.get('peak_abs_U', 0):.1f} V, "
           f"CPU load {cpu:.1f} %, real-time factor {rtf:.3f}x, wall {m['wall_time_s']:.1f} s")
+    if res.profile is not None:
+        print(f"{res.profile}\n(every function: {res.out_dir}/profile.txt, profile.pstats)")
     return 0
 
 
@@ -663,6 +675,10 @@ def add_parser(subparsers):
     p.add_argument("--no-ideal", action="store_true",
                    help="do not run the ideal mode for the overlay plots")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--profile", action="store_true",
+                   help="run the loop under cProfile: where the host's time goes, by part "
+                        "(native engine, C firmware, Python firmware, ...), into the run "
+                        "folder's profile.txt and profile.pstats (slower while it runs)")
     g = p.add_argument_group("the PC link (docs/pc_link.md)")
     g.add_argument("--listen", default=None, metavar="HOST:PORT",
                    help="serve the firmware's link as a TCP endpoint (one client at a time; "

@@ -53,6 +53,7 @@ wheel speeds and DAC requests out, bit for bit).
 from __future__ import annotations
 
 import argparse
+import cProfile
 import math
 import random
 import sys
@@ -70,7 +71,8 @@ from .args import UserError, check_seconds, nonneg_int, nonneg_seconds, or_word,
 from .metrics import run_metrics
 from .run import FIRMWARES, case_config, firmware_controller, resolve_firmware, \
     run_case_cosim
-from .runner import Progress, RunFolder, describe_error, gc_paused, write_json
+from .runner import Progress, RunFolder, describe_error, gc_paused, profiled, write_json, \
+    write_profile
 from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario
 
 __all__ = ["DEFAULT_LATENCY", "law_latency", "SampledLoop", "run_case_sampled", "run_sampled", "validate"]
@@ -226,7 +228,7 @@ _KEYS3 = ("odo_pose", "odo_rate", "wheel_speed_est", "U_applied")
 def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
                      latency=DEFAULT_LATENCY, velocity_tau: float = 0.0, seed: int = 0,
                      quantize: bool = True, params: dict | None = None, progress=None,
-                     sink=None, firmware=None) -> dict:
+                     sink=None, firmware=None, profile=None) -> dict:
     """Run one case in sampled mode; return its telemetry.
 
     ``params`` overrides controller parameters (``make_controller`` keywords).
@@ -234,6 +236,7 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
     None: the C where it has the law).
     ``sink`` (a list) receives ``(telemetry, done)`` up front, ``done[0]`` the
     number of samples recorded, so that a caller can save a partial run.
+    ``profile``: a :class:`cProfile.Profile` enabled around the loop.
     """
     dt = sc.hardware.dt
     n = int(round(duration / dt))
@@ -249,7 +252,7 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
     if sink is not None:
         sink += [tel, done]
     ref_at = case.reference.at_scalar      # reference.at(t).pose without the arrays
-    with gc_paused():
+    with gc_paused(), profiled(profile):
         for k in range(n):
             t, x, meas, out, Ua = loop.step()
             _record(tel, k, t, x, out)
@@ -267,13 +270,15 @@ def run_case_sampled(sc: Scenario, case, controller: str, duration: float, *,
 def run_sampled(scenario: Scenario | str, controller: str | None = None, *, duration=None,
                 out=None, latency=DEFAULT_LATENCY, velocity_tau: float = 0.0, seed: int = 0,
                 quantize: bool = True, params: dict | None = None, cases=None,
-                progress: bool = True, firmware=None) -> dict:
+                progress: bool = True, firmware=None, profile=False) -> dict:
     """Run a scenario (all or the selected cases) in sampled mode.
 
     Returns the metrics dict (as :func:`cosim.ideal.run_ideal`'s
     ``metrics.json``, with ``provenance``) with the telemetry under
     ``"telemetry"``; writes the run folder (:class:`cosim.runner.RunFolder`:
     ``scenario.toml``, ``metrics.json``, ``telemetry.npz``) to ``out`` if given.
+    ``profile``: the loops run under cProfile, and ``out`` gets ``profile.txt``
+    and ``profile.pstats`` (the summary is the result's ``"profile"``).
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     controller = controller or sc.controller
@@ -298,6 +303,7 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
     folder = RunFolder(out, head, sc.raw.get("_text", ""), options)
     tels = []
     error = None
+    prof = cProfile.Profile() if profile else None
     try:
         for i, c in enumerate(sel):
             prog = Progress(f"{sc.name}/{controller} sampled"
@@ -309,7 +315,7 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
                                              velocity_tau=velocity_tau, seed=seed + i,
                                              quantize=quantize, params=params,
                                              progress=prog if prog.active else None,
-                                             sink=sink, firmware=firmware))
+                                             sink=sink, firmware=firmware, profile=prof))
             except BaseException:
                 if sink:
                     tel, done = sink
@@ -324,6 +330,8 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
         m, _ = run_metrics(tels, labels, sc.hardware.u_max, sc.steady_from)
         m = folder.finish(m, tels, labels, error)
     m["telemetry"] = tels
+    if prof is not None and out is not None:
+        m["profile"] = write_profile(prof, out)
     return m
 
 
@@ -403,6 +411,9 @@ def _arguments(p):
                         "seed) and record the sample-by-sample difference under "
                         "'validation' in metrics.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--profile", action="store_true",
+                   help="run the loop under cProfile: where the host's time goes, by part, "
+                        "into the run folder's profile.txt and profile.pstats")
     return p
 
 
@@ -415,8 +426,9 @@ def _run(a) -> int:
     firmware = resolve_firmware(a.firmware, controller)
     m = run_sampled(sc, controller, duration=a.duration, out=out, latency=a.latency,
                     velocity_tau=a.velocity_tau, seed=a.seed, progress=not a.quiet,
-                    firmware=firmware)
+                    firmware=firmware, profile=a.profile)
     tels = m.pop("telemetry")
+    summary = m.pop("profile", None)
     s = m["steady"]
     line = (f"{out}: {m['scenario']}/{m['controller']} sampled: steady rms {s['rms_pos_err']} "
             f"m, max {s['max_pos_err']} m, peak |U| {m['peak_abs_U']:.1f} V, rail-hit "
@@ -431,6 +443,8 @@ def _run(a) -> int:
                  f"{v['pos_diff_rms']:.3g} m, max {v['pos_diff_max']:.3g} m, U diff rms "
                  f"{v['U_diff_rms']:.3g} V, max {v['U_diff_max']:.3g} V")
     print(line)
+    if summary is not None:
+        print(f"{summary}\n(every function: {out}/profile.txt, profile.pstats)")
     return 0
 
 

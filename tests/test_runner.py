@@ -179,6 +179,32 @@ def test_commands_print_one_line_without_a_terminal(tmp_path, capsys):
     assert len(lines) == 2 and "rms pos err" in lines[0] and "sampled: steady rms" in lines[1]
 
 
+@pytest.mark.parametrize("mode", ["run", "sampled"])
+def test_profile_splits_the_loops_time_by_part(mode, tmp_path, capsys):
+    """``--profile``: the loop under cProfile, its own time by part into
+    profile.txt (and the stats for pstats), the groups printed."""
+    import pstats
+    from cosim.runner import PROFILE_GROUPS
+    extra = ["--no-ideal", "--quiet"] if mode == "run" else ["--quiet"]
+    out = tmp_path / mode
+    assert main([mode, "limacon", "--duration", "0.2", "--out", str(out), "--profile",
+                 *extra]) == 0
+    printed = capsys.readouterr().out
+    text = (out / "profile.txt").read_text()
+    shares = {}
+    for label, _ in PROFILE_GROUPS:
+        assert label in printed and label in text
+        shares[label] = float(text.split(label)[1].split("s")[0])
+    st = pstats.Stats(str(out / "profile.pstats"))
+    assert sum(shares.values()) == pytest.approx(st.total_tt, abs=0.05)
+    # each part where it should be: the firmware's Python and its C in both, the
+    # native engine in the co-simulation
+    assert shares["C firmware (firmware/c: its ctypes calls and their wrappers)"] > 0
+    if mode == "run":
+        assert shares["native engine (hardware models, plant, encoders)"] > 0
+        assert shares["Python firmware (RTOS, ISR, HAL, drivers, app, laws)"] > 0
+
+
 def test_sampled_validate_from_the_command_line(tmp_path, capsys):
     out = tmp_path / "v"
     assert main(["sampled", "archimedes", "--controller", "improved", "--duration", "0.05",
