@@ -203,10 +203,11 @@ PROFILE_GROUPS = (
 )
 
 
-def write_profile(profile, out_dir, *, top=30) -> str:
+def write_profile(profile, out_dir=None, *, top=30) -> str:
     """Write ``profile.pstats`` (for ``python -m pstats``, snakeviz, ...) and
     ``profile.txt`` (the own time per :data:`PROFILE_GROUPS` group, then the
-    ``top`` functions by own time) into ``out_dir``; return the groups as text.
+    ``top`` functions by own time) into ``out_dir`` (None: no files); return
+    the groups as text.
 
     cProfile's own cost falls on every Python-level call, so it inflates the
     Python groups (about twice their real time in these loops): the native
@@ -214,10 +215,7 @@ def write_profile(profile, out_dir, *, top=30) -> str:
     the exact split)."""
     import io
     import pstats
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     st = pstats.Stats(profile)
-    st.dump_stats(str(out_dir / "profile.pstats"))
     own = {label: 0.0 for label, _ in PROFILE_GROUPS}
     for (f, _line, fn), (_cc, _nc, tt, _ct, _callers) in st.stats.items():
         f = f.replace("\\", "/")
@@ -227,9 +225,13 @@ def write_profile(profile, out_dir, *, top=30) -> str:
              "profiler: the native share is a lower bound)"]
     lines += [f"  {label:<62} {t:8.3f} s {100 * t / total:5.1f} %" for label, t in own.items()]
     summary = "\n".join(lines)
-    buf = io.StringIO()
-    pstats.Stats(profile, stream=buf).sort_stats("tottime").print_stats(top)
-    (out_dir / "profile.txt").write_text(summary + "\n\n" + buf.getvalue())
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        st.dump_stats(str(out_dir / "profile.pstats"))
+        buf = io.StringIO()
+        pstats.Stats(profile, stream=buf).sort_stats("tottime").print_stats(top)
+        (out_dir / "profile.txt").write_text(summary + "\n\n" + buf.getvalue())
     return summary
 
 

@@ -277,8 +277,9 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
     ``metrics.json``, with ``provenance``) with the telemetry under
     ``"telemetry"``; writes the run folder (:class:`cosim.runner.RunFolder`:
     ``scenario.toml``, ``metrics.json``, ``telemetry.npz``) to ``out`` if given.
-    ``profile``: the loops run under cProfile, and ``out`` gets ``profile.txt``
-    and ``profile.pstats`` (the summary is the result's ``"profile"``).
+    ``profile``: the loops run under cProfile; the summary is the result's
+    ``"profile"``, and ``out`` (if given) gets ``profile.txt`` and
+    ``profile.pstats``.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     controller = controller or sc.controller
@@ -330,7 +331,7 @@ def run_sampled(scenario: Scenario | str, controller: str | None = None, *, dura
         m, _ = run_metrics(tels, labels, sc.hardware.u_max, sc.steady_from)
         m = folder.finish(m, tels, labels, error)
     m["telemetry"] = tels
-    if prof is not None and out is not None:
+    if prof is not None:
         m["profile"] = write_profile(prof, out)
     return m
 
