@@ -83,3 +83,63 @@ def test_parse_nextpnr_report_rejects_other_json():
     with pytest.raises(ValueError, match=r"not a nextpnr report: expected the keys 'fmax' "
                                          r"and 'utilization', got \['clocks'\]"):
         parse_nextpnr_report({"clocks": []})
+
+
+# the nextpnr line of Amaranth's build_omnisopc.sh for the HX8K (as it writes it)
+SCRIPT_LINE = ('"$NEXTPNR_ICE40" --quiet --report omnisopc.report.json --timing-allow-fail '
+               '--opt-timing --log omnisopc.tim --hx8k --package ct256 --json omnisopc.json '
+               '--pcf omnisopc.pcf --asc omnisopc.asc')
+
+
+def test_seed_argv_places_the_same_netlist_with_its_own_outputs(tmp_path, monkeypatch):
+    from hdl.boards.build import _nextpnr_argv, seed_argv
+    (tmp_path / "build_omnisopc.sh").write_text(f"#!/bin/sh\nset -e\n{SCRIPT_LINE}\n"
+                                                 '"$ICEPACK" omnisopc.asc omnisopc.bin\n')
+    monkeypatch.setenv("NEXTPNR_ICE40", "my-nextpnr")
+    argv = _nextpnr_argv(tmp_path, "ice40")
+    assert argv[0] == "my-nextpnr" and "--asc" in argv
+    s = seed_argv(argv, 3)
+    assert s[0] == "my-nextpnr"
+    # the netlist, the device and every option kept; no bitstream, its own report and log
+    for kept in ("--quiet", "--timing-allow-fail", "--opt-timing", "--hx8k", "ct256",
+                 "omnisopc.json", "omnisopc.pcf"):
+        assert kept in s
+    assert "--asc" not in s and "omnisopc.tim" not in s and "omnisopc.report.json" not in s
+    assert s[-6:] == ["--seed", "3", "--report", "omnisopc.seed3.report.json",
+                      "--log", "omnisopc.seed3.tim"]
+    assert seed_argv(s, 4).count("--seed") == 1          # a seed given is replaced
+    with pytest.raises(ValueError, match="seed 0: expected an integer >= 1"):
+        seed_argv(argv, 0)
+    (tmp_path / "build_omnisopc.sh").write_text("#!/bin/sh\necho nothing\n")
+    with pytest.raises(ValueError, match=r'no line runs "\$NEXTPNR_ICE40"'):
+        _nextpnr_argv(tmp_path, "ice40")
+
+
+def test_fmax_over_seeds_in_the_report_and_the_markdown():
+    from hdl.boards.build import over_seeds
+
+    def run(seed, fmax):
+        return {"seed": seed, "clocks": [{"clock": "clk", "fmax_mhz": fmax,
+                                          "target_mhz": 50.0, "pass": fmax >= 50.0}]}
+    runs = [run(None, 53.9), run(2, 49.5), run(3, 55.8)]
+    o = over_seeds(runs)["clk"]
+    assert (o["min"], o["median"], o["max"], o["runs"], o["pass_all"]) == \
+        (49.5, 53.9, 55.8, 3, False)
+    assert over_seeds(runs[:1] + runs[2:])["clk"]["pass_all"]
+    report = dict(parse_nextpnr_report(json.loads(NEXTPNR_REPORT.read_text())), seeds=runs)
+    md = timing_markdown(get_board("hx8k"), report)
+    assert "| default seed | 53.90 |" in md and "| seed 2 | 49.50 (FAIL) |" in md
+    assert "`clk`: Fmax 49.50 / 53.90 / 55.80 MHz (min / median / max of 3 placements); " \
+           "some placements FAIL." in md
+    # one placement: no table
+    assert "placement" not in timing_markdown(get_board("hx8k"), dict(report, seeds=runs[:1]))
+
+
+def test_seeds_need_an_open_flow_build(tmp_path):
+    from hdl.boards.build import build_board
+    with pytest.raises(ValueError, match="seeds 0: expected an integer >= 1"):
+        build_board("hx8k", tmp_path, seeds=0)
+    with pytest.raises(ValueError, match="de0nano has no nextpnr run"):
+        build_board("de0nano", tmp_path, seeds=2)
+    with pytest.raises(ValueError, match="hx8k with --no-build runs none"):
+        build_board("hx8k", tmp_path, build=False, seeds=2)

@@ -24,6 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,7 +35,8 @@ from hdl.toolchain import find_tool
 
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
 
-__all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "add_parser", "NAME"]
+__all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv",
+           "over_seeds", "add_parser", "NAME"]
 
 #: Top-level module / file stem of every board build.
 NAME = "omnisopc"
@@ -107,6 +111,80 @@ def parse_nextpnr_report(report):
                             for cell, v in util.items()}}
 
 
+#: nextpnr's environment variable per family (Amaranth's build script calls it)
+NEXTPNR_VAR = {"ice40": "NEXTPNR_ICE40", "ecp5": "NEXTPNR_ECP5"}
+#: nextpnr options of the build script that name output files (each with its value)
+_OUTPUT_OPTIONS = ("--asc", "--textcfg", "--report", "--log", "--write")
+
+
+def _nextpnr_argv(folder, family):
+    """nextpnr's command line in Amaranth's ``build_<NAME>.sh`` of ``folder``."""
+    script = Path(folder) / f"build_{NAME}.sh"
+    var = NEXTPNR_VAR[family]
+    for line in script.read_text().splitlines():
+        if line.startswith(f'"${var}"'):
+            argv = shlex.split(line)
+            argv[0] = os.environ.get(var, argv[0])
+            return argv
+    raise ValueError(f"{script}: no line runs \"${var}\"; expected Amaranth's build script "
+                     "(did its format change?)")
+
+
+def seed_argv(argv, seed):
+    """nextpnr's command line ``argv`` placing and routing the same netlist with
+    ``--seed seed``: no bitstream input, its own report and log
+    (``<NAME>.seed<seed>.report.json``, ``.tim``)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 1:
+        raise ValueError(f"seed {seed!r}: expected an integer >= 1")
+    out, it = [], iter(argv)
+    for a in it:
+        if a in _OUTPUT_OPTIONS:
+            next(it, None)
+        elif a != "--seed":
+            out.append(a)
+        else:
+            next(it, None)
+    return out + ["--seed", str(seed), "--report", f"{NAME}.seed{seed}.report.json",
+                  "--log", f"{NAME}.seed{seed}.tim"]
+
+
+def over_seeds(runs):
+    """Per clock, Fmax over placements: ``runs`` is a list of ``{"seed", "clocks"}``
+    (``clocks`` as :func:`parse_nextpnr_report` gives them); returns, per clock,
+    ``min``/``median``/``max`` Fmax (MHz) and whether every run passed."""
+    names = sorted({c["clock"] for r in runs for c in r["clocks"]})
+    out = {}
+    for name in names:
+        cs = [c for r in runs for c in r["clocks"] if c["clock"] == name]
+        f = [c["fmax_mhz"] for c in cs]
+        out[name] = {"min": min(f), "median": statistics.median(f), "max": max(f),
+                     "runs": len(f), "pass_all": all(c["pass"] for c in cs)}
+    return out
+
+
+def _place_seeds(folder, family, seeds, log=None):
+    """nextpnr again on the build's netlist with ``--seed 2`` .. ``seeds``; their
+    parsed reports (``{"seed", "clocks"}``)."""
+    argv = _nextpnr_argv(folder, family)
+    runs = []
+    for k in range(2, seeds + 1):
+        t0 = time.monotonic()
+        res = subprocess.run(seed_argv(argv, k), cwd=folder, capture_output=True, text=True)
+        if res.returncode:
+            tail = "\n".join((res.stderr or res.stdout).splitlines()[-5:])
+            raise RuntimeError(f"nextpnr --seed {k} failed (exit {res.returncode}) in "
+                               f"{folder}:\n{tail}")
+        rep = parse_nextpnr_report(json.loads((Path(folder) /
+                                               f"{NAME}.seed{k}.report.json").read_text()))
+        runs.append({"seed": k, "clocks": rep["clocks"]})
+        if log:
+            log(f"seed {k}: " + ", ".join(f"{c['clock']} Fmax {c['fmax_mhz']:.2f} MHz "
+                                          f"({'PASS' if c['pass'] else 'FAIL'})"
+                                          for c in rep["clocks"])
+                + f" ({time.monotonic() - t0:.0f} s)")
+    return runs
+
+
 def timing_markdown(board, report, *, wall_s=None):
     extra = (f", {report['qep_channels']} QEP channel(s), UART {report['baud']:.0f} baud"
              if "baud" in report else "")
@@ -123,6 +201,24 @@ def timing_markdown(board, report, *, wall_s=None):
         fmax = min(c["fmax_mhz"] for c in report["clocks"])
         lines += ["", f"At 50 MHz the design would {'meet' if fmax >= 50 else 'miss'} "
                       f"timing (Fmax {fmax:.2f} MHz)."]
+    runs = report.get("seeds") or []
+    if len(runs) > 1:
+        names = [c["clock"] for c in report["clocks"]]
+        lines += ["", "The same netlist placed and routed again (nextpnr `--seed`): one "
+                      "placement's Fmax says as much about the placement as about the RTL.",
+                  "", "| placement | " + " | ".join(f"`{n}` Fmax (MHz)" for n in names) + " |",
+                  "|---|" + "---:|" * len(names)]
+        for r in runs:
+            f = {c["clock"]: c for c in r["clocks"]}
+            lines.append(f"| {'default seed' if r['seed'] is None else 'seed ' + str(r['seed'])}"
+                         " | " + " | ".join(f"{f[n]['fmax_mhz']:.2f}"
+                                            f"{'' if f[n]['pass'] else ' (FAIL)'}"
+                                            for n in names) + " |")
+        for n, o in over_seeds(runs).items():
+            lines.append("")
+            lines.append(f"`{n}`: Fmax {o['min']:.2f} / {o['median']:.2f} / {o['max']:.2f} MHz "
+                         f"(min / median / max of {o['runs']} placements); "
+                         f"{'every placement passes' if o['pass_all'] else 'some placements FAIL'}.")
     lines += ["", "| cell | used | available | % |", "|---|---:|---:|---:|"]
     for cell, u in report["utilisation"].items():
         if u["used"]:
@@ -133,13 +229,22 @@ def timing_markdown(board, report, *, wall_s=None):
     return "\n".join(lines) + "\n"
 
 
-def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None):
+def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, seeds=1):
     """Build board ``name`` into ``out/<name>``; return the output folder.
 
     ``build=False`` only writes the project files (Verilog, constraints,
-    scripts) — the default for Intel boards, which need Quartus.
+    scripts) — the default for Intel boards, which need Quartus. ``seeds`` > 1
+    (open-flow boards): nextpnr places and routes the same netlist again with
+    ``--seed 2`` .. ``seeds``; ``timing.json`` gets every placement's clocks
+    (``"seeds"``; the build's own is ``"seed": None``) and ``"over_seeds"``
+    (:func:`over_seeds`), ``timing.md`` their table.
     """
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"seeds {seeds!r}: expected an integer >= 1")
     board = get_board(name)
+    if seeds > 1 and (board.family not in NEXTPNR_VAR or not build):
+        raise ValueError(f"seeds {seeds}: placements are for an open-flow build (iCE40, ECP5) "
+                         f"that runs nextpnr; {name} {'has no nextpnr run' if build else 'with --no-build runs none'}")
     folder = Path(out) / board.name
     plat = board.make_platform()
     top = BoardTop(board, baud=baud)
@@ -166,6 +271,10 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None):
     report = parse_nextpnr_report(json.loads((folder / REPORT).read_text()))
     report.update(board=board.name, clock_hz=board.clock_hz, baud=top.soc.baud,
                   qep_channels=top.soc.config.qep_channels, wall_s=round(wall, 1))
+    if seeds > 1:
+        runs = [{"seed": None, "clocks": report["clocks"]}]
+        runs += _place_seeds(folder, board.family, seeds, log=log)
+        report.update(seeds=runs, over_seeds=over_seeds(runs))
     (folder / "timing.json").write_text(json.dumps(report, indent=2) + "\n")
     (folder / "timing.md").write_text(timing_markdown(board, report, wall_s=wall))
     _write_pins(board, folder)
@@ -194,6 +303,10 @@ def add_parser(sub):
                    help=f"UART bridge rate (default: {DEFAULT_BAUD})")
     p.add_argument("--no-build", action="store_true",
                    help="only write the project files (iCE40: no yosys/nextpnr run)")
+    p.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help="open flow: place and route the netlist N times (the build, then "
+                        "nextpnr --seed 2..N) and report Fmax of each and min/median/max "
+                        "(default 1: the build alone)")
     p.set_defaults(func=_run)
     return p
 
@@ -201,8 +314,8 @@ def add_parser(sub):
 def _run(args):
     try:
         folder = build_board(args.board, args.out, baud=args.baud, build=not args.no_build,
-                             log=lambda s: print(s, file=sys.stderr))
-    except (ValueError, FileNotFoundError) as e:
+                             log=lambda s: print(s, file=sys.stderr), seeds=args.seeds)
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"omnisopc board: {e}", file=sys.stderr)
         return 2
     timing = folder / "timing.json"
