@@ -138,12 +138,10 @@ def seed_argv(argv, seed):
         raise ValueError(f"seed {seed!r}: expected an integer >= 1")
     out, it = [], iter(argv)
     for a in it:
-        if a in _OUTPUT_OPTIONS:
-            next(it, None)
-        elif a != "--seed":
-            out.append(a)
+        if a in _OUTPUT_OPTIONS or a == "--seed":
+            next(it, None)              # the option and its value
         else:
-            next(it, None)
+            out.append(a)
     return out + ["--seed", str(seed), "--report", f"{NAME}.seed{seed}.report.json",
                   "--log", f"{NAME}.seed{seed}.tim"]
 
@@ -210,15 +208,14 @@ def timing_markdown(board, report, *, wall_s=None):
                   "|---|" + "---:|" * len(names)]
         for r in runs:
             f = {c["clock"]: c for c in r["clocks"]}
-            lines.append(f"| {'default seed' if r['seed'] is None else 'seed ' + str(r['seed'])}"
-                         " | " + " | ".join(f"{f[n]['fmax_mhz']:.2f}"
-                                            f"{'' if f[n]['pass'] else ' (FAIL)'}"
-                                            for n in names) + " |")
+            which = "default seed" if r["seed"] is None else f"seed {r['seed']}"
+            cells = (f"{f[n]['fmax_mhz']:.2f}{'' if f[n]['pass'] else ' (FAIL)'}" for n in names)
+            lines.append(f"| {which} | " + " | ".join(cells) + " |")
         for n, o in over_seeds(runs).items():
             lines.append("")
+            verdict = "every placement passes" if o["pass_all"] else "some placements FAIL"
             lines.append(f"`{n}`: Fmax {o['min']:.2f} / {o['median']:.2f} / {o['max']:.2f} MHz "
-                         f"(min / median / max of {o['runs']} placements); "
-                         f"{'every placement passes' if o['pass_all'] else 'some placements FAIL'}.")
+                         f"(min / median / max of {o['runs']} placements); {verdict}.")
     lines += ["", "| cell | used | available | % |", "|---|---:|---:|---:|"]
     for cell, u in report["utilisation"].items():
         if u["used"]:
@@ -243,8 +240,9 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
         raise ValueError(f"seeds {seeds!r}: expected an integer >= 1")
     board = get_board(name)
     if seeds > 1 and (board.family not in NEXTPNR_VAR or not build):
-        raise ValueError(f"seeds {seeds}: placements are for an open-flow build (iCE40, ECP5) "
-                         f"that runs nextpnr; {name} {'has no nextpnr run' if build else 'with --no-build runs none'}")
+        why = "has no nextpnr run" if build else "with --no-build runs none"
+        raise ValueError(f"seeds {seeds}: placements are for an open-flow build (iCE40, "
+                         f"ECP5) that runs nextpnr; {name} {why}")
     folder = Path(out) / board.name
     plat = board.make_platform()
     top = BoardTop(board, baud=baud)
