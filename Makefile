@@ -192,11 +192,13 @@ link-reliability: setup  ## the PC link's reliability figures (fuzz, 1,000 messa
 # --- Verilator backend and bench (issue 8) ---
 .PHONY: bench
 bench: setup  ## real-time factors of every scenario in every mode, min/median/max of BENCH_REPEATS runs -> build/bench.json
-	$(BIN)/omnisopc bench --repeats $(BENCH_REPEATS) --out $(BUILD)/bench.json
+	$(BIN)/omnisopc bench --repeats $(BENCH_REPEATS) --out $(BUILD)/bench.json $(BENCH_ARGS)
 
 # whole-scenario differential runs (issue 15): first VERIFY_SECONDS of every scenario
 VERIFY_SECONDS ?= 5
 BENCH_REPEATS  ?= 3
+# more options of omnisopc bench, e.g. BENCH_ARGS=--profile (where the loop's time goes)
+BENCH_ARGS ?=
 .PHONY: verify
 verify: setup  ## model backend vs the Verilated RTL, first VERIFY_SECONDS (5) s of every scenario, every log equal
 	$(BIN)/omnisopc verify --seconds $(VERIFY_SECONDS) --jobs $(JOBS) --out $(BUILD)/verify.json

@@ -25,6 +25,11 @@ duration (``--duration`` shortens it); ``verilator`` and ``pysim`` the first
 ``--verilator-seconds`` / ``--pysim-seconds`` (their factor is over that
 stretch, the run's length scales with it). Wall time on a shared machine is
 noisy: the median is the figure to quote, min and max say how noisy.
+With ``--profile``, each mode but the ideal runs once more under cProfile,
+untimed, and the table after the first says where the loop's own time went,
+by part (:func:`cosim.runner.profile_parts`: the native engine, the C
+firmware, the Python firmware, the run loop, the rest; ``profile_parts_s``
+in ``bench.json``).
 
 **Hardware workload** (``--workload``). For a fixed workload at 50 MHz it
 measures, per backend:
@@ -217,8 +222,9 @@ DEFAULT_MODES = ("ideal", "sampled", "model", "verilator")
 DEFAULT_CONTROLLERS = ("improved", "adaptive")
 
 
-def _one_run(sc, controller, mode, seconds):
-    """Run the first case of ``sc`` for ``seconds`` in ``mode``; return its figures."""
+def _one_run(sc, controller, mode, seconds, profile=None):
+    """Run the first case of ``sc`` for ``seconds`` in ``mode``; return its figures
+    (``profile``: a :class:`cProfile.Profile` around the loop, not the ideal mode's)."""
     case = sc.cases[0]
     wall0, cpu0 = time.perf_counter(), time.process_time()
     extra = {}
@@ -227,10 +233,11 @@ def _one_run(sc, controller, mode, seconds):
         run_case(sc, case, controller, seconds)
     elif mode == "sampled":
         from .sampled import run_case_sampled
-        run_case_sampled(sc, case, controller, seconds)
+        run_case_sampled(sc, case, controller, seconds, profile=profile)
     else:
         from .run import run_case_cosim
-        _tel, rep = run_case_cosim(sc, case, controller, seconds, backend=mode)
+        _tel, rep = run_case_cosim(sc, case, controller, seconds, backend=mode,
+                                   profile=profile)
         e = rep["engine"]
         extra = {"loop_wall_s": e["wall_s"], "edges": e["encoder_pin_events"],
                  "transfers": e["bus_transfers"], "cycles": e["cycles"]}
@@ -258,8 +265,12 @@ def _summary(runs, seconds):
 
 def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEFAULT_MODES,
                    repeats=3, duration=None, verilator_seconds=0.2, pysim_seconds=0.005,
-                   log=print):
-    """Every scenario x controller x mode, ``repeats`` times (see the module docs)."""
+                   profile=False, log=print):
+    """Every scenario x controller x mode, ``repeats`` times (see the module docs).
+
+    ``profile``: one more run of each mode but the ideal, under cProfile and
+    not timed, whose own time per part (:func:`cosim.runner.profile_parts`)
+    goes into the mode's ``"profile_parts_s"``."""
     from .scenario import CONTROLLER_NAMES, ScenarioError, load_scenario, scenario_names
     for m in modes:
         if m not in MODES:
@@ -285,7 +296,8 @@ def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEF
         except BackendError as e:
             log(f"verilator: unavailable ({e}); left out")
             modes = tuple(m for m in modes if m != "verilator")
-    total = len(names) * len(controllers) * len(modes) * repeats
+    profiled = [m for m in modes if m != "ideal"] if profile else []
+    total = len(names) * len(controllers) * (len(modes) * repeats + len(profiled))
     done = 0
     for name in names:
         sc = loaded[name]
@@ -303,6 +315,15 @@ def scenario_bench(scenarios=None, *, controllers=DEFAULT_CONTROLLERS, modes=DEF
                         f"(run {k + 1} of {repeats}) ...")
                     runs.append(_one_run(sc, ctl, mode, seconds))
                 row["modes"][mode] = _summary(runs, seconds)
+                if mode in profiled:
+                    import cProfile
+                    from .runner import profile_parts
+                    done += 1
+                    log(f"[{done}/{total}] {sc.name}/{ctl} {mode} {seconds:g} s "
+                        "(under cProfile, not timed) ...")
+                    prof = cProfile.Profile()
+                    _one_run(sc, ctl, mode, seconds, profile=prof)
+                    row["modes"][mode]["profile_parts_s"] = profile_parts(prof)
             s, m = row["modes"].get("sampled"), row["modes"].get("model")
             if s and m and s["simulated_s"] == m["simulated_s"]:
                 row["cosim_over_sampled_wall"] = m["wall_s"]["median"] / s["wall_s"]["median"]
@@ -339,6 +360,27 @@ def format_table(table, modes) -> str:
     return "\n".join(lines)
 
 
+def format_profile_table(table) -> str:
+    """The ``profile`` runs as a Markdown table: per scenario, law and mode, the
+    share of the loop's own time under cProfile of each part
+    (:data:`cosim.runner.PROFILE_GROUPS`); empty when there were none."""
+    from .runner import PROFILE_GROUPS
+    keys = [k for k, _, _ in PROFILE_GROUPS]
+    rows = [(r, mode, e["profile_parts_s"]) for r in table for mode, e in r["modes"].items()
+            if "profile_parts_s" in e]
+    if not rows:
+        return ""
+    lines = ["where the loop's own time goes under cProfile (the Python parts inflated by "
+             "the profiler; the native share is a lower bound):", "",
+             "| scenario | law | mode | " + " | ".join(keys) + " |",
+             "|" + "---|" * 3 + "---:|" * len(keys)]
+    for r, mode, parts in rows:
+        total = sum(parts.values()) or 1.0
+        lines.append(f"| {r['scenario']} | {r['controller']} | {mode} | "
+                     + " | ".join(f"{100 * parts[k] / total:.0f} %" for k in keys) + " |")
+    return "\n".join(lines)
+
+
 def _machine():
     import os
     try:
@@ -370,6 +412,10 @@ def add_parser(sub):
                    help="simulated seconds of the verilator runs (default 0.2)")
     p.add_argument("--pysim-seconds", type=seconds, default=0.005,
                    help="simulated seconds of the pysim runs (default 0.005)")
+    p.add_argument("--profile", action="store_true",
+                   help="one more run of each mode but ideal, under cProfile and not timed: "
+                        "the loop's own time by part (native engine, C firmware, Python "
+                        "firmware, the run loop, other), in the table and bench.json")
     p.add_argument("--workload", action="store_true",
                    help="also the synthetic hardware workload on each backend")
     p.add_argument("--backends", type=names(BACKENDS, "backends"),
@@ -390,7 +436,7 @@ def _run(args):
     result["scenarios"] = scenario_bench(
         args.scenarios, controllers=args.controllers, modes=modes, repeats=args.repeats,
         duration=args.duration, verilator_seconds=args.verilator_seconds,
-        pysim_seconds=args.pysim_seconds, log=log)
+        pysim_seconds=args.pysim_seconds, profile=args.profile, log=log)
     if args.workload:
         cycles = None
         if args.cycles:
@@ -400,6 +446,8 @@ def _run(args):
             backends=args.backends, cycles=cycles, log=log)
     print(format_table(result["scenarios"], [m for m in modes
                                              if any(m in r["modes"] for r in result["scenarios"])]))
+    if args.profile:
+        print("\n" + format_profile_table(result["scenarios"]))
     if args.out:
         out = args.out
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -39,7 +39,7 @@ import numpy as np
 
 __all__ = ["WALL_CLOCK_KEYS", "Signal", "SIGNALS", "signal_table", "Progress", "RunFolder", "provenance",
            "save_telemetry", "load_telemetry", "write_json", "describe_error", "profiled",
-           "write_profile", "PROFILE_GROUPS"]
+           "write_profile", "profile_parts", "PROFILE_GROUPS"]
 
 
 #: the keys of ``metrics.json`` (at any depth) that measure wall-clock time or
@@ -190,45 +190,55 @@ def profiled(profile):
         profile.disable()
 
 
-#: ``--profile``'s groups of the loop's own time, first match wins: a label and
-#: a test on a pstats key ``(file, line, function)``
+#: ``--profile``'s parts of the loop's own time, first match wins: a key, a
+#: label and a test on a pstats key ``(file, line, function)``
 PROFILE_GROUPS = (
-    ("native engine (hardware models, plant, encoders)",
+    ("native", "native engine (hardware models, plant, encoders)",
      lambda f, fn: f == "~" and ("_engine." in fn or "_cores." in fn)),
-    ("C firmware (firmware/c: its ctypes calls and their wrappers)",
+    ("c_firmware", "C firmware (firmware/c: its ctypes calls and their wrappers)",
      lambda f, fn: "/firmware/c/" in f),
-    ("Python firmware (RTOS, ISR, HAL, drivers, app, laws)", lambda f, fn: "/firmware/" in f),
-    ("the run loop's Python (cosim/, hdl/)", lambda f, fn: "/cosim/" in f or "/hdl/" in f),
-    ("other (numpy, the standard library, builtins)", lambda f, fn: True),
+    ("py_firmware", "Python firmware (RTOS, ISR, HAL, drivers, app, laws)",
+     lambda f, fn: "/firmware/" in f),
+    ("loop", "the run loop's Python (cosim/, hdl/)",
+     lambda f, fn: "/cosim/" in f or "/hdl/" in f),
+    ("other", "other (numpy, the standard library, builtins)", lambda f, fn: True),
 )
+
+
+def profile_parts(profile) -> dict:
+    """The own time (s) of ``profile`` (a :class:`cProfile.Profile`) per part of
+    :data:`PROFILE_GROUPS`, by key."""
+    import pstats
+    own = {key: 0.0 for key, _, _ in PROFILE_GROUPS}
+    for (f, _line, fn), (_cc, _nc, tt, _ct, _callers) in pstats.Stats(profile).stats.items():
+        f = f.replace("\\", "/")
+        own[next(key for key, _, test in PROFILE_GROUPS if test(f, fn))] += tt
+    return own
 
 
 def write_profile(profile, out_dir=None, *, top=30) -> str:
     """Write ``profile.pstats`` (for ``python -m pstats``, snakeviz, ...) and
-    ``profile.txt`` (the own time per :data:`PROFILE_GROUPS` group, then the
+    ``profile.txt`` (the own time per part, :func:`profile_parts`, then the
     ``top`` functions by own time) into ``out_dir`` (None: no files); return
-    the groups as text.
+    the parts as text.
 
     cProfile's own cost falls on every Python-level call, so it inflates the
-    Python groups (about twice their real time in these loops): the native
+    Python parts (about twice their real time in these loops): the native
     share it shows is a lower bound of the real one (``perf record`` gives
     the exact split)."""
     import io
     import pstats
-    st = pstats.Stats(profile)
-    own = {label: 0.0 for label, _ in PROFILE_GROUPS}
-    for (f, _line, fn), (_cc, _nc, tt, _ct, _callers) in st.stats.items():
-        f = f.replace("\\", "/")
-        own[next(label for label, test in PROFILE_GROUPS if test(f, fn))] += tt
+    own = profile_parts(profile)
     total = sum(own.values()) or 1.0
     lines = [f"the loop's own time under cProfile, {total:.2f} s (Python inflated by the "
              "profiler: the native share is a lower bound)"]
-    lines += [f"  {label:<62} {t:8.3f} s {100 * t / total:5.1f} %" for label, t in own.items()]
+    lines += [f"  {label:<62} {own[key]:8.3f} s {100 * own[key] / total:5.1f} %"
+              for key, label, _ in PROFILE_GROUPS]
     summary = "\n".join(lines)
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        st.dump_stats(str(out_dir / "profile.pstats"))
+        pstats.Stats(profile).dump_stats(str(out_dir / "profile.pstats"))
         buf = io.StringIO()
         pstats.Stats(profile, stream=buf).sort_stats("tottime").print_stats(top)
         (out_dir / "profile.txt").write_text(summary + "\n\n" + buf.getvalue())

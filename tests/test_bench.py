@@ -30,6 +30,24 @@ def test_bench_writes_every_mode_with_min_median_max(tmp_path, capsys):
     assert "| archimedes | improved | 0.05 |" in table
 
 
+def test_bench_profile_splits_each_mode_but_ideal(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "point", "--controllers", "improved", "--modes",
+                 "ideal,sampled,model", "--repeats", "1", "--duration", "0.1", "--profile",
+                 "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["scenarios"]
+    assert "profile_parts_s" not in row["modes"]["ideal"]
+    for mode in ("sampled", "model"):
+        parts = row["modes"][mode]["profile_parts_s"]
+        assert set(parts) == {"native", "c_firmware", "py_firmware", "loop", "other"}
+        assert parts["c_firmware"] > 0
+        assert row["modes"][mode]["repeats"] == 1      # the profiled run is not timed
+    assert row["modes"]["model"]["profile_parts_s"]["native"] > 0
+    printed = capsys.readouterr().out
+    assert "| scenario | law | mode | native | c_firmware | py_firmware | loop | other |" \
+        in printed and "| point | improved | model |" in printed
+
+
 def test_bench_rejects_bad_options(capsys):
     assert main(["bench", "--modes", "ideal,fast", "--out", ""]) == 2
     assert "--modes: expected comma-separated modes from ['ideal', 'sampled', 'model', " \

@@ -192,17 +192,16 @@ def test_profile_splits_the_loops_time_by_part(mode, tmp_path, capsys):
     printed = capsys.readouterr().out
     text = (out / "profile.txt").read_text()
     shares = {}
-    for label, _ in PROFILE_GROUPS:
+    for key, label, _ in PROFILE_GROUPS:
         assert label in printed and label in text
-        shares[label] = float(text.split(label)[1].split("s")[0])
+        shares[key] = float(text.split(label)[1].split("s")[0])
     st = pstats.Stats(str(out / "profile.pstats"))
     assert sum(shares.values()) == pytest.approx(st.total_tt, abs=0.05)
     # each part where it should be: the firmware's Python and its C in both, the
     # native engine in the co-simulation
-    assert shares["C firmware (firmware/c: its ctypes calls and their wrappers)"] > 0
+    assert shares["c_firmware"] > 0
     if mode == "run":
-        assert shares["native engine (hardware models, plant, encoders)"] > 0
-        assert shares["Python firmware (RTOS, ISR, HAL, drivers, app, laws)"] > 0
+        assert shares["native"] > 0 and shares["py_firmware"] > 0
 
 
 def test_sampled_validate_from_the_command_line(tmp_path, capsys):
