@@ -104,7 +104,9 @@ def test_seed_argv_places_the_same_netlist_with_its_own_outputs(tmp_path, monkey
     for kept in ("--quiet", "--timing-allow-fail", "--opt-timing", "--hx8k", "ct256",
                  "omnisopc.json", "omnisopc.pcf"):
         assert kept in s
-    assert "--asc" not in s and "omnisopc.tim" not in s and "omnisopc.report.json" not in s
+    # its own placement for the packer, report and log; no other output
+    assert s[s.index("--asc") + 1] == "omnisopc.seed3.asc"
+    assert "omnisopc.tim" not in s and "omnisopc.report.json" not in s
     assert s[-6:] == ["--seed", "3", "--report", "omnisopc.seed3.report.json",
                       "--log", "omnisopc.seed3.tim"]
     assert seed_argv(s, 4).count("--seed") == 1          # a seed given is replaced
@@ -113,6 +115,27 @@ def test_seed_argv_places_the_same_netlist_with_its_own_outputs(tmp_path, monkey
     (tmp_path / "build_omnisopc.sh").write_text("#!/bin/sh\necho nothing\n")
     with pytest.raises(ValueError, match=r'no line runs "\$NEXTPNR_ICE40"'):
         _nextpnr_argv(tmp_path, "ice40")
+
+
+def test_the_bitstream_is_packed_from_the_best_placement():
+    import shlex
+    from hdl.boards.build import best_placement, seed_pack_argv
+
+    def run(seed, *fmax):
+        return {"seed": seed, "clocks": [{"clock": f"c{i}", "fmax_mhz": f, "target_mhz": 50.0,
+                                          "pass": f >= 50.0} for i, f in enumerate(fmax)]}
+    # the worst clock decides; equals keep the build's own (the first)
+    assert best_placement([run(None, 53.0, 90.0), run(2, 60.0, 52.0),
+                           run(3, 55.0, 56.0)])["seed"] == 3
+    assert best_placement([run(None, 55.0), run(2, 55.0)])["seed"] is None
+    nextpnr = shlex.split(SCRIPT_LINE)
+    assert seed_pack_argv(["icepack", "omnisopc.asc", "omnisopc.bin"], nextpnr, 4) == \
+        ["icepack", "omnisopc.seed4.asc", "omnisopc.bin"]
+    ecp5 = ["nextpnr-ecp5", "--json", "omnisopc.json", "--textcfg", "omnisopc.config"]
+    assert seed_pack_argv(["ecppack", "--compress", "--input", "omnisopc.config", "--bit",
+                           "omnisopc.bit"], ecp5, 2)[3] == "omnisopc.seed2.config"
+    with pytest.raises(ValueError, match="reads none of nextpnr's placements"):
+        seed_pack_argv(["icepack", "other.asc", "omnisopc.bin"], nextpnr, 2)
 
 
 def test_fmax_over_seeds_in_the_report_and_the_markdown():
@@ -126,8 +149,10 @@ def test_fmax_over_seeds_in_the_report_and_the_markdown():
     assert (o["min"], o["median"], o["max"], o["runs"], o["pass_all"]) == \
         (49.5, 53.9, 55.8, 3, False)
     assert over_seeds(runs[:1] + runs[2:])["clk"]["pass_all"]
-    report = dict(parse_nextpnr_report(json.loads(NEXTPNR_REPORT.read_text())), seeds=runs)
+    report = dict(parse_nextpnr_report(json.loads(NEXTPNR_REPORT.read_text())), seeds=runs,
+                  bitstream_seed=3)
     md = timing_markdown(get_board("hx8k"), report)
+    assert "the most slack: that of seed 3." in md
     assert "| default seed | 53.90 |" in md and "| seed 2 | 49.50 (FAIL) |" in md
     assert "`clk`: Fmax 49.50 / 53.90 / 55.80 MHz (min / median / max of 3 placements); " \
            "some placements FAIL." in md

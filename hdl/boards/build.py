@@ -36,7 +36,7 @@ from hdl.toolchain import find_tool
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
 
 __all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv",
-           "over_seeds", "add_parser", "NAME"]
+           "seed_pack_argv", "best_placement", "over_seeds", "add_parser", "NAME"]
 
 #: Top-level module / file stem of every board build.
 NAME = "omnisopc"
@@ -111,16 +111,20 @@ def parse_nextpnr_report(report):
                             for cell, v in util.items()}}
 
 
-#: nextpnr's environment variable per family (Amaranth's build script calls it)
+#: nextpnr's and the bitstream packer's environment variables per family (Amaranth's
+#: build script calls them)
 NEXTPNR_VAR = {"ice40": "NEXTPNR_ICE40", "ecp5": "NEXTPNR_ECP5"}
-#: nextpnr options of the build script that name output files (each with its value)
-_OUTPUT_OPTIONS = ("--asc", "--textcfg", "--report", "--log", "--write")
+PACK_VAR = {"ice40": "ICEPACK", "ecp5": "ECPPACK"}
+#: nextpnr options naming the placement it writes for the packer (each with its file)
+_PLACED_OPTIONS = ("--asc", "--textcfg")
+#: nextpnr options naming other outputs (each with its value), and the seed
+_OTHER_OPTIONS = ("--report", "--log", "--write", "--seed")
 
 
-def _nextpnr_argv(folder, family):
-    """nextpnr's command line in Amaranth's ``build_<NAME>.sh`` of ``folder``."""
+def _script_argv(folder, var):
+    """The command line of Amaranth's ``build_<NAME>.sh`` in ``folder`` that runs
+    the tool of environment variable ``var`` (the tool as set there)."""
     script = Path(folder) / f"build_{NAME}.sh"
-    var = NEXTPNR_VAR[family]
     for line in script.read_text().splitlines():
         if line.startswith(f'"${var}"'):
             argv = shlex.split(line)
@@ -130,20 +134,54 @@ def _nextpnr_argv(folder, family):
                      "(did its format change?)")
 
 
+def _nextpnr_argv(folder, family):
+    return _script_argv(folder, NEXTPNR_VAR[family])
+
+
+def _seed_file(name, seed):
+    """``omnisopc.asc`` -> ``omnisopc.seed<seed>.asc``."""
+    p = Path(name)
+    return str(p.with_name(f"{p.stem}.seed{seed}{p.suffix}"))
+
+
 def seed_argv(argv, seed):
     """nextpnr's command line ``argv`` placing and routing the same netlist with
-    ``--seed seed``: no bitstream input, its own report and log
+    ``--seed seed``, every output its own: the placement for the packer
+    (``--asc``/``--textcfg`` ``<NAME>.seed<seed>.<ext>``), the report and the log
     (``<NAME>.seed<seed>.report.json``, ``.tim``)."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 1:
         raise ValueError(f"seed {seed!r}: expected an integer >= 1")
     out, it = [], iter(argv)
     for a in it:
-        if a in _OUTPUT_OPTIONS or a == "--seed":
+        if a in _PLACED_OPTIONS:
+            out += [a, _seed_file(next(it, ""), seed)]
+        elif a in _OTHER_OPTIONS:
             next(it, None)              # the option and its value
         else:
             out.append(a)
     return out + ["--seed", str(seed), "--report", f"{NAME}.seed{seed}.report.json",
                   "--log", f"{NAME}.seed{seed}.tim"]
+
+
+def seed_pack_argv(pack_argv, nextpnr_argv, seed):
+    """The packer's command line ``pack_argv`` taking the placement of ``--seed
+    seed`` instead of the build's (the files ``nextpnr_argv`` places into)."""
+    placed = {nextpnr_argv[i + 1] for i, a in enumerate(nextpnr_argv[:-1])
+              if a in _PLACED_OPTIONS}
+    if not placed & set(pack_argv):
+        raise ValueError(f"the packer's command {shlex.join(pack_argv)!r} reads none of "
+                         f"nextpnr's placements {sorted(placed)}")
+    return [_seed_file(a, seed) if a in placed else a for a in pack_argv]
+
+
+def _worst_slack(run):
+    return min(c["fmax_mhz"] / c["target_mhz"] for c in run["clocks"])
+
+
+def best_placement(runs):
+    """The run of ``runs`` (``{"seed", "clocks"}``) whose worst clock has the most
+    slack (Fmax over the constraint); the first of equals (the build's own)."""
+    return max(runs, key=_worst_slack)
 
 
 def over_seeds(runs):
@@ -183,6 +221,17 @@ def _place_seeds(folder, family, seeds, log=None):
     return runs
 
 
+def _pack_seed(folder, family, seed):
+    """The bitstream packed again from the placement of ``--seed seed``."""
+    argv = seed_pack_argv(_script_argv(folder, PACK_VAR[family]),
+                          _nextpnr_argv(folder, family), seed)
+    res = subprocess.run(argv, cwd=folder, capture_output=True, text=True)
+    if res.returncode:
+        tail = "\n".join((res.stderr or res.stdout).splitlines()[-5:])
+        raise RuntimeError(f"{shlex.join(argv)} failed (exit {res.returncode}) in "
+                           f"{folder}:\n{tail}")
+
+
 def timing_markdown(board, report, *, wall_s=None):
     extra = (f", {report['qep_channels']} QEP channel(s), UART {report['baud']:.0f} baud"
              if "baud" in report else "")
@@ -202,8 +251,12 @@ def timing_markdown(board, report, *, wall_s=None):
     runs = report.get("seeds") or []
     if len(runs) > 1:
         names = [c["clock"] for c in report["clocks"]]
+        k = report.get("bitstream_seed")
+        which = "the build's own" if k is None else f"that of seed {k}"
         lines += ["", "The same netlist placed and routed again (nextpnr `--seed`): one "
-                      "placement's Fmax says as much about the placement as about the RTL.",
+                      "placement's Fmax says as much about the placement as about the RTL. "
+                      f"The bitstream (and the table above) is the placement whose worst "
+                      f"clock has the most slack: {which}.",
                   "", "| placement | " + " | ".join(f"`{n}` Fmax (MHz)" for n in names) + " |",
                   "|---|" + "---:|" * len(names)]
         for r in runs:
@@ -232,9 +285,11 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
     ``build=False`` only writes the project files (Verilog, constraints,
     scripts) — the default for Intel boards, which need Quartus. ``seeds`` > 1
     (open-flow boards): nextpnr places and routes the same netlist again with
-    ``--seed 2`` .. ``seeds``; ``timing.json`` gets every placement's clocks
-    (``"seeds"``; the build's own is ``"seed": None``) and ``"over_seeds"``
-    (:func:`over_seeds`), ``timing.md`` their table.
+    ``--seed 2`` .. ``seeds``, and the bitstream is packed from the placement
+    whose worst clock has the most slack (:func:`best_placement`;
+    ``"bitstream_seed"``, None for the build's own, whose clocks ``"clocks"``
+    then are); ``timing.json`` gets every placement's clocks (``"seeds"``) and
+    ``"over_seeds"`` (:func:`over_seeds`), ``timing.md`` their table.
     """
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds {seeds!r}: expected an integer >= 1")
@@ -272,7 +327,14 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
     if seeds > 1:
         runs = [{"seed": None, "clocks": report["clocks"]}]
         runs += _place_seeds(folder, board.family, seeds, log=log)
-        report.update(seeds=runs, over_seeds=over_seeds(runs))
+        best = best_placement(runs)
+        if best["seed"] is not None:        # the bitstream from the best placement
+            _pack_seed(folder, board.family, best["seed"])
+            if log:
+                log(f"the bitstream is the placement of seed {best['seed']} (the most slack "
+                    f"of {seeds})")
+        report.update(clocks=best["clocks"], bitstream_seed=best["seed"], seeds=runs,
+                      over_seeds=over_seeds(runs))
     (folder / "timing.json").write_text(json.dumps(report, indent=2) + "\n")
     (folder / "timing.md").write_text(timing_markdown(board, report, wall_s=wall))
     _write_pins(board, folder)
@@ -303,7 +365,8 @@ def add_parser(sub):
                    help="only write the project files (iCE40: no yosys/nextpnr run)")
     p.add_argument("--seeds", type=int, default=1, metavar="N",
                    help="open flow: place and route the netlist N times (the build, then "
-                        "nextpnr --seed 2..N) and report Fmax of each and min/median/max "
+                        "nextpnr --seed 2..N), report Fmax of each and min/median/max, and "
+                        "pack the bitstream from the placement with the most slack "
                         "(default 1: the build alone)")
     p.set_defaults(func=_run)
     return p
