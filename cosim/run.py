@@ -135,12 +135,16 @@ def resolve_firmware(firmware, controller: str) -> str:
     compiler: a note on standard error says so)."""
     if firmware is not None:
         _check_firmware(firmware, load=True)
-        if firmware == "c" and controller not in _c_laws():
+    if firmware == "python":
+        return firmware
+    laws = _c_laws()
+    if firmware == "c":
+        if controller not in laws:
             raise UserError(f"firmware: the C firmware has no build of controller "
-                            f"{controller!r} (firmware/c has {_c_laws()}); run it with "
+                            f"{controller!r} (firmware/c has {laws}); run it with "
                             f"--firmware python")
         return firmware
-    if controller in _c_laws():
+    if controller in laws:
         return DEFAULT_FIRMWARE
     print(f"note: controller {controller!r} has no C build (firmware/c) or the C firmware "
           f"cannot be built: the Python firmware runs it", file=sys.stderr)

@@ -323,18 +323,18 @@ class App:
         cost = kernel.cost
         o = self.controller_ops
         if self.job_cycles is not None:
-            #: the measured job (odometry, velocity, pose rate, reference, law),
-            #: motor volts -> DAC volts (3 mul)
-            self._law_cycles = CostMeter(cost).cycles(self.job_cycles).cycles(
-                extra_cycles).fops(mul=3).take()
+            # the measured job: odometry, velocity, pose rate, reference, law
+            job = CostMeter(cost).cycles(self.job_cycles)
         else:
-            #: pose rate (9 mul, 6 add), the control law, motor volts -> DAC volts
-            #: (3 mul); the odometry and velocity charge their own counts
-            self._law_cycles = CostMeter(cost).fops(mul=9, add=6).fops(
+            # pose rate (9 mul, 6 add), the control law; the odometry and the
+            # velocity charge their own counts
+            job = CostMeter(cost).fops(mul=9, add=6).fops(
                 add=o.get("add", 0), mul=o.get("mul", 0), div=o.get("div", 0),
                 sqrt=o.get("sqrt", 0), cmp=o.get("cmp", 0), neg=o.get("neg", 0)).trig(
                 sin=o.get("sin", 0), cos=o.get("cos", 0), atan2=o.get("atan2", 0)).call(
-                o.get("calls", 0)).cycles(extra_cycles).fops(mul=3).take()
+                o.get("calls", 0))
+        #: the job, then motor volts -> DAC volts (3 mul)
+        self._law_cycles = job.cycles(extra_cycles).fops(mul=3).take()
         #: the telemetry record: one call, 8 stores
         self._record_cycles = CostMeter(cost).call(1).mem(store=8).take()
         #: ISR and supervisor dispatch: one call, 3 / 4 taken branches

@@ -73,12 +73,12 @@ _tuple_new = tuple.__new__
 __all__ = ["ImprovedGains", "ImprovedAdaptiveController", "sampled_gain_bound",
            "loop_matrix", "ABLATIONS", "CONTROLLER_SPECS"]
 
-#: the switchable changes (ImprovedGains boolean fields)
 #: the control job's latency (release to DAC write) the co-simulation measures
 #: for this law with the shipped firmware and its calibrated cost, cycles
 #: (ControllerSpec.latency_cycles; tests/test_app.py ties it to the co-simulation)
 LATENCY_CYCLES = 8418
 
+#: the switchable changes (ImprovedGains boolean fields)
 ABLATIONS = ("dcal", "keep_damping", "friction", "physical_robust", "projection",
              "anti_windup", "governor", "transient_freeze")
 

@@ -205,11 +205,7 @@ def _place_seeds(folder, family, seeds, log=None):
     runs = []
     for k in range(2, seeds + 1):
         t0 = time.monotonic()
-        res = subprocess.run(seed_argv(argv, k), cwd=folder, capture_output=True, text=True)
-        if res.returncode:
-            tail = "\n".join((res.stderr or res.stdout).splitlines()[-5:])
-            raise RuntimeError(f"nextpnr --seed {k} failed (exit {res.returncode}) in "
-                               f"{folder}:\n{tail}")
+        _run_tool(seed_argv(argv, k), folder)
         rep = parse_nextpnr_report(json.loads((Path(folder) /
                                                f"{NAME}.seed{k}.report.json").read_text()))
         runs.append({"seed": k, "clocks": rep["clocks"]})
@@ -223,8 +219,12 @@ def _place_seeds(folder, family, seeds, log=None):
 
 def _pack_seed(folder, family, seed):
     """The bitstream packed again from the placement of ``--seed seed``."""
-    argv = seed_pack_argv(_script_argv(folder, PACK_VAR[family]),
-                          _nextpnr_argv(folder, family), seed)
+    _run_tool(seed_pack_argv(_script_argv(folder, PACK_VAR[family]),
+                             _nextpnr_argv(folder, family), seed), folder)
+
+
+def _run_tool(argv, folder):
+    """Run ``argv`` in ``folder``; RuntimeError with the end of its output if it fails."""
     res = subprocess.run(argv, cwd=folder, capture_output=True, text=True)
     if res.returncode:
         tail = "\n".join((res.stderr or res.stdout).splitlines()[-5:])
