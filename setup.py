@@ -110,7 +110,8 @@ def _ext(name):
                                      [p for p in own if _is_binding(p)] +
                                      [str(p.relative_to(ROOT)) for d in
                                       ("hdl/model/csrc", "cosim/csrc/engine")
-                                      for p in (ROOT / d).glob("*.hpp")])
+                                      for p in (ROOT / d).glob("*.hpp")] +
+                                     ["firmware/c/platform.h"])
 
 
 # compile the translation units of an extension in parallel (one per core;

@@ -175,7 +175,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
                    hw=None, seed=0, plant_step=None, progress=None, sink=None,
                    waves=None, trace=False, configure=None, app_config=None,
                    inject=None, firmware=None, link=None,
-                   profile=None) -> tuple[dict, dict]:
+                   profile=None, image=None) -> tuple[dict, dict]:
     """Co-simulate one case; return ``(telemetry, report)``.
 
     ``sink`` (a list) receives the telemetry dict as it grows, so that an
@@ -193,7 +193,13 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     :class:`cosim.pc_link.LinkIO` (the TCP bridge, a replay): the firmware runs
     its PC link (``app_config`` gives its settings) and the loop calls
     ``link.period`` at every control-period boundary. ``profile``: a
-    :class:`cProfile.Profile` enabled around the loop.
+    :class:`cProfile.Profile` enabled around the loop. ``image``: run the
+    started firmware as the compiled image (:mod:`firmware.c.image`: the
+    same cycles, transfers and telemetry, without Python between the periods)
+    — None where it can (the C firmware, no fault injection, no link, a
+    configuration the image has), True (a :class:`UserError` where it
+    cannot), False never; the report's ``engine.firmware_image`` says which
+    ran.
     """
     firmware = resolve_firmware(firmware, controller)
     hw = _check_dac(hw or sc.hardware)
@@ -204,6 +210,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     if link is not None and backend != "model":
         raise UserError(f"backend {backend!r}: the PC link runs on the model backend only")
     be = None if backend == "model" else make_backend(backend, config)
+    img = None
     try:
         rng = random.Random(seed)
         x0 = pl.initial_state(case.pose0, params=sc.plant)
@@ -254,9 +261,22 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
         with gc_paused(), profiled(profile):
             app.main()
             start = side.now()
+            img, why = _image(image, app, side, firmware, inject, link)
+            image_note = {"used": img is not None, "why_not": why}
             run_until, now, state_into = kernel.run_until, side.now, side.state_into
             ts, xs, refs = truth["t"], truth["x"], truth["ref_pose"]
-            for k in range(n):
+            k = 0
+            while img is not None and k < n:    # the compiled firmware: chunks of periods
+                k1 = min(n, k + IMAGE_CHUNK)
+                for c in img.run(start, period, k, k1, xs):
+                    t = c / clock
+                    ts.append(t)
+                    refs.append(ref_at(t)[3])
+                    truth["n"] += 1
+                    if progress:
+                        progress(t)
+                k = k1
+            for k in range(k, n):
                 run_until(start + (k + 1) * period)
                 if link is not None:
                     link.period(now())
@@ -287,6 +307,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             "encoder_events_since_resync": sum(s["events"] for s in stats),
             "encoder_merged_edges_since_resync": sum(s["merged"] for s in stats),
             "encoder_resyncs": side.resyncs,
+            "firmware_image": image_note,
         }
         if trace:
             report["trace"] = {"transfers": [(c, k, a, d, r)
@@ -300,10 +321,37 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             report["link_io"] = link.report()
         return tel, report
     finally:
+        if img is not None:
+            img.close()
         if link is not None:
             link.close()
         if be is not None:
             be.close()
+
+
+#: ``--image``: the ``image`` of :func:`run_case_cosim`
+IMAGE_CHOICES = {"auto": None, "on": True, "off": False}
+#: control periods the firmware image runs per call (the runner's progress and
+#: an interrupt come between two calls)
+IMAGE_CHUNK = 100
+
+
+def _image(image, app, side, firmware, inject, link):
+    """The :class:`firmware.c.image.FirmwareImage` of ``app`` and why not,
+    per ``image`` (:func:`run_case_cosim`): ``(image or None, reason or None)``."""
+    if image is False:
+        return None, "not asked (image=False)"
+    why = ("the Python firmware was asked" if firmware != "c" else
+           "the fault campaign reaches into the Python firmware" if inject is not None else
+           "the PC link runs in Python" if link is not None else None)
+    if why is None:
+        from firmware.c.image import FirmwareImage, why_not
+        why = why_not(app, side)
+        if why is None:
+            return FirmwareImage(app, side), None
+    if image:
+        raise UserError(f"the firmware image cannot run this case: {why}")
+    return None, why
 
 
 def _assemble(truth, fw):
@@ -332,7 +380,7 @@ def _assemble(truth, fw):
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
               duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
               progress=True, cases=None, firmware=None, link=None,
-              token=None, token_sha256=None, profile=False) -> CoSimResult:
+              token=None, token_sha256=None, profile=False, image=None) -> CoSimResult:
     """Co-simulate a scenario and write its run folder (see the module docs).
 
     ``link``: a :class:`cosim.pc_link.LinkIO` (:class:`~cosim.pc_link.TcpBridge`,
@@ -344,7 +392,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     ``link.jsonl`` (every frame in and out, with its cycle). ``profile``: the
     loops run under cProfile, and the folder gets ``profile.txt`` and
     ``profile.pstats`` (:func:`cosim.runner.write_profile`; the summary is
-    ``CoSimResult.profile``).
+    ``CoSimResult.profile``). ``image``: as :func:`run_case_cosim`'s.
     """
     if firmware is not None:
         _check_firmware(firmware)
@@ -417,7 +465,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                                           hw=hw, seed=seed + i,
                                           progress=prog if prog.active else None, sink=sink,
                                           waves=rec, firmware=firmware, link=link,
-                                          app_config=link_cfg, profile=prof)
+                                          app_config=link_cfg, profile=prof, image=image)
             except BaseException:
                 if len(sink) == 2 and sink[0]["n"]:
                     tels.append(_assemble(sink[0], sink[1].telemetry()))
@@ -632,7 +680,8 @@ def _cmd(args) -> int:
     scenario = kw.pop("scenario")
     try:
         res = run_cosim(scenario, waves=args.waves, ideal=not args.no_ideal,
-                        progress=not args.quiet, profile=args.profile, **kw)
+                        progress=not args.quiet, profile=args.profile,
+                        image=IMAGE_CHOICES[args.image], **kw)
     finally:
         if kw["link"] is not None:
             kw["link"].close()
@@ -665,6 +714,12 @@ def add_parser(subparsers):
                         "single precision, what the cost model measured) or the Python "
                         f"model of it in double precision (default: {DEFAULT_FIRMWARE} for a "
                         "law the C has, else python)")
+    p.add_argument("--image", choices=sorted(IMAGE_CHOICES), default="auto",
+                   help="run the started firmware as its compiled image (firmware/c/image.c: "
+                        "the same cycles, transfers and telemetry as the Python App and "
+                        "kernel, several times faster): auto where it can (the C firmware, "
+                        "no supervision, no link), on (an error where it cannot), off "
+                        "(the Python App and kernel)")
     p.add_argument("--clock-hz", type=positive_int, default=None,
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
     p.add_argument("--control-hz", type=positive_int, default=None,
@@ -682,7 +737,9 @@ def add_parser(subparsers):
     p.add_argument("--profile", action="store_true",
                    help="run the loop under cProfile: where the host's time goes, by part "
                         "(native engine, C firmware, Python firmware, ...), into the run "
-                        "folder's profile.txt and profile.pstats (slower while it runs)")
+                        "folder's profile.txt and profile.pstats (slower while it runs; "
+                        "the firmware image and the engine it calls are one C call, so "
+                        "with --image off for the split)")
     g = p.add_argument_group("the PC link (docs/pc_link.md)")
     g.add_argument("--listen", default=None, metavar="HOST:PORT",
                    help="serve the firmware's link as a TCP endpoint (one client at a time; "

@@ -195,7 +195,8 @@ def profiled(profile):
 PROFILE_GROUPS = (
     ("native", "native engine (hardware models, plant, encoders)",
      lambda f, fn: f == "~" and ("_engine." in fn or "_cores." in fn)),
-    ("c_firmware", "C firmware (firmware/c: its ctypes calls and their wrappers)",
+    ("c_firmware", "C firmware (firmware/c: its ctypes calls and their wrappers; the "
+                   "firmware image with the native engine it calls)",
      lambda f, fn: "/firmware/c/" in f),
     ("py_firmware", "Python firmware (RTOS, ISR, HAL, drivers, app, laws)",
      lambda f, fn: "/firmware/" in f),

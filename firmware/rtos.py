@@ -791,6 +791,8 @@ class Kernel:
         self._from_isr = False
         self._outstanding: _Req | None = None
         self._in_run = False
+        #: who runs the kernel instead of run_until (firmware/c/image.py), or None
+        self._driver: str | None = None
 
         # time accounting
         self._owner: object = _OS
@@ -1234,6 +1236,8 @@ class Kernel:
             raise OSUsageError("run_until() before OSStart()")
         if self._in_run:
             raise OSUsageError("run_until() called re-entrantly (from a task or the ISR)")
+        if self._driver is not None:
+            raise OSUsageError(f"run_until(): this kernel is run by {self._driver}")
         end = _cycles("cycle", cycle)
         p = self.platform
         now, irq, idle = p.now, p.irq, self._idle

@@ -83,23 +83,30 @@ def test_run_folder_and_interrupted_run(tmp_path, monkeypatch):
     assert (out / "telemetry.npz").exists() and (out / "cosim_vs_ideal.png").exists()
     assert (out / "scenario.toml").read_text().startswith("#")
 
+    # Ctrl-C in the 5th period of the Python firmware, in the image's second call
+    import cosim.run as crun
     import firmware.rtos as rtos
-    calls = {"n": 0}
-    orig = rtos.Kernel.run_until
+    from firmware.c.image import FirmwareImage
+    monkeypatch.setattr(crun, "IMAGE_CHUNK", 4)
+    for cls, name, at in ((rtos.Kernel, "run_until", 5), (FirmwareImage, "run", 2)):
+        calls = {"n": 0}
+        orig = getattr(cls, name)
 
-    def boom(self, cycle):
-        calls["n"] += 1
-        if calls["n"] == 5:
-            raise KeyboardInterrupt
-        return orig(self, cycle)
+        def boom(self, *args, calls=calls, orig=orig, at=at):
+            calls["n"] += 1
+            if calls["n"] == at:
+                raise KeyboardInterrupt
+            return orig(self, *args)
 
-    monkeypatch.setattr(rtos.Kernel, "run_until", boom)
-    bad = tmp_path / "interrupted"
-    with pytest.raises(KeyboardInterrupt):
-        run_cosim(sc, "adaptive", duration=0.04, clock_hz=CLOCK, control_hz=RATE, out=bad,
-                  progress=False)
-    m = json.loads((bad / "metrics.json").read_text())
-    assert m["complete"] is False and "KeyboardInterrupt" in m["error"]
+        monkeypatch.setattr(cls, name, boom)
+        bad = tmp_path / f"interrupted-{name}"
+        with pytest.raises(KeyboardInterrupt):
+            run_cosim(sc, "adaptive", duration=0.04, clock_hz=CLOCK, control_hz=RATE, out=bad,
+                      progress=False, image=name == "run")
+        m = json.loads((bad / "metrics.json").read_text())
+        assert m["complete"] is False and "KeyboardInterrupt" in m["error"]
+        assert calls["n"] == at
+        monkeypatch.setattr(cls, name, orig)
 
 
 def test_cli_errors_name_the_flag(capsys):

@@ -301,7 +301,7 @@ def test_a_missing_compiler_is_one_line(tmp_path, monkeypatch, capsys):
     # a copy of the sources without its library, and no compiler to build it
     src = tmp_path / "c"
     src.mkdir()
-    for name in cbuild.SOURCES + cbuild.HEADERS:
+    for name in cbuild.SOURCES + cbuild.HEADERS + cbuild.IMAGE_SOURCES + cbuild.IMAGE_HEADERS:
         shutil.copy(cbuild.HERE / name, src / name)
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.raises(cbuild.CBuildError, match=r"^the C firmware needs a C compiler: "

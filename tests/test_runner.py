@@ -185,7 +185,9 @@ def test_profile_splits_the_loops_time_by_part(mode, tmp_path, capsys):
     profile.txt (and the stats for pstats), the groups printed."""
     import pstats
     from cosim.runner import PROFILE_GROUPS
-    extra = ["--no-ideal", "--quiet"] if mode == "run" else ["--quiet"]
+    # (the firmware image off: its loop, the native engine's calls inside it,
+    # is one C call that cProfile cannot split)
+    extra = ["--no-ideal", "--quiet", "--image", "off"] if mode == "run" else ["--quiet"]
     out = tmp_path / mode
     assert main([mode, "limacon", "--duration", "0.2", "--out", str(out), "--profile",
                  *extra]) == 0

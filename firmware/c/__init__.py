@@ -48,7 +48,7 @@ from firmware.control.common import ControlOutput, Diagnostics, Measurement
 from firmware.odometry import Odometry, VelocityEstimator
 
 from . import build as _build
-from .build import HERE, LIBRARY, CBuildError, source_hash
+from .build import HERE, LIBRARY, CBuildError, build_hash
 
 __all__ = ["CController", "CTrajectory", "COdometry", "CVelocityEstimator", "CPoseRate",
            "CBuildError", "library", "param_values", "param_names", "libm_call", "libm_stats",
@@ -118,7 +118,7 @@ def _declare(lib):
 
 def library():
     """The loaded C library: built first if it is missing or not built from
-    the sources beside it (:func:`firmware.c.build.source_hash`).
+    the sources beside it (:func:`firmware.c.build.build_hash`).
 
     Raises
     ------
@@ -131,7 +131,7 @@ def library():
         if _lib is not None:
             return _lib
         path = HERE / LIBRARY
-        want = source_hash(HERE)
+        want = build_hash(HERE)
         if not path.exists() or _built_from(path) != want:
             if not os.access(HERE, os.W_OK):
                 raise CBuildError(f"the C firmware library {str(path)!r} is missing or stale "

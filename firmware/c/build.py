@@ -9,7 +9,7 @@ Flags: C99, ``-O2 -ffp-contract=off -fno-fast-math`` (no fused multiply-add,
 no reassociation: one IEEE operation at a time in the order of the source,
 as the Python float32 laws compute; the flags of ``setup.py``'s native
 extensions), ``-fPIC -shared``, libm. The library embeds the SHA-256 of its
-sources and flags (:func:`source_hash`), so a stale build is recognised.
+sources and flags (:func:`build_hash`), so a stale build is recognised.
 The compiler is ``$CC`` or ``cc``.
 """
 
@@ -22,7 +22,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-__all__ = ["CBuildError", "HERE", "SOURCES", "CFLAGS", "LIBRARY", "source_hash", "compiler",
+__all__ = ["CBuildError", "HERE", "SOURCES", "IMAGE_SOURCES", "CFLAGS", "LIBRARY",
+           "source_hash", "build_hash", "compiler",
            "build"]
 
 HERE = Path(__file__).resolve().parent
@@ -30,6 +31,11 @@ HERE = Path(__file__).resolve().parent
 SOURCES = ("common.c", "adaptive.c", "improved.c", "baselines.c", "trajectory.c",
            "odometry.c")
 HEADERS = ("omnifw.h", "internal.h")
+#: the firmware image (image.c: the kernel, the ISR and the tasks around the
+#: control job, on platform.h), linked into the same library; not part of the
+#: control job the calibration measures, so not in :func:`source_hash`
+IMAGE_SOURCES = ("image.c",)
+IMAGE_HEADERS = ("image.h", "platform.h")
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
           "-Wall", "-Wextra")
 #: the library's file name, next to the sources (not ``*.so``: Python would take
@@ -43,9 +49,20 @@ class CBuildError(RuntimeError):
 
 
 def source_hash(folder: Path = HERE) -> str:
-    """SHA-256 (hex, 16 digits) of the sources, headers and flags."""
+    """SHA-256 (hex, 16 digits) of the control job's sources, headers and
+    flags: what firmware/calibration.json was measured from."""
+    return _hash(folder, SOURCES + HEADERS)
+
+
+def build_hash(folder: Path = HERE) -> str:
+    """SHA-256 (hex, 16 digits) of everything the library is built from (the
+    job's and the image's sources, headers, flags): the library embeds it."""
+    return _hash(folder, SOURCES + HEADERS + IMAGE_SOURCES + IMAGE_HEADERS)
+
+
+def _hash(folder: Path, names) -> str:
     h = hashlib.sha256()
-    for name in SOURCES + HEADERS:
+    for name in names:
         h.update(name.encode() + b"\0" + (folder / name).read_bytes() + b"\0")
     h.update(" ".join(CFLAGS).encode())
     return h.hexdigest()[:16]
@@ -71,8 +88,8 @@ def build(out_dir: Path | None = None, *, src: Path = HERE) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".libomnifw-", suffix=".tmp", dir=out_dir)
     os.close(fd)
-    cmd = [cc, *CFLAGS, f'-DOMNIFW_SOURCE_HASH="{source_hash(src)}"', "-o", tmp,
-           *(str(src / s) for s in SOURCES), "-lm"]
+    cmd = [cc, *CFLAGS, f'-DOMNIFW_SOURCE_HASH="{build_hash(src)}"', "-o", tmp,
+           *(str(src / s) for s in SOURCES + IMAGE_SOURCES), "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode:

@@ -7,12 +7,16 @@
 #include <pybind11/stl.h>
 
 #include <climits>
+#include <cstdint>
+#include <exception>
+#include <utility>
 #include <string>
 #include <tuple>
 #include <unordered_map>
 #include <vector>
 
 #include "bind_plant.hpp"
+#include "firmware/c/platform.h"
 #include "engine.hpp"
 #include "link_stream.hpp"
 #include "native_hardware.hpp"
@@ -139,8 +143,62 @@ struct PyEngine {
     std::unique_ptr<cosim::Engine> e;
     std::vector<std::string> in_names, out_names;
     int64_t clock_hz = 0;
+    omnifw_platform table{};                   // platform_table(): the compiled firmware's view
+    std::exception_ptr platform_error;         // what a call through it threw, until rethrown
     ~PyEngine();
 };
+
+// -- the engine as the compiled firmware's platform (firmware/c/platform.h) --------------
+//
+// The C firmware image (firmware/c/image.c) calls these through the table while
+// the Python that started it waits (the library is loaded with the GIL held, so a
+// Python backend may be called back). An exception is kept in platform_error and
+// the call answers -1; the firmware then returns and the Python rethrows it
+// (platform_rethrow), so its type and message are those of the direct call.
+namespace platform {
+
+template <class R, class F>
+R guard(void* ctx, R bad, F&& f) noexcept {
+    auto* p = static_cast<PyEngine*>(ctx);
+    if (p->platform_error) return bad;
+    try {
+        return f(*p->e);
+    } catch (...) {
+        p->platform_error = std::current_exception();
+        return bad;
+    }
+}
+
+long long now(void* ctx) {
+    return guard(ctx, -1LL, [](cosim::Engine& e) { return (long long)e.now(); });
+}
+int irq(void* ctx) {
+    return guard(ctx, -1, [](cosim::Engine& e) { return e.irq() ? 1 : 0; });
+}
+long long advance(void* ctx, long long n, int stop_on_irq) {
+    return guard(ctx, -1LL, [&](cosim::Engine& e) {
+        return (long long)e.advance(n, stop_on_irq != 0);
+    });
+}
+int read32(void* ctx, unsigned address, unsigned* data) {
+    return guard(ctx, -1, [&](cosim::Engine& e) {
+        const auto r = e.read32(address);
+        *data = r.first;
+        return r.second;
+    });
+}
+int write32(void* ctx, unsigned address, unsigned data) {
+    return guard(ctx, -1, [&](cosim::Engine& e) { return e.write32(address, data, 0xF); });
+}
+int state(void* ctx, double* out) {
+    return guard(ctx, -1, [&](cosim::Engine& e) {
+        const cosim::State s = e.state_now();
+        for (int i = 0; i < cosim::N_STATES; ++i) out[i] = s[i];
+        return 0;
+    });
+}
+
+}  // namespace platform
 
 py::list transfers_list(const std::vector<cosim::Transfer>& ts) {
     py::list l;
@@ -561,6 +619,16 @@ platform (``now``, ``irq``, ``advance``, ``advance_masked``) and its bus
                  return l;
              }, "The link core's TX pin events since the last call: (cycle, role, value), "
                 "role 0 tx_data, 1 tx_valid, 2 tx_last.")
+        .def("platform_table", [](PyEngine& p) {
+                 p.table = {&p, platform::now, platform::irq, platform::advance,
+                            platform::read32, platform::write32, platform::state};
+                 return reinterpret_cast<std::uintptr_t>(&p.table);
+             }, "The address of the engine's omnifw_platform table (firmware/c/platform.h), "
+                "valid while the engine lives: the compiled firmware image runs on it.")
+        .def("platform_rethrow", [](PyEngine& p) {
+                 if (std::exception_ptr e = std::exchange(p.platform_error, nullptr))
+                     std::rethrow_exception(e);
+             }, "Raise what a call through platform_table() raised, if anything (once).")
         .def("state_now", [](const PyEngine& p) { return cosim::to_array(p.e->state_now()); })
         .def("state_into", [](const PyEngine& p, py::array_t<double> out, int64_t row) {
                  // the runner's truth record: state_now() written into row `row`
