@@ -34,7 +34,8 @@
     X(kick_ticks) X(queue_size) X(telemetry_len) X(time_origin) X(clock_hz) \
     X(ev_qep) X(ev_watchdog) X(ev_overrun) X(ev_mask) X(err_timeout) X(err_q_full) \
     X(count0) X(count1) X(count2) X(vel_filtered) X(os_cycles0) X(isr_cycles0) X(mark0) \
-    X(win_start0)
+    X(win_start0) X(trace_len) X(control_len) X(overrun_len) X(qep_len) X(perr_len) \
+    X(records_len)
 
 #define REAL_PARAMS(X) \
     X(dac_lsb) X(gain) X(L) X(S3) X(two_thirds) X(vel_k) X(vel_a) X(x0) X(y0) X(theta0) \
@@ -114,8 +115,10 @@ struct omnifw_image {
     int waiters[NEVENT][NTASK], nwait[NEVENT];
     int *q;                         /* the queue's messages: pool slots, FIFO */
     long long q_head, q_len;
-    double *pool;                   /* records in flight: queue_size + 1 slots */
-    int pool_next;
+    /* records in flight, a ring of queue_size + 2 slots taken in order: at most
+     * queue_size queued and one handed to the telemetry task, plus the new one */
+    double *pool;
+    int pool_next, pool_len;
 
     /* app */
     long long isr_m, ctl_m, sup_m;  /* the three CostMeters: cycles not yet taken */
@@ -659,11 +662,11 @@ static int control_task(omnifw_image *im, result in, request *req) {
         memcpy(im->rec, rec, sizeof im->rec);
         im->have_last = 1;
         int slot = im->pool_next;
-        im->pool_next = (im->pool_next + 1) % (int)(p[P_queue_size] + 1);
         memcpy(im->pool + (size_t)slot * REC, rec, sizeof(double) * REC);
         long long err;
         TRY(queue_post(im, slot, &err));
-        if (err != 0) im->dropped++;
+        if (err != 0) im->dropped++;            /* the slot is free again */
+        else im->pool_next = (im->pool_next + 1) % im->pool_len;
         im->t[T_CONTROL].pc = 3;
         im->ctl_m += p[P_record_cycles];
         long long m = im->ctl_m;
@@ -865,9 +868,11 @@ omnifw_image *omnifw_image_new(const omnifw_platform *pf, const long long *ints,
     if (!pf || ni != N_INTS || nr != N_REALS || nodo < 0 || nodo > 16 || !ctrl || !traj)
         return 0;
     long long nch = ints[P_qep_channels];
-    if (nch < 3 || nch > MAXCH || ints[P_queue_size] < 1 || ints[P_telemetry_len] < 1 ||
+    if (nch < 3 || nch > MAXCH || ints[P_queue_size] < 1 || ints[P_queue_size] > 1 << 20 ||
         ints[P_stat_ticks] < 1)
         return 0;
+    for (int i = P_trace_len; i <= P_records_len; i++)
+        if (ints[i] < 1) return 0;
     omnifw_image *im = calloc(1, sizeof *im);
     if (!im) return 0;
     im->pf = *pf;
@@ -895,7 +900,8 @@ omnifw_image *omnifw_image_new(const omnifw_platform *pf, const long long *ints,
     im->why = WHY_START;
     im->cpu_window = NAN;
     im->q = calloc((size_t)ints[P_queue_size], sizeof(int));
-    im->pool = calloc((size_t)(ints[P_queue_size] + 1), sizeof(double) * REC);
+    im->pool_len = (int)ints[P_queue_size] + 2;
+    im->pool = calloc((size_t)im->pool_len, sizeof(double) * REC);
     im->kicked_at_job = -1;
     im->release_cycle = -1;
     im->watchdog_irq = im->wd_fault_cycle = im->qep_wd_cycle = -1;
@@ -917,12 +923,12 @@ omnifw_image *omnifw_image_new(const omnifw_platform *pf, const long long *ints,
     im->win_start = ints[P_win_start0];
     rescan(im);
     if (!im->q || !im->pool || c < 0 ||
-        !ring_init(&im->records, ints[P_telemetry_len], sizeof(double) * REC) ||
-        !ring_init(&im->trace, 4096, 4 * sizeof(long long)) ||
-        !ring_init(&im->control, 4096, sizeof(long long)) ||
-        !ring_init(&im->overrun, 1024, 2 * sizeof(long long)) ||
-        !ring_init(&im->qep, 1024, 3 * sizeof(long long)) ||
-        !ring_init(&im->perr, 1024, 2 * sizeof(long long))) {
+        !ring_init(&im->records, ints[P_records_len], sizeof(double) * REC) ||
+        !ring_init(&im->trace, ints[P_trace_len], 4 * sizeof(long long)) ||
+        !ring_init(&im->control, ints[P_control_len], sizeof(long long)) ||
+        !ring_init(&im->overrun, ints[P_overrun_len], 2 * sizeof(long long)) ||
+        !ring_init(&im->qep, ints[P_qep_len], 3 * sizeof(long long)) ||
+        !ring_init(&im->perr, ints[P_perr_len], 2 * sizeof(long long))) {
         omnifw_image_free(im);
         return 0;
     }

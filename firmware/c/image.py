@@ -53,6 +53,9 @@ _LLp, _Dp = ctypes.POINTER(_LL), ctypes.POINTER(ctypes.c_double)
 _Up = ctypes.POINTER(ctypes.c_uint)
 _LOG_RECORDS, _LOG_TRACE, _LOG_CONTROL, _LOG_OVERRUN, _LOG_QEP, _LOG_PERR = range(6)
 _ERR_PLATFORM, _ERR_BUS, _ERR_BAD = 1, 2, 3
+#: control periods per call of the image, the App and the Kernel brought up to
+#: date after each (its telemetry ring holds one call's records)
+RUN_PERIODS = 1000
 #: the image's tasks in its order (image.c T_*); the idle task last
 _TASKS = ("control", "supervisor", "telemetry")
 
@@ -232,7 +235,11 @@ class FirmwareImage:
             err_timeout=int(_rtos.OS_ERR_TIMEOUT), err_q_full=int(_rtos.OS_ERR_Q_FULL),
             count0=app.odo.counts[0], count1=app.odo.counts[1], count2=app.odo.counts[2],
             vel_filtered=int(bool(app.vel.tau)), os_cycles0=k.os_cycles,
-            isr_cycles0=k.isr_cycles, mark0=k._mark, win_start0=k._win_start)
+            isr_cycles0=k.isr_cycles, mark0=k._mark, win_start0=k._win_start,
+            # the logs: as long as the Python's deques; the records of one call
+            trace_len=k.trace.maxlen, control_len=app.control_cycles.maxlen,
+            overrun_len=app.overrun_log.maxlen, qep_len=app.qep_events.maxlen,
+            perr_len=app.perr_log.maxlen, records_len=RUN_PERIODS + app.tq.size + 2)
         o, v = app.odo, app.vel
         reals = dict(dac_lsb=d.lsb, gain=c.gain, L=c.L, S3=kinematics.S3,
                      two_thirds=kinematics.TWO_THIRDS, vel_k=v._k, vel_a=v.a,
@@ -243,7 +250,14 @@ class FirmwareImage:
     def run(self, start: int, period: int, k0: int, k1: int, xs: np.ndarray) -> list:
         """The runner's periods ``k0..k1-1``: run until cycle ``start + (k + 1)
         period`` each, the plant state then into ``xs[k]``; returns the cycles
-        of their ends. The App and the Kernel are brought up to date after."""
+        of their ends. The App and the Kernel are brought up to date after
+        every :data:`RUN_PERIODS` of them."""
+        out = []
+        for a in range(k0, k1, RUN_PERIODS):
+            out += self._run(start, period, a, min(k1, a + RUN_PERIODS), xs)
+        return out
+
+    def _run(self, start, period, k0, k1, xs):
         n = k1 - k0
         cycles = (_LL * n)()
         rows = xs[k0:k1]
