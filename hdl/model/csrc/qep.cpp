@@ -821,7 +821,13 @@ size_t QepModel::take_pin_run(const PinEvent* events, size_t k, size_t nev, cons
     for (int j = 0; j < n_; ++j) at[j] = start;
     int64_t busy = start;           // every channel is settled from `busy` on
     bool in_cluster = false;
-    Checkpoint cp;
+    // uninitialised: written only when a cluster starts (a Checkpoint's own
+    // constructor would zero its channels, ~1 KB, on every call)
+    union Store {
+        Store() {}
+        Checkpoint cp;
+    } store;
+    Checkpoint& cp = store.cp;
     // The changes `changed` (xa, xb, xi) to the pins `nw` at cycle t, the next
     // group at t_next: taken (true) or not (false: stop at the cluster start).
     auto group = [&](uint32_t changed, uint32_t xa, uint32_t xb, uint32_t xi, int64_t t,
@@ -872,12 +878,19 @@ size_t QepModel::take_pin_run(const PinEvent* events, size_t k, size_t nev, cons
     while (k < nev) {
         const int64_t t = events[k].cycle;
         if (t >= stop) break;
+        // the group's new vectors, selected without a store to an indexed slot
+        // that the loads after the loop would wait on
         size_t j = k;
-        uint32_t nw[3] = {vec[0], vec[1], vec[2]};
-        while (j < nev && events[j].cycle == t) {
-            nw[pin_of[events[j].port]] = events[j].value;
+        uint32_t n0 = vec[0], n1 = vec[1], n2 = vec[2];
+        do {
+            const int pin = pin_of[events[j].port];
+            const uint32_t v = events[j].value;
+            n0 = pin == L::PIN_A ? v : n0;
+            n1 = pin == L::PIN_B ? v : n1;
+            n2 = pin == L::PIN_INDEX ? v : n2;
             ++j;
-        }
+        } while (j < nev && events[j].cycle == t);
+        const uint32_t nw[3] = {n0, n1, n2};
         const uint32_t xa = nw[0] ^ vec[0], xb = nw[1] ^ vec[1], xi = nw[2] ^ vec[2];
         const uint32_t changed = (xa | xb | xi) & all_;
         const int64_t t_next = j < nev ? events[j].cycle : NEVER;
