@@ -175,6 +175,8 @@ long long omnifw_image_log(const omnifw_image *im, int log, long long from, void
     if (from < lo) from = lo;
     if (from < 0) from = 0;
     long long n = g->total - from;
+    *first = from;
+    if (max <= 0) return n;             /* how many there are */
     if (n > max) n = max;
     for (long long i = 0; i < n; i++)
         memcpy((unsigned char *)out + (size_t)i * (size_t)g->size,

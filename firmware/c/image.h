@@ -81,7 +81,7 @@ void omnifw_image_tasks(const omnifw_image *im, long long out[4][4]);
 /* Logs kept as rings of the Python's deque lengths. Each call copies the
  * entries numbered from..total-1 (the oldest still held if from is older)
  * into out, at most max; returns how many, and the number of the first in
- * *first. Telemetry records: omnifw_image_record_len doubles each; the task
+ * *first (max 0: copies nothing, returns how many there are). Telemetry records: omnifw_image_record_len doubles each; the task
  * switch trace: (cycle, previous task or -1, next task, reason) each;
  * control_cycles: one each; overruns: (cycle, job); QEP events: (cycle,
  * channel, flags); phase errors the ISR saw: (cycle, channel). */

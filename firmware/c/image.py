@@ -52,6 +52,12 @@ _P, _I = ctypes.c_void_p, ctypes.c_int
 _LLp, _Dp = ctypes.POINTER(_LL), ctypes.POINTER(ctypes.c_double)
 _Up = ctypes.POINTER(ctypes.c_uint)
 _LOG_RECORDS, _LOG_TRACE, _LOG_CONTROL, _LOG_OVERRUN, _LOG_QEP, _LOG_PERR = range(6)
+_tuple_new = tuple.__new__
+
+
+def _trace_entry(values) -> _rtos.TraceEntry:
+    return _tuple_new(_rtos.TraceEntry, values)
+
 _ERR_PLATFORM, _ERR_BUS, _ERR_BAD = 1, 2, 3
 #: control periods per call of the image, the App and the Kernel brought up to
 #: date after each (its telemetry ring holds one call's records)
@@ -288,18 +294,13 @@ class FirmwareImage:
 
     def _log(self, log, from_, width, ctype=_LL):
         """Entries ``from_``.. of an image log (the oldest it holds if
-        ``from_`` is older): (the number of the first, the values, flat)."""
-        first, out, start = _LL(), [], None
-        while True:
-            buf = (ctype * (width * 4096))()
-            got = self.lib.omnifw_image_log(self.p, log, from_, buf, 4096, ctypes.byref(first))
-            if start is None:
-                start = first.value
-            if got > 0:
-                out.extend(buf[:got * width])
-                from_ = first.value + got
-            if got < 4096:
-                return start, out
+        ``from_`` is older): (the number of the first, an (n, width) array)."""
+        first = _LL()
+        n = self.lib.omnifw_image_log(self.p, log, from_, None, 0, ctypes.byref(first))
+        buf = (ctype * (width * max(n, 0)))()
+        if n > 0:
+            n = self.lib.omnifw_image_log(self.p, log, from_, buf, n, ctypes.byref(first))
+        return first.value, np.frombuffer(buf, dtype=np.dtype(ctype)).reshape(-1, width)
 
     # -- the state written back into the Python objects ------------------------------
     def sync(self):
@@ -326,12 +327,13 @@ class FirmwareImage:
                 t.state = _rtos._PEND if state else _rtos._READY
         k._rdy = sum(1 << t.prio for t in tcbs if t.state == _rtos._READY)
         k._rescan()
-        names = [t.name for t in tcbs]
+        names = [t.name for t in tcbs] + [None]       # (the previous task -1: none)
         start, tr = self._log(_LOG_TRACE, self._taken[_LOG_TRACE], 4)
-        for j in range(0, len(tr), 4):
-            k.trace.append(_rtos.TraceEntry(tr[j], names[tr[j + 1]] if tr[j + 1] >= 0 else None,
-                                            names[tr[j + 2]], self._reasons[tr[j + 3]]))
-        self._taken[_LOG_TRACE] = start + len(tr) // 4
+        cyc, prev, nxt, why = tr.T.tolist()
+        reasons = self._reasons
+        k.trace.extend(map(_trace_entry, zip(cyc, [names[i] for i in prev],
+                                             [names[i] for i in nxt], [reasons[i] for i in why])))
+        self._taken[_LOG_TRACE] = start + len(tr)
         app.sem.count, app.events.flags = c["sem_count"], c["flags"]
         # the App
         app.jobs, app.overruns = c["jobs"], c["overruns"]
@@ -345,13 +347,13 @@ class FirmwareImage:
         if c["qep_watchdog_cycle"] >= 0:
             app.qep_watchdog = (c["qep_watchdog_cycle"], c["qep_watchdog_ch"])
         app._perr_mask = c["perr_mask"]
-        _, ov = self._log(_LOG_OVERRUN, 0, 2)
-        app.overrun_log = deque(zip(ov[0::2], ov[1::2]), maxlen=app.overrun_log.maxlen)
-        _, pe = self._log(_LOG_PERR, 0, 2)
-        app.perr_log = deque(zip(pe[0::2], pe[1::2]), maxlen=app.perr_log.maxlen)
+        app.overrun_log = deque(map(tuple, self._log(_LOG_OVERRUN, 0, 2)[1].tolist()),
+                                maxlen=app.overrun_log.maxlen)
+        app.perr_log = deque(map(tuple, self._log(_LOG_PERR, 0, 2)[1].tolist()),
+                             maxlen=app.perr_log.maxlen)
         fs = app.qep.flag_set
-        _, qe = self._log(_LOG_QEP, c["qep_taken"], 3)
-        app.qep_events = deque(((qe[j], qe[j + 1], fs(qe[j + 2])) for j in range(0, len(qe), 3)),
+        app.qep_events = deque(((at, ch, fs(f)) for at, ch, f in
+                                self._log(_LOG_QEP, c["qep_taken"], 3)[1].tolist()),
                                maxlen=app.qep_events.maxlen)
         n = self.nch
         flag_counts, phase = (_LL * (16 * n))(), (_LL * n)()
@@ -360,15 +362,15 @@ class FirmwareImage:
             app.qep_flag_counts[name] = list(flag_counts[b * n:(b + 1) * n])
         app.phase_errors[:] = list(phase)
         start, cc = self._log(_LOG_CONTROL, self._taken[_LOG_CONTROL], 1)
-        app.control_cycles.extend(cc)
+        app.control_cycles.extend(cc[:, 0].tolist())
         self._taken[_LOG_CONTROL] = start + len(cc)
         start, recs = self._log(_LOG_RECORDS, self._taken[_LOG_RECORDS], self.rec_len,
                                 ctypes.c_double)
-        app.ring.extend(_rows(np.asarray(recs, dtype=float).reshape(-1, self.rec_len)))
-        self._taken[_LOG_RECORDS] = start + len(recs) // self.rec_len
+        app.ring.extend(_rows(recs))
+        self._taken[_LOG_RECORDS] = start + len(recs)
         last = (ctypes.c_double * self.rec_len)()
         if lib.omnifw_image_last_record(self.p, last):
-            app.last_record = _rows(np.asarray(list(last)).reshape(1, -1))[0]
+            app.last_record = _rows(np.frombuffer(last).reshape(1, -1))[0]
         # the dead reckoning and the HAL
         o = app.odo
         if c["odo_updates"]:
