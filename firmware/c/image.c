@@ -27,8 +27,7 @@
     X(timer_status) \
     X(qep_channels) X(qep_latch) X(qep_latch_word) X(qep_irq_pending) X(qep_irq_shift) \
     X(qep_irq_mask) X(qep_all_flags) X(qep_perr_bit) X(qep_wd_bit) \
-    X(pos_shift) X(pos_mask) X(pos_sign) X(delta_shift) X(delta_mask) X(delta_sign) \
-    X(period_shift) X(period_mask) X(timer_shift) X(timer_mask) \
+    X(pos_shift) X(pos_mask) X(pos_sign) \
     X(wd_key) X(wd_kick_word) X(wd_status) X(wd_fault_shift) X(wd_timeout_shift) \
     X(dac_lo) X(dac_hi) X(dac_req_mask) X(dac_req_shift) X(dac_update_word) X(dac_sim) \
     X(kick_ticks) X(queue_size) X(telemetry_len) X(time_origin) X(clock_hz) \

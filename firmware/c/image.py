@@ -127,8 +127,10 @@ def why_not(app, side) -> str | None:
         return "supervise is on (the fault reactions run in Python)"
     if app.link is not None:
         return "the PC link runs in Python"
-    if c.velocity != "delta" or app.job_cycles is None:
-        return f"velocity {c.velocity!r} (the image has the measured 'delta' job only)"
+    if c.velocity != "delta":
+        return f"velocity {c.velocity!r} (the image has the 'delta' estimate only)"
+    if app.job_cycles is None:
+        return "the job is charged its op counts, not its measured cycles"
     if not 3 <= app.qep.channels <= 8 or app.dac.channels != 3:
         return f"{app.qep.channels} QEP and {app.dac.channels} DAC channels (3..8 and 3)"
     if len(app.qep.flag_names) > 16:
@@ -207,8 +209,8 @@ class FirmwareImage:
             int_enter=cost.os_int_enter, int_exit=cost.os_int_exit, tick_cost=k._tick_cost,
             flag_per_waiter=cost.os_flag_per_waiter, stat_ticks=k.stat_ticks,
             sem_max=_rtos._SEM_MAX,
-            prio_control=_app.PRIO_CONTROL, prio_supervisor=_app.PRIO_SUPERVISOR,
-            prio_telemetry=_app.PRIO_TELEMETRY, prio_idle=k.lowest_prio,
+            prio_control=k._tcbs[0].prio, prio_supervisor=k._tcbs[1].prio,
+            prio_telemetry=k._tcbs[2].prio, prio_idle=k._idle.prio,
             isr_cycles=app._isr_cycles, intc_call=app.intc._call_cycles,
             timer_call=app.timer._call_cycles, qep_call=q._call_cycles,
             wd_call=app.wd._call_cycles, snap_cycles=q._snap_cycles,
@@ -225,9 +227,6 @@ class FirmwareImage:
             qep_irq_mask=(1 << ipend.width) - 1, qep_all_flags=q._all_flags,
             qep_perr_bit=app._perr_bit, qep_wd_bit=1 << names.index("wd"),
             pos_shift=q._x_pos[0], pos_mask=q._x_pos[1], pos_sign=q._x_pos[2],
-            delta_shift=q._x_delta[0], delta_mask=q._x_delta[1], delta_sign=q._x_delta[2],
-            period_shift=q._x_period[0], period_mask=q._x_period[1],
-            timer_shift=q._x_timer[0], timer_mask=q._x_timer[1],
             wd_key=app.wd._key_addr, wd_kick_word=_kick_word(), wd_status=wd.address,
             wd_fault_shift=wd.field("fault").shift, wd_timeout_shift=wd.field("timeout").shift,
             dac_lo=d.lo, dac_hi=d.hi, dac_req_mask=d._req_mask, dac_req_shift=d._req_shift,
