@@ -121,3 +121,25 @@ def test_a_bus_error_in_the_image_is_the_hals(monkeypatch):
     monkeypatch.setattr(fimage.FirmwareImage, "__init__", moved)
     with pytest.raises(BusError, match=r"bus read at 0xfff0 \(.*\) answered DECODEERROR"):
         _run("limacon", "adaptive", 0.01, True)
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_random_configurations(seed):
+    # the image against the Python firmware on random settings the image takes:
+    # a scenario and a law, the control rate, a short telemetry ring (its
+    # wrap), the watchdog's timeout and kick, the QEP's watchdog and filter,
+    # the velocity filter, the time origin, the encoder phases
+    import random
+    rng = random.Random(seed)
+    name = rng.choice(["limacon", "rose", "point", "archimedes", "rose4"])
+    law = rng.choice(["adaptive", "improved", "polar", "cartesian"])
+    sc = load_scenario(name)
+    hw = with_rates(sc, control_hz=rng.choice([500, 1000, 2000, 5000, 20000]))
+    wp = rng.randint(2, 12)
+    cfg = {"telemetry_len": rng.choice([1, 7, 200_000]), "watchdog_periods": wp,
+           "kick_ticks": rng.choice([None, rng.randint(1, wp - 1)]),
+           "qep_watchdog_periods": rng.choice([0, 1, 3]), "qep_filter": rng.randint(0, 7),
+           "velocity_tau": rng.choice([0.0, 0.005]), "time_origin": rng.randint(0, 10 ** 6)}
+    kw = dict(hw=hw, app_config=cfg, seed=rng.randint(0, 99))
+    seconds = rng.uniform(0.03, 0.4)
+    _same(_run(name, law, seconds, False, **kw), _run(name, law, seconds, None, **kw))
