@@ -65,6 +65,8 @@ __all__ = ["AppConfig", "App", "build_app", "dead_reckoning", "CONTROLLER_OPS",
 PRIO_CONTROL, PRIO_SUPERVISOR, PRIO_COMM, PRIO_TELEMETRY = 2, 5, 6, 8
 #: supervisor event-flag bits (the last two only with ``AppConfig.supervise``)
 EV_QEP, EV_WATCHDOG, EV_OVERRUN, EV_IMPLAUSIBLE, EV_CRASH = 0x1, 0x2, 0x4, 0x8, 0x10
+#: the events the supervisor pends on (any of them, consumed)
+SUPERVISOR_EVENTS = EV_QEP | EV_WATCHDOG | EV_OVERRUN | EV_IMPLAUSIBLE | EV_CRASH
 
 #: CPU cost of one evaluation of each control law, single precision on FPH2:
 #: controller name -> op counts, from the registry (each law's module declares
@@ -337,6 +339,11 @@ class App:
         self._law_cycles = job.cycles(extra_cycles).fops(mul=3).take()
         #: the telemetry record: one call, 8 stores
         self._record_cycles = CostMeter(cost).call(1).mem(store=8).take()
+        #: the telemetry task's copy of a record: one call, a load and a store per value
+        self._telemetry_cycles = cost.call + sum(w for _, w in TELEMETRY_FIELDS) * (
+            cost.load + cost.store)
+        #: the supervisor's pend timeout, ticks: the watchdog kicked within it
+        self.kick_ticks = config.kick_ticks or max(1, config.watchdog_periods // 2)
         #: ISR and supervisor dispatch: one call, 3 / 4 taken branches
         self._isr_cycles = CostMeter(cost).call(1).branch(taken=3).take()
         self._sup_cycles = CostMeter(cost).call(1).branch(taken=4).take()
@@ -611,13 +618,11 @@ class App:
     def _supervisor_task(self):
         os = self.os
         c = self.cfg
-        kick = c.kick_ticks or max(1, c.watchdog_periods // 2)
+        kick = self.kick_ticks
         m = self.sup_meter
         while True:
-            flags, err = yield self.events.pend(EV_QEP | EV_WATCHDOG | EV_OVERRUN |
-                                                EV_IMPLAUSIBLE | EV_CRASH,
-                                                OS_FLAG_WAIT_SET_ANY, consume=True,
-                                                timeout=kick)
+            flags, err = yield self.events.pend(SUPERVISOR_EVENTS, OS_FLAG_WAIT_SET_ANY,
+                                                consume=True, timeout=kick)
             m.cycles(self._sup_cycles)
             lnk = self.link
             if lnk is not None:
@@ -662,8 +667,7 @@ class App:
 
     def _telemetry_task(self):
         os = self.os
-        n = sum(w for _, w in TELEMETRY_FIELDS)
-        cost = self.os.cost.call + n * (self.os.cost.load + self.os.cost.store)
+        cost = self._telemetry_cycles
         tq, ring = self.tq, self.ring
         while True:
             rec, err = yield tq.pend()

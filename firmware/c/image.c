@@ -30,7 +30,7 @@
     X(pos_shift) X(pos_mask) X(pos_sign) \
     X(wd_key) X(wd_kick_word) X(wd_status) X(wd_fault_shift) X(wd_timeout_shift) \
     X(dac_lo) X(dac_hi) X(dac_req_mask) X(dac_req_shift) X(dac_update_word) X(dac_sim) \
-    X(kick_ticks) X(queue_size) X(telemetry_len) X(time_origin) X(clock_hz) \
+    X(kick_ticks) X(queue_size) X(time_origin) X(clock_hz) \
     X(ev_qep) X(ev_watchdog) X(ev_overrun) X(ev_mask) X(err_timeout) X(err_q_full) \
     X(count0) X(count1) X(count2) X(vel_filtered) X(os_cycles0) X(isr_cycles0) X(mark0) \
     X(win_start0) X(trace_len) X(control_len) X(overrun_len) X(qep_len) X(perr_len) \

@@ -22,8 +22,12 @@ drivers' precomputed addresses, fields and cycle charges, the App's
 priorities and settings), by name (``omnifw_image_int_names``); after each
 :meth:`FirmwareImage.run` the image's state is written back into the App, its
 odometry, the HAL and the Kernel, so that ``App.telemetry()``,
-``App.report()`` and ``Kernel.report()`` are the Python's own code. The
-Kernel refuses :meth:`~firmware.rtos.Kernel.run_until` once an image runs it.
+``App.report()`` and ``Kernel.report()`` are the Python's own code. What is
+written back is what they and the App's logs read (counters, task states and
+statistics, the switch trace, the telemetry ring, the odometry's state); the
+records still in the telemetry queue, the events' wait lists and the tasks'
+resume points stay in the image. The Kernel refuses
+:meth:`~firmware.rtos.Kernel.run_until` once an image runs it.
 
 The Python firmware stays the golden model: tests/test_image.py runs both on
 the same cases and compares every bus transfer, IRQ, DAC latch and telemetry
@@ -217,8 +221,7 @@ class FirmwareImage:
             law_cycles=app._law_cycles, volts_cycles=d._volts_cycles,
             values_cycles=d._values_cycles[d._sim], record_cycles=app._record_cycles,
             sup_cycles=app._sup_cycles,
-            telemetry_cycles=cost.call + sum(w for _, w in _app.TELEMETRY_FIELDS) *
-            (cost.load + cost.store),
+            telemetry_cycles=app._telemetry_cycles,
             irq_timer=app._irq_timer, irq_qep=app._irq_qep, irq_wd=app._irq_wd,
             intc_pending=app.intc._pending_addr, intc_enable=app.intc.regs.enable.address,
             intc_enable_mask=app.intc._enable, timer_status=app.timer._status_addr,
@@ -231,12 +234,10 @@ class FirmwareImage:
             wd_fault_shift=wd.field("fault").shift, wd_timeout_shift=wd.field("timeout").shift,
             dac_lo=d.lo, dac_hi=d.hi, dac_req_mask=d._req_mask, dac_req_shift=d._req_shift,
             dac_update_word=d._update_word[True], dac_sim=int(d._sim),
-            kick_ticks=c.kick_ticks or max(1, c.watchdog_periods // 2),
-            queue_size=app.tq.size, telemetry_len=c.telemetry_len,
+            kick_ticks=app.kick_ticks, queue_size=app.tq.size,
             time_origin=c.time_origin, clock_hz=c.clock_hz,
             ev_qep=_app.EV_QEP, ev_watchdog=_app.EV_WATCHDOG, ev_overrun=_app.EV_OVERRUN,
-            ev_mask=_app.EV_QEP | _app.EV_WATCHDOG | _app.EV_OVERRUN | _app.EV_IMPLAUSIBLE |
-            _app.EV_CRASH,
+            ev_mask=_app.SUPERVISOR_EVENTS,
             err_timeout=int(_rtos.OS_ERR_TIMEOUT), err_q_full=int(_rtos.OS_ERR_Q_FULL),
             count0=app.odo.counts[0], count1=app.odo.counts[1], count2=app.odo.counts[2],
             vel_filtered=int(bool(app.vel.tau)), os_cycles0=k.os_cycles,
