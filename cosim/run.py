@@ -266,8 +266,10 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
             run_until, now, state_into = kernel.run_until, side.now, side.state_into
             ts, xs, refs = truth["t"], truth["x"], truth["ref_pose"]
             k = 0
-            while img is not None and k < n:    # the compiled firmware: chunks of periods
-                k1 = min(n, k + IMAGE_CHUNK)
+            # the compiled firmware, a call per chunk of periods (the progress and
+            # an interrupt come between two; each brings the App up to date)
+            while img is not None and k < n:
+                k1 = min(n, k + img.run_periods)
                 for c in img.run(start, period, k, k1, xs):
                     t = c / clock
                     ts.append(t)
@@ -331,9 +333,6 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
 
 #: ``--image``: the ``image`` of :func:`run_case_cosim`
 IMAGE_CHOICES = {"auto": None, "on": True, "off": False}
-#: control periods the firmware image runs per call (the runner's progress and
-#: an interrupt come between two calls)
-IMAGE_CHUNK = 100
 
 
 def _image(image, app, side, firmware, inject, link):

@@ -84,10 +84,10 @@ def test_run_folder_and_interrupted_run(tmp_path, monkeypatch):
     assert (out / "scenario.toml").read_text().startswith("#")
 
     # Ctrl-C in the 5th period of the Python firmware, in the image's second call
-    import cosim.run as crun
+    import firmware.c.image as fimage
     import firmware.rtos as rtos
     from firmware.c.image import FirmwareImage
-    monkeypatch.setattr(crun, "IMAGE_CHUNK", 4)
+    monkeypatch.setattr(fimage, "RUN_PERIODS", 4)
     for cls, name, at in ((rtos.Kernel, "run_until", 5), (FirmwareImage, "run", 2)):
         calls = {"n": 0}
         orig = getattr(cls, name)

@@ -64,7 +64,8 @@ def _trace_entry(values) -> _rtos.TraceEntry:
 
 _ERR_PLATFORM, _ERR_BUS, _ERR_BAD = 1, 2, 3
 #: control periods per call of the image, the App and the Kernel brought up to
-#: date after each (its telemetry ring holds one call's records)
+#: date after each (its telemetry ring holds one call's records): 1 s at 1 kHz,
+#: some 50 ms of wall time
 RUN_PERIODS = 1000
 #: the image's tasks in its order (image.c T_*); the idle task last
 _TASKS = ("control", "supervisor", "telemetry")
@@ -199,6 +200,8 @@ class FirmwareImage:
         k = self.kernel
         self._tcbs = [k._tcbs[i] for i in range(len(_TASKS))] + [k._idle]
         k._driver = "the C firmware image (firmware/c/image.py)"
+        #: periods per call of the image (:meth:`run` takes any number)
+        self.run_periods = RUN_PERIODS
 
     # -- parameters ---------------------------------------------------------------
     @staticmethod
@@ -258,9 +261,9 @@ class FirmwareImage:
         period`` each, the plant state then into ``xs[k]``; returns the cycles
         of their ends. The App and the Kernel are brought up to date after
         every :data:`RUN_PERIODS` of them."""
-        out = []
-        for a in range(k0, k1, RUN_PERIODS):
-            out += self._run(start, period, a, min(k1, a + RUN_PERIODS), xs)
+        out, step = [], self.run_periods
+        for a in range(k0, k1, step):
+            out += self._run(start, period, a, min(k1, a + step), xs)
         return out
 
     def _run(self, start, period, k0, k1, xs):
