@@ -340,9 +340,7 @@ def _image(image, app, side, firmware, inject, link):
     per ``image`` (:func:`run_case_cosim`): ``(image or None, reason or None)``."""
     if image is False:
         return None, "not asked (image=False)"
-    why = ("the Python firmware was asked" if firmware != "c" else
-           "the fault campaign reaches into the Python firmware" if inject is not None else
-           "the PC link runs in Python" if link is not None else None)
+    why = _image_refusal(firmware, inject, link)
     if why is None:
         from firmware.c.image import FirmwareImage, why_not
         why = why_not(app, side)
@@ -351,6 +349,14 @@ def _image(image, app, side, firmware, inject, link):
     if image:
         raise UserError(f"the firmware image cannot run this case: {why}")
     return None, why
+
+
+def _image_refusal(firmware, inject, link) -> str | None:
+    """Why the firmware image cannot run, known before the App is built (the
+    rest: :func:`firmware.c.image.why_not`), or None."""
+    return ("the Python firmware was asked" if firmware != "c" else
+            "the fault campaign reaches into the Python firmware" if inject is not None else
+            "the PC link runs in Python" if link is not None else None)
 
 
 def _assemble(truth, fw):
@@ -408,6 +414,9 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     if backend not in BACKENDS:
         raise UserError(f"backend {backend!r}, expected one of {sorted(BACKENDS)}")
     firmware = resolve_firmware(firmware, controller)
+    if image and _image_refusal(firmware, None, link):     # refused before a file is written
+        raise UserError(f"--image on: the firmware image cannot run this case: "
+                        f"{_image_refusal(firmware, None, link)}")
     hw = _check_dac(with_rates(sc, clock_hz, control_hz))
     duration = sc.duration if duration is None else check_seconds(duration)
     if waves:

@@ -155,3 +155,14 @@ def test_a_bug_keeps_its_traceback(monkeypatch, tmp_path):
     import json
     m = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert m["complete"] is False and m["error"] == "ValueError: an internal error"
+
+
+def test_image_on_where_it_cannot_run(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", "limacon", "--firmware", "python", "--image", "on", "--duration",
+                 "0.01", "--out", str(out), "--quiet"]) == 2
+    _one_line(capsys, "omnisopc run: --image on: the firmware image cannot run this case: "
+                      "the Python firmware was asked")
+    assert not out.exists()
+    assert main(["run", "limacon", "--image", "maybe"]) == 2
+    _one_line(capsys, "--image: invalid choice: 'maybe' (choose from 'auto', 'off', 'on')")
