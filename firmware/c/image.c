@@ -330,9 +330,9 @@ static result res_of(long long err, long long flags, int msg) {
     return r;
 }
 
-/* what a pend of event e returns on err (_Event._fail) */
-static result fail_result(int e, long long err) {
-    (void)e;
+/* what a pend returns on err (_Event._fail: the semaphore's err, the flag
+ * group's (0, err), the queue's (None, err): the same result here) */
+static result fail_result(long long err) {
     return res_of(err, 0, -1);
 }
 
@@ -425,7 +425,7 @@ static int time_tick(omnifw_image *im) {
         if (t->dly) {
             t->dly--;
             if (t->dly == 0 && t->state == ST_PEND)
-                make_ready(im, i, fail_result(t->pend_on, im->p[P_err_timeout]));
+                make_ready(im, i, fail_result(im->p[P_err_timeout]));
         }
     }
     if (im->os_time % im->p[P_stat_ticks] == 0) {
