@@ -143,3 +143,15 @@ def test_random_configurations(seed):
     kw = dict(hw=hw, app_config=cfg, seed=rng.randint(0, 99))
     seconds = rng.uniform(0.03, 0.4)
     _same(_run(name, law, seconds, False, **kw), _run(name, law, seconds, None, **kw))
+
+
+def test_the_c_firmware_compiles_without_a_warning(tmp_path):
+    # the library's sources with the build's own flags (-Wall -Wextra), warnings
+    # as errors (a warning once hid an snprintf of a buffer into itself)
+    import subprocess
+    from firmware.c import build as cbuild
+    srcs = [str(cbuild.HERE / s) for s in cbuild.SOURCES + cbuild.IMAGE_SOURCES]
+    proc = subprocess.run([cbuild.compiler(), *cbuild.CFLAGS, "-Werror", "-o",
+                           str(tmp_path / "lib.so"), *srcs, "-lm"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

@@ -213,9 +213,9 @@ static int adv(omnifw_image *im, long long n, long long *got) {
     long long g = im->pf.advance(im->pf.ctx, n, 1);
     if (g < 0) return fail(im, OMNIFW_IMAGE_PLATFORM, "platform advance() failed");
     if (g < 1 || g > n) {
-        snprintf(im->msg, sizeof im->msg, "platform.advance(%lld) returned %lld; expected 1..%lld",
-                 n, g, n);
-        return fail(im, OMNIFW_IMAGE_BAD, im->msg);
+        char m[128];
+        snprintf(m, sizeof m, "platform.advance(%lld) returned %lld; expected 1..%lld", n, g, n);
+        return fail(im, OMNIFW_IMAGE_BAD, m);
     }
     *got = g;
     return 0;
