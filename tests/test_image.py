@@ -155,3 +155,32 @@ def test_the_c_firmware_compiles_without_a_warning(tmp_path):
                            str(tmp_path / "lib.so"), *srcs, "-lm"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_a_simulator_error_in_the_image_is_raised_as_itself(monkeypatch):
+    # a Python backend (pysim) that fails once the image runs: the engine keeps
+    # the exception, the image returns, and the run raises it with its type
+    import cosim.run as crun
+    made = []
+    real_make = crun.make_backend
+
+    def make(*a, **kw):
+        be = real_make(*a, **kw)
+        made.append(be)
+        return be
+
+    real_init = fimage.FirmwareImage.__init__
+
+    def armed(self, app, side):
+        real_init(self, app, side)
+
+        def advance(*a, **kw):
+            raise ArithmeticError("the simulator broke")
+
+        made[0].advance = advance
+
+    monkeypatch.setattr(crun, "make_backend", make)
+    monkeypatch.setattr(fimage.FirmwareImage, "__init__", armed)
+    sc = load_scenario("limacon")
+    with pytest.raises(ArithmeticError, match="the simulator broke"):
+        run_case_cosim(sc, sc.cases[0], "adaptive", 0.002, backend="pysim", image=True)
