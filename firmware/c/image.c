@@ -126,18 +126,16 @@ struct omnifw_image {
     long long watchdog_irq, wd_fault_cycle, wd_fault_timeout, qep_wd_cycle, qep_wd_ch;
     long long perr_mask, enable_mask;
     long long flag_counts[NFLAGS * MAXCH], phase_errors[MAXCH];
-    unsigned counts[3];
     int delta[3];
     long long odo_updates;
     float pose[3], V[3];
     double bld[REC], rec[REC];      /* the record being built; the last one */
     int have_last;
+    long long pose_counts[3];       /* Odometry.counts: the QEP positions of the last update */
     /* between the control task's resume points */
     long long snap_cycle, release;
-    double U[3];
     omnifw_out out;
     double tsec;
-    long long pose_counts[3];
 
     ring records, trace, control, overrun, qep, perr;
     long long reads, writes;        /* HAL.reads, HAL.writes */
@@ -180,7 +178,6 @@ long long omnifw_image_log(const omnifw_image *im, int log, long long from, void
     for (long long i = 0; i < n; i++)
         memcpy((unsigned char *)out + (size_t)i * (size_t)g->size,
                g->buf + (size_t)((from + i) % g->cap) * (size_t)g->size, (size_t)g->size);
-    *first = from;
     return n;
 }
 
@@ -429,9 +426,7 @@ static int time_tick(omnifw_image *im) {
         }
     }
     if (im->os_time % im->p[P_stat_ticks] == 0) {
-        long long c2;
-        TRY(now(im, &c2));
-        flush(im, c2);
+        flush(im, c);                       /* (no time passed since c) */
         long long span = c - im->win_start;
         if (span > 0) {
             long long idle = im->t[T_IDLE].cycles - im->win_idle;
@@ -583,34 +578,29 @@ static int control_task(omnifw_image *im, result in, request *req) {
         TRY(wr(im, (unsigned)p[P_qep_latch], (unsigned)p[P_qep_latch_word]));
         unsigned w[3 * MAXCH];
         for (int i = 0; i < 3 * im->nch; i++) TRY(rd(im, im->snap[i], &w[i]));
-        long long pos[3];
-        unsigned now_[3];
+        unsigned old[3], now_[3];          /* COdometry: the counts modulo 2^32 */
         for (int i = 0; i < 3; i++) {
-            pos[i] = field(w[3 * i], p[P_pos_shift], p[P_pos_mask], p[P_pos_sign]);
-            now_[i] = (unsigned)(pos[i] & 0xFFFFFFFFLL);
-            im->pose_counts[i] = pos[i];
+            old[i] = (unsigned)(im->pose_counts[i] & 0xFFFFFFFFLL);
+            im->pose_counts[i] = field(w[3 * i], p[P_pos_shift], p[P_pos_mask], p[P_pos_sign]);
+            now_[i] = (unsigned)(im->pose_counts[i] & 0xFFFFFFFFLL);
         }
         /* COdometry.update, CVelocityEstimator.update, CPoseRate */
-        omnifw_odometry_update(im->odo_m, im->odo, im->pose, im->counts, now_, im->delta);
-        memcpy(im->counts, now_, sizeof now_);
+        omnifw_odometry_update(im->odo_m, im->odo, im->pose, old, now_, im->delta);
         im->odo_updates++;
         omnifw_velocity_delta((float)im->r[P_vel_k], (float)im->r[P_vel_a],
                               (int)p[P_vel_filtered], im->delta, im->V);
-        float rate[3];
+        omnifw_meas meas;
         omnifw_pose_rate(im->rate_m, im->pose[2], im->V, (float)im->r[P_L], (float)im->r[P_S3],
-                         (float)im->r[P_two_thirds], rate);
+                         (float)im->r[P_two_thirds], meas.pose_rate);
         /* the law (CController.update with the C trajectory) */
         im->tsec = (double)(im->snap_cycle - p[P_time_origin]) / (double)p[P_clock_hz];
-        omnifw_meas meas;
         memcpy(meas.pose, im->pose, sizeof meas.pose);
-        memcpy(meas.pose_rate, rate, sizeof rate);
         memcpy(meas.wheel_speed, im->V, sizeof meas.wheel_speed);
         omnifw_control_step(im->ctrl, im->traj, (float)im->tsec, &meas, &im->out);
         for (int i = 0; i < 3; i++) {
-            im->U[i] = (double)im->out.U[i];
-            rec[5 + i] = (double)pos[i];
+            rec[5 + i] = (double)im->pose_counts[i];
             rec[8 + i] = (double)im->pose[i];
-            rec[11 + i] = (double)rate[i];
+            rec[11 + i] = (double)meas.pose_rate[i];
             rec[14 + i] = (double)im->V[i];
         }
         im->t[T_CONTROL].pc = 2;
@@ -625,7 +615,7 @@ static int control_task(omnifw_image *im, result in, request *req) {
         im->ctl_m += p[P_volts_cycles];
         long long q[3];
         for (int i = 0; i < 3; i++) {
-            double x = im->U[i] / im->r[P_gain];
+            double x = (double)im->out.U[i] / im->r[P_gain];
             if (!isfinite(x)) {
                 char m[128];
                 snprintf(m, sizeof m, "DAC voltage %.17g, expected a finite number", x);
@@ -654,7 +644,7 @@ static int control_task(omnifw_image *im, result in, request *req) {
         for (int i = 0; i < 3; i++) {
             rec[17 + i] = (double)im->out.ref_pose[i];
             rec[20 + i] = (double)im->out.Ze[i];
-            rec[23 + i] = im->U[i];
+            rec[23 + i] = (double)im->out.U[i];
             rec[26 + i] = (double)im->out.U_demand[i];
             rec[29 + i] = (double)q[i];
             rec[32 + i] = (double)im->out.est[i];
@@ -908,9 +898,9 @@ omnifw_image *omnifw_image_new(const omnifw_platform *pf, const long long *ints,
     im->watchdog_irq = im->wd_fault_cycle = im->qep_wd_cycle = -1;
     im->wd_fault_timeout = im->qep_wd_ch = -1;
     im->enable_mask = ints[P_intc_enable_mask];
-    im->counts[0] = (unsigned)(ints[P_count0] & 0xFFFFFFFFLL);
-    im->counts[1] = (unsigned)(ints[P_count1] & 0xFFFFFFFFLL);
-    im->counts[2] = (unsigned)(ints[P_count2] & 0xFFFFFFFFLL);
+    im->pose_counts[0] = ints[P_count0];
+    im->pose_counts[1] = ints[P_count1];
+    im->pose_counts[2] = ints[P_count2];
     im->pose[0] = (float)reals[P_x0];
     im->pose[1] = (float)reals[P_y0];
     im->pose[2] = (float)reals[P_theta0];
