@@ -1,0 +1,491 @@
+"""The QEP block with one time-multiplexed channel datapath (branch ``tdm``:
+the design issue 16 measures; its golden model does not follow yet).
+
+The register map is :mod:`hdl.spec.qep`'s, unchanged, and so is the eQEP
+feature set of :mod:`hdl.qep`. What changes is time:
+
+Steps
+    The block has ``P = max(N, 2)`` phases (``N`` channels); channel ``k`` is
+    *stepped* in the cycles ``c`` with ``c % P == k``. A step is what one
+    clock edge does in :mod:`hdl.qep`, with the pins sampled once a step
+    (each pin still passes a two-flop synchronizer at the full clock), the
+    filter counting samples (a change is accepted after ``filt`` equal
+    samples, ``filt`` x ``P`` clocks), the unit timer and the watchdog counting
+    ``P`` clocks a step, the capture prescaler one step (capture clock =
+    clk / (P x 2^ccps)). The unit timer keeps the remainder: its time-outs
+    are ``ut_period`` clocks apart on average, each at the first step at or
+    after it. At most one counted edge per step (50 MHz / P).
+Pipeline
+    A step is two stages: the filters decide in the cycle before the step
+    (on the sample of that cycle), the rest of the channel in the step's
+    cycle, from flip-flops (so the filter compare is not in series with the
+    32-bit adders).
+Storage
+    The live state of the channels is a ring of flip-flops that rotates one
+    channel a cycle (the head is the channel stepped; no multiplexer selects
+    the state). The configuration (``ctrl``, ``max``, ``ut_period``,
+    ``wd_timeout``), the ``load`` value and the latched registers
+    (``idx_pos``, ``ut_pos``, the snapshot) are in block RAM, one entry per
+    channel; the configuration twice (the datapath's copy, fetched a cycle
+    ahead, and the bus's). No memory is read and written at one address in
+    one cycle (so no collision logic is needed, ``no_rw_check``).
+Bus
+    Two cycles a transfer, as the register bank's; a read of a channel
+    register whose first cycle is that channel's step cycle waits one cycle
+    (``waitrequest``), so it never reads a latch being written. A read
+    returns the state after the edges before its sampling cycle; a channel
+    with a snapshot pending reads its live values as its snapshot.
+    A write (configuration, ``load``, ``cmd``, ``snapshot``) whose first
+    cycle is ``c`` acts at the channel's steps in cycles ``>= c + 2``.
+    ``flags``, ``irq_en``, ``irq_force`` act at the write's edge, as the
+    event manager's. After reset the block clears its memories, ``4 N``
+    cycles with ``waitrequest`` held.
+"""
+
+from __future__ import annotations
+
+from amaranth.hdl import Module, Signal, Mux, Cat, Const
+from amaranth.lib import data
+from amaranth.lib.memory import Memory
+
+from . import avalon
+from .peripheral import Peripheral
+from .qep import CH, _pack
+from .spec import qep as spec
+from .spec.base import DATA_WIDTH
+from .spec.qep import (FLAGS, MODES, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W,
+                       CH_BASE, CH_STRIDE, CH_REGS, GLOBAL_REGS)
+
+__all__ = ["QEPTDM", "LIVE"]
+
+#: A channel's live state (one ring slot). ``ca``/``cb``/``ci`` and ``na``/``nb``/
+#: ``ni``: the filters' decision for the coming step (accepted change, new output).
+LIVE = data.StructLayout({
+    "fa": 1, "fa_cnt": FILT_W, "fb": 1, "fb_cnt": FILT_W, "fi": 1, "fi_cnt": FILT_W,
+    "ca": 1, "cb": 1, "ci": 1, "na": 1, "nb": 1, "ni": 1,
+    "pos": 32, "dir": 1, "dir_known": 1, "idx_seen": 1,
+    "upc": UPC_W, "pre": PRE_W, "timer": CAP_W, "cdir": 1,
+    "acc": UT_W, "ut_cnt": UT_W, "ut_delta": UT_W,
+    "cap_period": CAP_W, "cap_povf": 1, "cap_pdchg": 1,
+    "wd": WD_W, "stall": 1, "perr": PERR_W,
+})
+
+#: bus-readable configuration registers (a word each in the bus copy)
+CONFIG = ("ctrl", "max", "ut_period", "wd_timeout")
+#: the datapath's configuration word: register -> bits stored (byte lanes)
+DP_WORD = {"ctrl": 24, "max": 32, "ut_period": UT_W, "wd_timeout": WD_W, "load": 32}
+
+
+def _mask(name):
+    """The bits a write to channel register ``name`` stores."""
+    return sum(((1 << f.width) - 1) << f.shift for f in CH[name].fields)
+
+
+def _info_reg():
+    return next(r for r in spec.describe(channels=1).registers if r.name == "info")
+
+
+class QEPTDM(Peripheral):
+    """The N-channel QEP block, one datapath time-multiplexed (module docs)."""
+
+    def __init__(self, *, name="qep", **params):
+        super().__init__(spec.describe(**params), name=name)
+        self.channels = self.core.params["channels"]
+
+    def elaborate(self, platform):
+        m = Module()
+        N = self.channels
+        P = max(N, 2)
+        bus = self.bus
+        chb = (CH_STRIDE - 1).bit_length()
+
+        #: (name, memory) of every memory, for the tests' collision check
+        self.memories = []
+
+        def mem(name, width, depth):
+            mm = Memory(shape=width, depth=depth, init=[],
+                        attrs={"ram_style": "block", "no_rw_check": 1})
+            m.submodules[name] = mm
+            self.memories.append((name, mm))
+            return mm
+
+        # -- phase: channel ph is stepped this cycle (ph >= N: no channel)
+        ph = Signal(range(P), name="ph")
+        onehot = Signal(P, init=1, name="ph_onehot")
+        m.d.sync += [ph.eq(Mux(ph == P - 1, 0, ph + 1)),
+                     onehot.eq(Cat(onehot[P - 1], onehot[:P - 1]))]
+
+        def mod_p(v):
+            return v % P if isinstance(v, int) else Mux(v >= P, v - P, v)
+        # channel addresses of the memories: the head, the next cycle's, the one after
+        # (one channel: always 0)
+        ph0 = Signal(range(N), name="ph0")
+        ph1 = Signal(range(N), name="ph1")
+        ph2 = Signal(range(N), name="ph2")
+        if N > 1:
+            m.d.comb += [ph0.eq(ph), ph1.eq(mod_p(ph + 1)), ph2.eq(mod_p(ph + 2))]
+
+        # -- reset: clear the memories (4N cycles, reads off), then refill the
+        #    fetches (2 cycles); the ring holds its reset state meanwhile
+        clearing = Signal(init=1, name="clearing")
+        wiping = Signal(name="wiping")
+        clr_at = Signal(range(4 * N + 2), name="clear_at")
+        m.d.comb += wiping.eq(clearing & (clr_at < 4 * N))
+        with m.If(clearing):
+            m.d.sync += clr_at.eq(clr_at + 1)
+            with m.If(clr_at == 4 * N + 1):
+                m.d.sync += clearing.eq(0)
+
+        # -- synchronizers at the full clock
+        s1 = {p: Signal(N, name=f"{p}_s1") for p in ("a", "b", "index")}
+        s2 = {p: Signal(N, name=f"{p}_s2") for p in ("a", "b", "index")}
+        for p in s1:
+            m.d.sync += [s1[p].eq(getattr(self.pins, p)), s2[p].eq(s1[p])]
+
+        # -- bus decode
+        ack = Signal(name="ack")
+        waited = Signal(name="waited")
+        in_ch = Signal(name="in_ch")
+        bch = Signal(range(max(N, 2)), name="bus_ch")
+        boff = Signal(chb, name="bus_off")
+        m.d.comb += [in_ch.eq((bus.address >= CH_BASE) &
+                              (bus.address < CH_BASE + N * CH_STRIDE)),
+                     bch.eq((bus.address - CH_BASE)[chb:]), boff.eq(bus.address[:chb])]
+        hit = {name: Signal(name=f"hit_{name}") for name in CH_REGS}
+        for name, off in CH_REGS.items():
+            m.d.comb += hit[name].eq(in_ch & (boff == off))
+        ghit = {name: Signal(name=f"ghit_{name}") for name in GLOBAL_REGS}
+        for name, off in GLOBAL_REGS.items():
+            m.d.comb += ghit[name].eq(bus.address == off)
+        hit_any = Cat(*hit.values(), *ghit.values()).any()
+        chsel = Signal(N, name="bus_ch_onehot")
+        m.d.comb += chsel.eq(Cat(bch == k for k in range(N)))
+        start = (bus.read | bus.write) & ~ack & ~clearing
+        collide = Signal(name="collide")      # a channel read in its step cycle waits
+        m.d.comb += collide.eq(bus.read & in_ch & (bch == ph) & ~waited)  # ph < N only
+        sample = Signal(name="sample")        # the cycle a transfer acts in
+        m.d.comb += sample.eq(start & ~collide)
+        m.d.sync += [ack.eq(sample), waited.eq(start & collide),
+                     bus.writeresponsevalid.eq(ack & bus.write)]
+        wr = sample & bus.write
+        rd = sample & bus.read
+        wr_ch = Signal(N, name="wr_ch")       # channels a write in this cycle addresses
+        m.d.comb += wr_ch.eq(Mux(wr & in_ch, chsel, 0) |
+                             Mux(wr & ghit["snapshot"], (1 << N) - 1, 0))
+        fresh = Signal(P, name="fresh")       # written in the last cycle: not this step
+        m.d.sync += fresh.eq(wr_ch)
+        head = Signal(P, name="head")         # onehot of a channel stepped now
+        m.d.comb += head.eq(onehot & ~fresh)
+        at_head = Signal(name="at_head")      # a channel is stepped now
+        m.d.comb += at_head.eq((onehot[:N]).any() & ~clearing)
+
+        # -- the datapath's configuration, fetched a cycle ahead. A write to the
+        #    channel fetched this cycle is committed in the transfer's second cycle
+        #    (when N >= 2; with N = 1 the fetch skips the cycle of the write instead)
+        lanes = []          # (register, byte lane in the register, bit offset in the word)
+        at = 0
+        for name, bits in DP_WORD.items():
+            for lane in range((bits + 7) // 8):
+                lanes.append((name, lane, at))
+                at += 8
+        dp = mem("cfg_dp", at, N)
+        dpw = dp.write_port(granularity=8)
+        dpr = dp.read_port()
+        defer = Signal(name="cfg_defer")
+        m.d.sync += defer.eq(wr & in_ch & (bch == ph1) & (N > 1))
+        commit = Signal(name="cfg_commit")    # the bus signals of this cycle go in
+        m.d.comb += commit.eq((wr & ~((bch == ph1) & (N > 1))) | (ack & defer))
+        dp_en = []
+        for name, lane, off in lanes:
+            reg_hit = hit[name] if name in hit else Const(0)
+            dp_en.append(wiping | (commit & reg_hit & bus.byteenable[lane]))
+        masked = {name: bus.writedata & _mask(name) for name in DP_WORD}
+        m.d.comb += [
+            dpw.addr.eq(Mux(wiping, clr_at, bch)), dpw.en.eq(Cat(*dp_en)),
+            dpw.data.eq(Mux(wiping, 0, Cat(masked[name][8 * lane:8 * lane + 8]
+                                             for name, lane, off in lanes))),
+            dpr.addr.eq(ph1), dpr.en.eq(~wiping & ~((N == 1) & wr)),
+        ]
+        cfg = {}
+        for name, bits in DP_WORD.items():
+            first_lane = next(off for n, lane, off in lanes if n == name)
+            cfg[name] = dpr.data[first_lane:first_lane + bits]
+        # the filters decide a cycle ahead: their length, fetched two cycles ahead
+        fl = mem("cfg_filt", FILT_W, N)
+        flw = fl.write_port()
+        flr = fl.read_port()
+        filt_f = CH["ctrl"]["filt"]
+        wfilt = bus.writedata[filt_f.shift:filt_f.shift + FILT_W]
+        defer2 = Signal(name="filt_defer")
+        m.d.sync += defer2.eq(wr & hit["ctrl"] & (bch == ph2) & (N > 1))
+        m.d.comb += [
+            flw.addr.eq(Mux(wiping, clr_at, bch)),
+            flw.data.eq(Mux(wiping, 0, Mux(wfilt == 0, 0, wfilt - 1))),
+            flw.en.eq(wiping | (hit["ctrl"] & bus.byteenable[filt_f.shift // 8] &
+                                  ((wr & ~((bch == ph2) & (N > 1))) | (ack & defer2)))),
+            flr.addr.eq(ph2), flr.en.eq(~wiping & ~((N == 1) & wr)),
+        ]
+        n_less = flr.data                     # max(filt - 1, 0) of the channel at ring[1]
+
+        # -- the bus's copy of the configuration: word ch * 4 + register
+        cb = mem("cfg_bus", DATA_WIDTH, 4 * N)
+        cbw = cb.write_port(granularity=8)
+        cbr = cb.read_port()
+        cfg_idx = Signal(2, name="cfg_idx")
+        m.d.comb += cfg_idx.eq(0)
+        for i, name in enumerate(CONFIG):
+            with m.If(hit[name]):
+                m.d.comb += cfg_idx.eq(i)
+        cfg_mask = Signal(DATA_WIDTH, name="cfg_mask")
+        m.d.comb += cfg_mask.eq(0)
+        for name in CONFIG:
+            with m.If(hit[name]):
+                m.d.comb += cfg_mask.eq(_mask(name))
+        is_cfg = Cat(hit[n] for n in CONFIG).any()
+        m.d.comb += [
+            cbw.addr.eq(Mux(wiping, clr_at, Cat(cfg_idx, bch))),
+            cbw.data.eq(Mux(wiping, 0, bus.writedata & cfg_mask)),
+            cbw.en.eq(Mux(wiping, 0b1111, Mux(wr & is_cfg, bus.byteenable, 0))),
+            cbr.addr.eq(Cat(cfg_idx, bch)), cbr.en.eq(rd & is_cfg),
+        ]
+
+        # -- pending commands per channel, taken at the channel's step
+        load_p = Signal(N, name="load_pend")
+        rearm_p = Signal(N, name="rearm_pend")
+        clrp_p = Signal(N, name="clr_perr_pend")
+        snap_p = Signal(N, name="snap_pend")
+        cmd = CH["cmd"]
+
+        def cmd_bit(f):
+            return bus.writedata[cmd[f].shift] & bus.byteenable[cmd[f].shift // 8]
+        for vec, setb in ((load_p, Mux(wr & hit["load"], chsel, 0)),
+                          (rearm_p, Mux(wr & hit["cmd"] & cmd_bit("rearm"), chsel, 0)),
+                          (clrp_p, Mux(wr & hit["cmd"] & cmd_bit("clr_perr"), chsel, 0)),
+                          (snap_p, Mux(wr & ghit["snapshot"] & bus.writedata[0] &
+                                       bus.byteenable[0], (1 << N) - 1, 0))):
+            m.d.sync += vec.eq((vec & ~head[:N]) | setb)
+
+        def taken(vec):
+            return (vec & head[:N]).any()
+        do_load, do_rearm, do_clrp, do_snap = (taken(v) for v in (load_p, rearm_p, clrp_p,
+                                                                   snap_p))
+
+        # -- the ring: ring[0] is the head; ring[1] the next (its filters decide now)
+        ring = [Signal(LIVE, name=f"ring{j}") for j in range(N)]
+        st = ring[0]
+        new = Signal(LIVE, name="stepped")
+        nxt = ring[1] if N > 1 else ring[0]   # the channel whose filters decide now
+        filtered = Signal(LIVE, name="filtered")   # nxt with its filters' decision
+        # the pins of the channel at ring[1] (N = 1: the one channel, in the idle phase)
+        nxt_hot = Cat(onehot[P - 1], onehot[:P - 1])[:N]
+        sample_pins = {p: (s2[p] & nxt_hot).any() if N > 1 else s2[p][0] for p in s2}
+
+        def filt_stage(out, cnt, s, tag):
+            accept = (s != out) & (cnt >= n_less)
+            m.d.comb += [
+                getattr(filtered, f"c{tag}").eq(accept),
+                getattr(filtered, f"n{tag}").eq(Mux(accept, s, out)),
+                getattr(filtered, f"f{tag}_cnt").eq(Mux((s == out) | accept, 0, cnt + 1)),
+            ]
+        m.d.comb += filtered.eq(nxt)
+        filt_stage(nxt.fa, nxt.fa_cnt, sample_pins["a"], "a")
+        filt_stage(nxt.fb, nxt.fb_cnt, sample_pins["b"], "b")
+        filt_stage(nxt.fi, nxt.fi_cnt, sample_pins["index"], "i")
+        with m.If(~clearing):
+            if N > 1:
+                for j in range(1, N - 1):
+                    m.d.sync += ring[j].eq(ring[j + 1])
+                m.d.sync += [ring[0].eq(filtered), ring[N - 1].eq(new)]
+            else:
+                with m.If(onehot[0]):
+                    m.d.sync += ring[0].eq(new)
+                with m.Else():
+                    m.d.sync += ring[0].eq(filtered)
+
+        # -- one step of the head channel (hdl.qep.QEPChannel's logic, timers by P)
+        ctrl = cfg["ctrl"]
+
+        def cf(name):
+            f = CH["ctrl"][name]
+            return ctrl[f.shift:f.shift + f.width]
+        ev = {name: Signal(name=f"ev_{name}") for name in FLAGS}
+        ca, cb_, ci = st.ca, st.cb, st.ci
+        na, nb, ni = st.na, st.nb, st.ni
+        fa, fb, fi = st.fa, st.fb, st.fi
+        mode, inv = cf("mode"), cf("inv")
+        count = Signal(name="count")
+        up = Signal(name="up")
+        with m.If(mode == MODES["dir"]):
+            m.d.comb += [count.eq(ca & na), up.eq(nb ^ inv)]
+        with m.Else():
+            m.d.comb += [ev["perr"].eq(ca & cb_), up.eq(Mux(ca, na != fb, nb == fa) ^ inv)]
+            with m.If(ca ^ cb_):
+                with m.Switch(mode):
+                    with m.Case(MODES["x4"]):
+                        m.d.comb += count.eq(1)
+                    with m.Case(MODES["x2"]):
+                        m.d.comb += count.eq(ca)
+                    with m.Default():
+                        m.d.comb += count.eq(ca & ~fb)
+        pos, mx = st.pos, cfg["max"]
+        inc = Signal(32, name="inc")
+        m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << 32) - 1), 0))
+        at_max, at_zero = pos >= mx, pos == 0
+        max_en = cf("max_en")
+        step = Signal(32, name="step")
+        counted = Signal(32, name="counted")
+        m.d.comb += [step.eq((pos + inc)[:32]),
+                     counted.eq(Mux(count & up & max_en & at_max, 0,
+                                    Mux(count & ~up & max_en & at_zero, mx, step))),
+                     ev["ovf"].eq(count & up & Mux(max_en, at_max, ~pos[31] & step[31])),
+                     ev["unf"].eq(count & ~up & Mux(max_en, at_zero, pos[31] & ~step[31]))]
+        on = CH["ctrl"]["idx_rst"].enum
+        idx_rst = cf("idx_rst")
+        idx_event = Signal(name="idx_event")
+        m.d.comb += idx_event.eq(ci & Mux(cf("idx_edge"), fi & ~ni, ni & ~fi))
+        seen = st.idx_seen & ~do_rearm
+        idx_reset = idx_event & ((idx_rst == on["every"]) | ((idx_rst == on["first"]) & ~seen))
+        m.d.comb += [ev["idx"].eq(idx_event), ev["fidx"].eq(idx_event & ~seen)]
+        # unit timer: P clocks a step, the remainder kept
+        utp = cfg["ut_period"]
+        acc_inc = (st.acc + inc)[:UT_W]
+        ut_sum = Signal(UT_W + 1, name="ut_sum")
+        ut_to = Signal(name="ut_to")
+        m.d.comb += [ut_sum.eq(st.ut_cnt + P), ut_to.eq((utp != 0) & (ut_sum >= utp)),
+                     ev["ut"].eq(ut_to)]
+        ut_rem = Mux(utp < P, 0, (ut_sum - utp)[:UT_W])
+        # capture unit: the prescaler counts steps
+        cap_max = (1 << CAP_W) - 1
+        pmask = Signal(PRE_W, name="pmask")
+        m.d.comb += pmask.eq((Const(1, PRE_W + 1) << cf("ccps")) - 1)
+        tick = (st.pre & pmask) == pmask
+        dchg_now = count & st.dir_known & (up != st.dir)
+        upps = cf("upps")
+        uev = Signal(name="uev")
+        m.d.comb += [uev.eq(count & (st.upc + 1 >= (Const(1, 1 << len(upps)) << upps))),
+                     ev["cap"].eq(uev), ev["cap_dir"].eq(uev & (st.cdir | dchg_now)),
+                     ev["cap_ovf"].eq(~uev & tick & (st.timer == cap_max - 1))]
+        # watchdog: P clocks a step
+        wdt = cfg["wd_timeout"]
+        edge = ca | cb_
+        wd_run = (wdt != 0) & (st.wd < wdt)
+        wd_sum = Signal(WD_W + 1, name="wd_sum")
+        m.d.comb += [wd_sum.eq(st.wd + P), ev["wd"].eq(~edge & wd_run & (wd_sum >= wdt))]
+        perr_max = (1 << PERR_W) - 1
+        pc = Mux(do_clrp, 0, st.perr)
+        m.d.comb += [
+            new.eq(st),
+            new.pos.eq(Mux(do_load, cfg["load"], Mux(idx_reset, 0, counted))),
+            new.dir.eq(Mux(count, up, st.dir)), new.dir_known.eq(st.dir_known | count),
+            new.idx_seen.eq(seen | idx_event),
+            new.upc.eq(Mux(count, Mux(uev, 0, st.upc + 1), st.upc)),
+            new.pre.eq(Mux(uev, 1, st.pre + 1)),
+            new.timer.eq(Mux(uev, pmask == 0,
+                             Mux(tick & (st.timer != cap_max), st.timer + 1, st.timer))),
+            new.cdir.eq(Mux(uev, 0, st.cdir | dchg_now)),
+            new.cap_period.eq(Mux(uev, st.timer, st.cap_period)),
+            new.cap_povf.eq(Mux(uev, st.timer == cap_max, st.cap_povf)),
+            new.cap_pdchg.eq(Mux(uev, st.cdir | dchg_now, st.cap_pdchg)),
+            new.acc.eq(Mux(ut_to, 0, acc_inc)),
+            new.ut_cnt.eq(Mux(utp == 0, 0, Mux(ut_to, ut_rem, ut_sum))),
+            new.ut_delta.eq(Mux(ut_to, acc_inc, st.ut_delta)),
+            new.wd.eq(Mux(edge, 0, Mux(wd_run, wd_sum, st.wd))),
+            new.stall.eq(~edge & (wdt != 0) & (~wd_run | (wd_sum >= wdt))),
+            new.perr.eq(Mux(ev["perr"] & (pc != perr_max), pc + 1, pc)),
+            new.fa.eq(na), new.fb.eq(nb), new.fi.eq(ni),
+        ]
+
+        # -- latched registers, written at the head's step
+        lat_val = {"idx_pos": counted, "ut_pos": counted,
+                   "snap": Cat(st.pos, st.ut_delta,
+                               _pack(CH["snap_cap"], period=st.cap_period, timer=st.timer))}
+        lat_en = {"idx_pos": idx_event, "ut_pos": ut_to, "snap": do_snap}
+        lat_rd = {}
+        for name, value in lat_val.items():
+            lm = mem(f"lat_{name}", len(value), N)
+            lw = lm.write_port()
+            lr = lm.read_port()
+            m.d.comb += [lw.addr.eq(Mux(wiping, clr_at, ph0)),
+                         lw.data.eq(Mux(wiping, 0, value)),
+                         lw.en.eq(wiping | (lat_en[name] & at_head & ~clearing)),
+                         lr.addr.eq(bch), lr.en.eq(rd)]
+            lat_rd[name] = lr.data
+        snap_words = {"snap_pos": lat_rd["snap"][:32], "snap_delta": lat_rd["snap"][32:32 + UT_W],
+                      "snap_cap": lat_rd["snap"][32 + UT_W:]}
+
+        # -- flags, irq_en (flip-flops per channel, the event manager's semantics)
+        nf = len(FLAGS)
+        evv = Cat(ev[name] for name in FLAGS)
+        flags = [Signal(nf, name=f"ch{k}_flags") for k in range(N)]
+        irq_en = [Signal(nf, name=f"ch{k}_irq_en") for k in range(N)]
+        wbits = bus.writedata[:nf] & Cat(b.replicate(8) for b in bus.byteenable)[:nf]
+        pending = []
+        for k in range(N):
+            wk = wr & chsel[k]
+            m.d.sync += flags[k].eq((flags[k] & ~Mux(wk & hit["flags"], wbits, 0)) |
+                                    Mux(onehot[k] & ~clearing, evv, 0) |
+                                    Mux(wk & hit["irq_force"], wbits, 0))
+            with m.If(wk & hit["irq_en"]):
+                for b in range((nf + 7) // 8):
+                    with m.If(bus.byteenable[b]):
+                        m.d.sync += irq_en[k][8 * b:min(nf, 8 * b + 8)].eq(
+                            bus.writedata[8 * b:min(nf, 8 * b + 8)])
+            pending.append((flags[k] & irq_en[k]).any())
+        m.d.comb += self.irq.eq(Cat(*pending).any())
+
+        # -- read path: the live values of the addressed channel (its ring slot)
+        #    registered in the sampling cycle; memories read out in the next
+        slot = Signal(range(N), name="slot")
+        m.d.comb += slot.eq(mod_p(bch + P - ph) if N > 1 else 0)
+        live = Signal(LIVE, name="live")
+        with m.Switch(slot):
+            for j in range(N):
+                with m.Case(j):
+                    m.d.comb += live.eq(ring[j])
+        snp = (snap_p & chsel).any()
+        fl_k = Signal(nf, name="rd_flags")
+        en_k = Signal(nf, name="rd_irq_en")
+        for k in range(N):
+            with m.If(chsel[k]):
+                m.d.comb += [fl_k.eq(flags[k]), en_k.eq(irq_en[k])]
+        parts = [
+            (hit["pos"], live.pos),
+            (hit["status"], _pack(CH["status"], a=live.fa, b=live.fb, index=live.fi,
+                                  dir=live.dir, idx_seen=live.idx_seen, stall=live.stall)),
+            (hit["perr_count"], live.perr), (hit["ut_delta"], live.ut_delta),
+            (hit["cap_period"], _pack(CH["cap_period"], period=live.cap_period,
+                                      ovf=live.cap_povf, dchg=live.cap_pdchg)),
+            (hit["snap_pos"] & snp, live.pos), (hit["snap_delta"] & snp, live.ut_delta),
+            (hit["snap_cap"] & snp, _pack(CH["snap_cap"], period=live.cap_period,
+                                          timer=live.timer)),
+            (hit["flags"], fl_k), (hit["irq_en"], en_k),
+            (ghit["info"], _pack(_info_reg(), channels=Const(N, 4),
+                                 stride=Const(CH_STRIDE * 4, 8),
+                                 ch_base=Const(CH_BASE * 4, 8))),
+            (ghit["irq_pending"], Cat(*pending)),
+        ]
+        word = Const(0, DATA_WIDTH)
+        for h, v in parts:
+            word = word | Mux(h, v, 0)
+        rdq = Signal(DATA_WIDTH, name="rd_q")
+        err = Signal(name="err")
+        from_mem = {name: Signal(name=f"rsel_{name}")
+                    for name in ("cfg", "idx_pos", "ut_pos", *snap_words)}
+        with m.If(sample):
+            with m.If(bus.read):
+                m.d.sync += rdq.eq(word)
+            m.d.sync += [err.eq(~hit_any),
+                         from_mem["cfg"].eq(bus.read & is_cfg),
+                         from_mem["idx_pos"].eq(bus.read & hit["idx_pos"]),
+                         from_mem["ut_pos"].eq(bus.read & hit["ut_pos"])]
+            for name in snap_words:
+                m.d.sync += from_mem[name].eq(bus.read & hit[name] & ~snp)
+        out = rdq | Mux(from_mem["cfg"], cbr.data, 0)
+        out = out | Mux(from_mem["idx_pos"], lat_rd["idx_pos"], 0)
+        out = out | Mux(from_mem["ut_pos"], lat_rd["ut_pos"], 0)
+        for name, v in snap_words.items():
+            out = out | Mux(from_mem[name], v, 0)
+        m.d.comb += [bus.readdata.eq(out),
+                     bus.waitrequest.eq(start | clearing),
+                     bus.response.eq(Mux(err, avalon.Response.SLVERR, avalon.Response.OKAY))]
+        return m

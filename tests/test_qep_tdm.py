@@ -1,0 +1,127 @@
+"""hdl.qep_tdm (branch ``tdm``) in the Amaranth simulator: function, and that no
+memory is read and written at one address in one cycle (``no_rw_check``).
+
+No golden model follows this core yet: these tests check counts and
+registers against what the stimulus implies, not cycle for cycle.
+"""
+
+import pytest
+
+from hdl.avalon import Response
+from hdl.qep_tdm import QEPTDM
+from tests.hdlsim import run
+from qep_regs import FWD, woff, ctrl, signed
+
+
+class Bus:
+    def __init__(self, ctx, dut, n):
+        self.ctx, self.dut, self.n = ctx, dut, n
+        self.p = [[0, 0, 0] for _ in range(n)]
+        self.waits = []
+
+    def set_pins(self, ch, a=None, b=None, index=None):
+        for j, v in enumerate((a, b, index)):
+            if v is not None:
+                self.p[ch][j] = v & 1
+        vec = [sum(self.p[k][j] << k for k in range(self.n)) for j in range(3)]
+        self.ctx.set(self.dut.pins.a, vec[0])
+        self.ctx.set(self.dut.pins.b, vec[1])
+        self.ctx.set(self.dut.pins.index, vec[2])
+
+    async def _xfer(self, off, *, write, data=0, be=0xF):
+        bus = self.dut.bus
+        self.ctx.set(bus.address, off)
+        self.ctx.set(bus.byteenable, be)
+        self.ctx.set(bus.writedata, data & 0xFFFF_FFFF)
+        self.ctx.set(bus.write if write else bus.read, 1)
+        n = 0
+        while self.ctx.get(bus.waitrequest):
+            await self.ctx.tick()
+            n += 1
+            assert n < 100, "waitrequest stuck"
+        value = self.ctx.get(bus.readdata)
+        resp = Response(self.ctx.get(bus.response))
+        await self.ctx.tick()
+        self.ctx.set(bus.write if write else bus.read, 0)
+        self.waits.append(n)
+        return value, resp
+
+    async def read(self, reg, ch=None):
+        v, r = await self._xfer(woff(reg, ch), write=False)
+        assert r == Response.OKAY
+        return v
+
+    async def write(self, reg, data, ch=None, be=0xF):
+        await self._xfer(woff(reg, ch), write=True, data=data, be=be)
+
+    async def quad(self, ch, steps, *, gap=8):
+        st = FWD.index(tuple(self.p[ch][:2]))
+        for _ in range(abs(steps)):
+            st = (st + (1 if steps > 0 else -1)) % 4
+            self.set_pins(ch, *FWD[st])
+            await self.ctx.tick().repeat(gap)
+
+
+def sim(test, *, channels=3):
+    dut = QEPTDM(channels=channels)
+    out = {}
+
+    async def tb(ctx):
+        bus = Bus(ctx, dut, channels)
+        await ctx.tick().repeat(4 * channels + 2)
+        out["value"] = await test(bus)
+
+    async def no_collision(ctx):
+        # elaborated by the simulator before the first cycle
+        async for _ in ctx.tick():
+            for name, mem in dut.memories:
+                for wp in mem.write_ports:
+                    if not ctx.get(wp.en):
+                        continue
+                    for rp in mem.read_ports:
+                        if ctx.get(rp.en) and ctx.get(rp.addr) == ctx.get(wp.addr):
+                            raise AssertionError(f"memory {name}: read and write at "
+                                                 f"{ctx.get(wp.addr)} in one cycle")
+    run(dut, tb, background=[no_collision])
+    return out.get("value")
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3])
+def test_counts_x4_each_channel(channels):
+    async def t(bus):
+        moves = [37, -21, 64][:channels]
+        for k, n in enumerate(moves):
+            await bus.quad(k, n)
+        await bus.ctx.tick().repeat(16)
+        return [signed("pos", await bus.read("pos", k)) for k in range(channels)]
+    assert sim(t, channels=channels) == [37, -21, 64][:channels]
+
+
+def test_load_max_wrap_and_snapshot():
+    async def t(bus):
+        await bus.write("max", 9, 1)
+        await bus.write("ctrl", ctrl(max_en=1), 1)
+        await bus.write("load", 7, 0)
+        await bus.ctx.tick().repeat(8)
+        await bus.quad(1, 12)          # 0..9 wraps: 12 up from 0 is 2
+        await bus.quad(0, 3)
+        await bus.ctx.tick().repeat(16)
+        await bus.write("snapshot", 1)
+        snap = [await bus.read("snap_pos", k) for k in range(3)]
+        await bus.quad(0, 5)
+        await bus.ctx.tick().repeat(16)
+        after = [await bus.read("snap_pos", k) for k in range(3)]
+        live = [await bus.read("pos", k) for k in range(3)]
+        return snap, after, live, bus.waits
+    snap, after, live, waits = sim(t)
+    assert snap == [10, 2, 0] and after == snap and live == [15, 2, 0]
+    assert set(waits) <= {1, 2} and 2 in waits      # the step-cycle reads wait once
+
+
+def test_unit_timer_counts_edges_per_period():
+    async def t(bus):
+        await bus.write("ut_period", 600, 2)
+        await bus.ctx.tick().repeat(700)
+        await bus.quad(2, 80, gap=15)          # 1200 clocks, 40 edges a unit period
+        return signed("ut_delta", await bus.read("ut_delta", 2))
+    assert sim(t) in (39, 40, 41)
