@@ -70,10 +70,16 @@ LIVE = data.StructLayout({
     "wd": WD_W, "stall": 1, "perr": PERR_W,
 })
 
+#: the live fields no read returns and no filter uses: in block RAM, not in the ring
+#: (written at the step, fetched a cycle before the channel's next)
+SLOW_FIELDS = ("acc", "ut_cnt", "wd", "upc", "pre", "cdir", "dir_known")
+RING = data.StructLayout({k: v.shape for k, v in LIVE if k not in SLOW_FIELDS})
+SLOW = data.StructLayout({k: v.shape for k, v in LIVE if k in SLOW_FIELDS})
+
 #: bus-readable configuration registers (a word each in the bus copy)
 CONFIG = ("ctrl", "max", "ut_period", "wd_timeout")
 #: the datapath's configuration word: register -> bits stored (byte lanes)
-DP_WORD = {"ctrl": 24, "max": 32, "ut_period": UT_W, "wd_timeout": WD_W, "load": 32}
+DP_WORD = {"ctrl": 24, "max": 32, "ut_period": UT_W, "wd_timeout": WD_W}
 
 
 def _mask(name):
@@ -163,9 +169,11 @@ class QEPTDM(Peripheral):
         start = (bus.read | bus.write) & ~ack & ~clearing
         collide = Signal(name="collide")      # a channel read in its step cycle waits
         m.d.comb += collide.eq(bus.read & in_ch & (bch == ph) & ~waited)  # ph < N only
+        hold = Signal(name="load_hold")       # a load waits for the channel's step cycle
+        m.d.comb += hold.eq(bus.write & hit["load"] & (bch != ph))
         sample = Signal(name="sample")        # the cycle a transfer acts in
-        m.d.comb += sample.eq(start & ~collide)
-        m.d.sync += [ack.eq(sample), waited.eq(start & collide),
+        m.d.comb += sample.eq(start & ~collide & ~hold)
+        m.d.sync += [ack.eq(sample), waited.eq(start & collide & ~hold),
                      bus.writeresponsevalid.eq(ack & bus.write)]
         wr = sample & bus.write
         rd = sample & bus.read
@@ -250,7 +258,6 @@ class QEPTDM(Peripheral):
         ]
 
         # -- pending commands per channel, taken at the channel's step
-        load_p = Signal(N, name="load_pend")
         rearm_p = Signal(N, name="rearm_pend")
         clrp_p = Signal(N, name="clr_perr_pend")
         snap_p = Signal(N, name="snap_pend")
@@ -258,8 +265,7 @@ class QEPTDM(Peripheral):
 
         def cmd_bit(f):
             return bus.writedata[cmd[f].shift] & bus.byteenable[cmd[f].shift // 8]
-        for vec, setb in ((load_p, Mux(wr & hit["load"], chsel, 0)),
-                          (rearm_p, Mux(wr & hit["cmd"] & cmd_bit("rearm"), chsel, 0)),
+        for vec, setb in ((rearm_p, Mux(wr & hit["cmd"] & cmd_bit("rearm"), chsel, 0)),
                           (clrp_p, Mux(wr & hit["cmd"] & cmd_bit("clr_perr"), chsel, 0)),
                           (snap_p, Mux(wr & ghit["snapshot"] & bus.writedata[0] &
                                        bus.byteenable[0], (1 << N) - 1, 0))):
@@ -267,15 +273,31 @@ class QEPTDM(Peripheral):
 
         def taken(vec):
             return (vec & head[:N]).any()
-        do_load, do_rearm, do_clrp, do_snap = (taken(v) for v in (load_p, rearm_p, clrp_p,
-                                                                   snap_p))
+        do_rearm, do_clrp, do_snap = (taken(v) for v in (rearm_p, clrp_p, snap_p))
+        self._dbg = dict(ph=ph)
+        do_load = wr & hit["load"]            # sampled in the channel's step cycle
 
         # -- the ring: ring[0] is the head; ring[1] the next (its filters decide now)
-        ring = [Signal(LIVE, name=f"ring{j}") for j in range(N)]
-        st = ring[0]
+        ring = [Signal(RING, name=f"ring{j}") for j in range(N)]
+        st = Signal(LIVE, name="head_state")  # the head: its ring slot and its slow fields
         new = Signal(LIVE, name="stepped")
         nxt = ring[1] if N > 1 else ring[0]   # the channel whose filters decide now
-        filtered = Signal(LIVE, name="filtered")   # nxt with its filters' decision
+        filtered = Signal(RING, name="filtered")   # nxt with its filters' decision
+        sl = mem("slow", SLOW.size, N)
+        slw = sl.write_port()
+        slr = sl.read_port()
+        slow_rd = SLOW(slr.data)
+        self._dbg.update(st=st, new=new, slr=slr, slw=slw)
+        slow_wr = Signal(SLOW, name="slow_next")
+        for name, _ in RING:
+            m.d.comb += st[name].eq(ring[0][name])
+        for name, _ in SLOW:
+            m.d.comb += [st[name].eq(slow_rd[name]), slow_wr[name].eq(new[name])]
+        m.d.comb += [slw.addr.eq(Mux(wiping, clr_at, ph0)),
+                     slw.data.eq(Mux(wiping, 0, slow_wr.as_value())),
+                     slw.en.eq(wiping | at_head),
+                     # fetched for the next cycle's head (one channel: when not written)
+                     slr.addr.eq(ph1), slr.en.eq(~wiping & (~at_head if N == 1 else 1))]
         # the pins of the channel at ring[1] (N = 1: the one channel, in the idle phase)
         nxt_hot = Cat(onehot[P - 1], onehot[:P - 1])[:N]
         sample_pins = {p: (s2[p] & nxt_hot).any() if N > 1 else s2[p][0] for p in s2}
@@ -295,10 +317,13 @@ class QEPTDM(Peripheral):
             if N > 1:
                 for j in range(1, N - 1):
                     m.d.sync += ring[j].eq(ring[j + 1])
-                m.d.sync += [ring[0].eq(filtered), ring[N - 1].eq(new)]
+                m.d.sync += [ring[0].eq(filtered)]
+                for name, _ in RING:
+                    m.d.sync += ring[N - 1][name].eq(new[name])
             else:
                 with m.If(onehot[0]):
-                    m.d.sync += ring[0].eq(new)
+                    for name, _ in RING:
+                        m.d.sync += ring[0][name].eq(new[name])
                 with m.Else():
                     m.d.sync += ring[0].eq(filtered)
 
@@ -375,7 +400,7 @@ class QEPTDM(Peripheral):
         pc = Mux(do_clrp, 0, st.perr)
         m.d.comb += [
             new.eq(st),
-            new.pos.eq(Mux(do_load, cfg["load"], Mux(idx_reset, 0, counted))),
+            new.pos.eq(Mux(do_load, bus.writedata, Mux(idx_reset, 0, counted))),
             new.dir.eq(Mux(count, up, st.dir)), new.dir_known.eq(st.dir_known | count),
             new.idx_seen.eq(seen | idx_event),
             new.upc.eq(Mux(count, Mux(uev, 0, st.upc + 1), st.upc)),
@@ -437,7 +462,7 @@ class QEPTDM(Peripheral):
         #    registered in the sampling cycle; memories read out in the next
         slot = Signal(range(N), name="slot")
         m.d.comb += slot.eq(mod_p(bch + P - ph) if N > 1 else 0)
-        live = Signal(LIVE, name="live")
+        live = Signal(RING, name="live")
         with m.Switch(slot):
             for j in range(N):
                 with m.Case(j):
