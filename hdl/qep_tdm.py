@@ -150,7 +150,6 @@ class QEPTDM(Peripheral):
 
         # -- bus decode
         ack = Signal(name="ack")
-        waited = Signal(name="waited")
         in_ch = Signal(name="in_ch")
         bch = Signal(range(max(N, 2)), name="bus_ch")
         boff = Signal(chb, name="bus_off")
@@ -167,13 +166,17 @@ class QEPTDM(Peripheral):
         chsel = Signal(N, name="bus_ch_onehot")
         m.d.comb += chsel.eq(Cat(bch == k for k in range(N)))
         start = (bus.read | bus.write) & ~ack & ~clearing
-        collide = Signal(name="collide")      # a channel read in its step cycle waits
-        m.d.comb += collide.eq(bus.read & in_ch & (bch == ph) & ~waited)  # ph < N only
+        # a channel read waits for the cycle its channel is next (ring[1]; one
+        # channel: the idle phase): no slot multiplexer, no latch being written
+        nxt_ch = Signal(range(P), name="next_ch")
+        m.d.comb += nxt_ch.eq(Mux(ph == P - 1, 0, ph + 1))
+        rwait = Signal(name="read_wait")
+        m.d.comb += rwait.eq(bus.read & in_ch & (bch != nxt_ch))
         hold = Signal(name="load_hold")       # a load waits for the channel's step cycle
         m.d.comb += hold.eq(bus.write & hit["load"] & (bch != ph))
         sample = Signal(name="sample")        # the cycle a transfer acts in
-        m.d.comb += sample.eq(start & ~collide & ~hold)
-        m.d.sync += [ack.eq(sample), waited.eq(start & collide & ~hold),
+        m.d.comb += sample.eq(start & ~rwait & ~hold)
+        m.d.sync += [ack.eq(sample),
                      bus.writeresponsevalid.eq(ack & bus.write)]
         wr = sample & bus.write
         rd = sample & bus.read
@@ -458,15 +461,10 @@ class QEPTDM(Peripheral):
             pending.append((flags[k] & irq_en[k]).any())
         m.d.comb += self.irq.eq(Cat(*pending).any())
 
-        # -- read path: the live values of the addressed channel (its ring slot)
-        #    registered in the sampling cycle; memories read out in the next
-        slot = Signal(range(N), name="slot")
-        m.d.comb += slot.eq(mod_p(bch + P - ph) if N > 1 else 0)
-        live = Signal(RING, name="live")
-        with m.Switch(slot):
-            for j in range(N):
-                with m.Case(j):
-                    m.d.comb += live.eq(ring[j])
+        # -- read path: the live values of the addressed channel (ring[1], where
+        #    a read waits for it) registered in the sampling cycle; memories read
+        #    out in the next
+        live = nxt
         snp = (snap_p & chsel).any()
         fl_k = Signal(nf, name="rd_flags")
         en_k = Signal(nf, name="rd_irq_en")

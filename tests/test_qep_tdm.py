@@ -115,7 +115,7 @@ def test_load_max_wrap_and_snapshot():
         return snap, after, live, bus.waits
     snap, after, live, waits = sim(t)
     assert snap == [10, 2, 0] and after == snap and live == [15, 2, 0]
-    assert set(waits) <= {1, 2} and 2 in waits      # the step-cycle reads wait once
+    assert set(waits) <= {1, 2, 3} and 3 in waits   # reads wait for their channel
 
 
 def test_unit_timer_counts_edges_per_period():
