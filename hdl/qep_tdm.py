@@ -171,7 +171,8 @@ class QEPTDM(Peripheral):
         nxt_ch = Signal(range(P), name="next_ch")
         m.d.comb += nxt_ch.eq(Mux(ph == P - 1, 0, ph + 1))
         rwait = Signal(name="read_wait")
-        m.d.comb += rwait.eq(bus.read & in_ch & (bch != nxt_ch))
+        snap_wait = Signal(name="snap_wait")  # or, for a snapshot register, while the
+        m.d.comb += rwait.eq(bus.read & in_ch & ((bch != nxt_ch) | snap_wait))  # snapshot
         hold = Signal(name="load_hold")       # a load waits for the channel's step cycle
         m.d.comb += hold.eq(bus.write & hit["load"] & (bch != ph))
         sample = Signal(name="sample")        # the cycle a transfer acts in
@@ -273,6 +274,9 @@ class QEPTDM(Peripheral):
                           (snap_p, Mux(wr & ghit["snapshot"] & bus.writedata[0] &
                                        bus.byteenable[0], (1 << N) - 1, 0))):
             m.d.sync += vec.eq((vec & ~head[:N]) | setb)
+
+        m.d.comb += snap_wait.eq((hit["snap_pos"] | hit["snap_delta"] | hit["snap_cap"]) &
+                                 (snap_p & chsel).any())   # of its channel is pending
 
         def taken(vec):
             return (vec & head[:N]).any()
@@ -465,7 +469,6 @@ class QEPTDM(Peripheral):
         #    a read waits for it) registered in the sampling cycle; memories read
         #    out in the next
         live = nxt
-        snp = (snap_p & chsel).any()
         fl_k = Signal(nf, name="rd_flags")
         en_k = Signal(nf, name="rd_irq_en")
         for k in range(N):
@@ -478,9 +481,6 @@ class QEPTDM(Peripheral):
             (hit["perr_count"], live.perr), (hit["ut_delta"], live.ut_delta),
             (hit["cap_period"], _pack(CH["cap_period"], period=live.cap_period,
                                       ovf=live.cap_povf, dchg=live.cap_pdchg)),
-            (hit["snap_pos"] & snp, live.pos), (hit["snap_delta"] & snp, live.ut_delta),
-            (hit["snap_cap"] & snp, _pack(CH["snap_cap"], period=live.cap_period,
-                                          timer=live.timer)),
             (hit["flags"], fl_k), (hit["irq_en"], en_k),
             (ghit["info"], _pack(_info_reg(), channels=Const(N, 4),
                                  stride=Const(CH_STRIDE * 4, 8),
@@ -502,7 +502,7 @@ class QEPTDM(Peripheral):
                          from_mem["idx_pos"].eq(bus.read & hit["idx_pos"]),
                          from_mem["ut_pos"].eq(bus.read & hit["ut_pos"])]
             for name in snap_words:
-                m.d.sync += from_mem[name].eq(bus.read & hit[name] & ~snp)
+                m.d.sync += from_mem[name].eq(bus.read & hit[name])
         out = rdq | Mux(from_mem["cfg"], cbr.data, 0)
         out = out | Mux(from_mem["idx_pos"], lat_rd["idx_pos"], 0)
         out = out | Mux(from_mem["ut_pos"], lat_rd["ut_pos"], 0)

@@ -10,7 +10,7 @@ import pytest
 from hdl.avalon import Response
 from hdl.qep_tdm import QEPTDM
 from tests.hdlsim import run
-from qep_regs import FWD, woff, ctrl, signed
+from qep_regs import F, FWD, woff, ctrl, signed
 
 
 class Bus:
@@ -115,7 +115,7 @@ def test_load_max_wrap_and_snapshot():
         return snap, after, live, bus.waits
     snap, after, live, waits = sim(t)
     assert snap == [10, 2, 0] and after == snap and live == [15, 2, 0]
-    assert set(waits) <= {1, 2, 3} and 3 in waits   # reads wait for their channel
+    assert max(waits) <= 6 and 3 in waits   # reads wait for their channel (and a snapshot)
 
 
 def test_unit_timer_counts_edges_per_period():
@@ -125,3 +125,60 @@ def test_unit_timer_counts_edges_per_period():
         await bus.quad(2, 80, gap=15)          # 1200 clocks, 40 edges a unit period
         return signed("ut_delta", await bus.read("ut_delta", 2))
     assert sim(t) in (39, 40, 41)
+
+
+def test_index_latch_reset_and_flags():
+    async def t(bus):
+        await bus.write("ctrl", ctrl(idx_rst=1), 0)          # reset on every index
+        await bus.write("irq_en", F["idx"], 0)
+        await bus.ctx.tick().repeat(8)
+        await bus.quad(0, 10)
+        bus.set_pins(0, index=1)
+        await bus.ctx.tick().repeat(8)
+        irq = bus.ctx.get(bus.dut.irq)
+        bus.set_pins(0, index=0)
+        await bus.quad(0, 5)
+        await bus.ctx.tick().repeat(8)
+        return (await bus.read("idx_pos", 0), signed("pos", await bus.read("pos", 0)),
+                await bus.read("flags", 0) & (F["idx"] | F["fidx"]),
+                await bus.read("status", 0), irq, await bus.read("irq_pending"))
+    idx_pos, pos, flags, status, irq, pending = sim(t)
+    assert (idx_pos, pos, flags, irq, pending & 1) == (10, 5, F["idx"] | F["fidx"], 1, 1)
+    assert status & (1 << 4)                       # idx_seen
+
+
+def test_phase_error_count_and_clear():
+    async def t(bus):
+        await bus.quad(1, 2)
+        bus.set_pins(1, a=1 - bus.p[1][0], b=1 - bus.p[1][1])   # A and B together
+        await bus.ctx.tick().repeat(8)
+        n = await bus.read("perr_count", 1)
+        f = await bus.read("flags", 1) & F["perr"]
+        await bus.write("cmd", 1 << 1, 1)                      # clr_perr
+        await bus.ctx.tick().repeat(8)
+        return n, f, await bus.read("perr_count", 1)
+    assert sim(t) == (1, F["perr"], 0)
+
+
+def test_watchdog_stall_and_capture_period():
+    async def t(bus):
+        await bus.write("wd_timeout", 90, 2)
+        await bus.write("ctrl", ctrl(upps=2), 2)               # a unit position event per 4
+        await bus.ctx.tick().repeat(8)
+        await bus.quad(2, 12, gap=10)
+        cap = await bus.read("cap_period", 2)
+        await bus.ctx.tick().repeat(120)
+        return cap, await bus.read("status", 2), await bus.read("flags", 2) & F["wd"]
+    cap, status, wd = sim(t)
+    # 4 edges 10 clocks apart: 40 clocks, the capture clock is one tick a step (P = 3)
+    assert 12 <= (cap & 0xFFFF) <= 15
+    assert status & (1 << 5) and wd == F["wd"]                 # stall, the wd flag
+
+
+def test_info_and_holes():
+    async def t(bus):
+        info = await bus.read("info")
+        v, r = await bus._xfer(woff("snap_cap", 2) + 1, write=False)   # a hole after snap_cap
+        return info, r
+    info, resp = sim(t)
+    assert info & 0xF == 3 and resp == Response.SLVERR
