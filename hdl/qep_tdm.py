@@ -1,45 +1,49 @@
-"""The QEP block with one time-multiplexed channel datapath (branch ``tdm``:
-the design issue 16 measures; its golden model does not follow yet).
+"""The QEP block with one time-multiplexed channel datapath (the candidate of
+issue 16: its golden model and the co-simulation do not follow it yet, so the
+SoPC still builds :mod:`hdl.qep`).
 
 The register map is :mod:`hdl.spec.qep`'s, unchanged, and so is the eQEP
 feature set of :mod:`hdl.qep`. What changes is time:
 
 Steps
     The block has ``P = max(N, 2)`` phases (``N`` channels); channel ``k`` is
-    *stepped* in the cycles ``c`` with ``c % P == k``. A step is what one
-    clock edge does in :mod:`hdl.qep`, with the pins sampled once a step
-    (each pin still passes a two-flop synchronizer at the full clock), the
-    filter counting samples (a change is accepted after ``filt`` equal
-    samples, ``filt`` x ``P`` clocks), the unit timer and the watchdog counting
-    ``P`` clocks a step, the capture prescaler one step (capture clock =
-    clk / (P x 2^ccps)). The unit timer keeps the remainder: its time-outs
-    are ``ut_period`` clocks apart on average, each at the first step at or
-    after it. At most one counted edge per step (50 MHz / P).
+    *stepped* in the cycles ``c`` with ``c % P == k``. A step does what one
+    clock edge does in :mod:`hdl.qep`: the pins are sampled once a step (each
+    still passes a two-flop synchronizer at the full clock), the filters count
+    samples (a change is accepted after ``filt`` equal samples, ``filt`` x
+    ``P`` clocks), the unit timer and the watchdog count ``P`` clocks a step,
+    the capture prescaler one step (capture clock = clk / (P x 2^ccps)). The
+    unit timer keeps the remainder: its time-outs are ``ut_period`` clocks
+    apart on average, each at the first step at or after it. At most one
+    counted edge a step (50 M / P edges/s at 50 MHz).
 Pipeline
-    A step is two stages: the filters decide in the cycle before the step
-    (on the sample of that cycle), the rest of the channel in the step's
-    cycle, from flip-flops (so the filter compare is not in series with the
-    32-bit adders).
+    A step is two stages: the filters decide in the cycle before the step, on
+    that cycle's sample, and the rest of the channel in the step's cycle,
+    from flip-flops (the filter compare is not in series with the 32-bit
+    adders).
 Storage
-    The live state of the channels is a ring of flip-flops that rotates one
-    channel a cycle (the head is the channel stepped; no multiplexer selects
-    the state). The configuration (``ctrl``, ``max``, ``ut_period``,
-    ``wd_timeout``), the ``load`` value and the latched registers
-    (``idx_pos``, ``ut_pos``, the snapshot) are in block RAM, one entry per
-    channel; the configuration twice (the datapath's copy, fetched a cycle
-    ahead, and the bus's). No memory is read and written at one address in
-    one cycle (so no collision logic is needed, ``no_rw_check``).
+    The channels' live state that reads return or the filters use is a ring of
+    flip-flops that rotates one channel a cycle (``ring[0]`` is the channel
+    stepped, ``ring[1]`` the next; no multiplexer selects the state). The rest
+    of the live state (:data:`SLOW_FIELDS`), the configuration (``ctrl``,
+    ``max``, ``ut_period``, ``wd_timeout``; twice: the datapath's copy,
+    fetched a cycle ahead, and the bus's) and the latched registers
+    (``idx_pos``, ``ut_pos``, the snapshot) are in block RAM, an entry per
+    channel. No memory is read and written at one address in one cycle, so
+    none needs collision logic (``no_rw_check``); ``tests/test_qep_tdm.py``
+    checks it every cycle.
 Bus
-    Two cycles a transfer, as the register bank's; a read of a channel
-    register whose first cycle is that channel's step cycle waits one cycle
-    (``waitrequest``), so it never reads a latch being written. A read
-    returns the state after the edges before its sampling cycle; a channel
-    with a snapshot pending reads its live values as its snapshot.
-    A write (configuration, ``load``, ``cmd``, ``snapshot``) whose first
-    cycle is ``c`` acts at the channel's steps in cycles ``>= c + 2``.
-    ``flags``, ``irq_en``, ``irq_force`` act at the write's edge, as the
-    event manager's. After reset the block clears its memories, ``4 N``
-    cycles with ``waitrequest`` held.
+    Two cycles a transfer when it does not wait, as the register bank's.
+    A read of a channel register waits until its channel is next (0 .. P - 1
+    cycles), and a read of a snapshot register also while its channel's
+    snapshot is pending; it returns the state after the edges before its
+    sampling cycle. A write to ``load`` waits for its channel's step cycle and
+    loads at that step. Other writes (configuration, ``cmd``, ``snapshot``)
+    whose first cycle is ``c`` act at the channel's steps in cycles ``>= c +
+    2`` (``filt``: at the filter stages in cycles ``>= c + 2``); ``flags``,
+    ``irq_en``, ``irq_force`` at the write's edge, as the event manager's.
+    After reset the block clears its memories, ``4 N + 2`` cycles with
+    ``waitrequest`` held.
 """
 
 from __future__ import annotations
