@@ -42,8 +42,9 @@ Bus
     whose first cycle is ``c`` act at the channel's steps in cycles ``>= c +
     2`` (``filt``: at the filter stages in cycles ``>= c + 2``); ``flags``,
     ``irq_en``, ``irq_force`` at the write's edge, as the event manager's.
-    After reset the block clears its memories, ``4 N + 2`` cycles with
-    ``waitrequest`` held.
+    After reset the block clears its configuration and slow-field memories,
+    ``4 N + 2`` cycles with ``waitrequest`` held; a latched register reads 0
+    until its channel first latches it (a valid bit per channel).
 """
 
 from __future__ import annotations
@@ -437,13 +438,18 @@ class QEPTDM(Peripheral):
                                _pack(CH["snap_cap"], period=st.cap_period, timer=st.timer))}
         lat_en = {"idx_pos": idx_event, "ut_pos": ut_to, "snap": do_snap}
         lat_rd = {}
+        lat_valid = {}
+        head_ch = onehot[:N]
         for name, value in lat_val.items():
             lm = mem(f"lat_{name}", len(value), N)
             lw = lm.write_port()
             lr = lm.read_port()
-            m.d.comb += [lw.addr.eq(Mux(wiping, clr_at, ph0)),
-                         lw.data.eq(Mux(wiping, 0, value)),
-                         lw.en.eq(wiping | (lat_en[name] & at_head & ~clearing)),
+            # not cleared: a channel's entry reads 0 until first written (lat_valid)
+            valid = Signal(N, name=f"{name}_valid")
+            lat_valid[name] = valid
+            m.d.sync += valid.eq(valid | Mux(lat_en[name] & at_head, head_ch, 0))
+            m.d.comb += [lw.addr.eq(ph0), lw.data.eq(value),
+                         lw.en.eq(lat_en[name] & at_head),
                          lr.addr.eq(bch), lr.en.eq(rd)]
             lat_rd[name] = lr.data
         snap_words = {"snap_pos": lat_rd["snap"][:32], "snap_delta": lat_rd["snap"][32:32 + UT_W],
@@ -503,10 +509,11 @@ class QEPTDM(Peripheral):
                 m.d.sync += rdq.eq(word)
             m.d.sync += [err.eq(~hit_any),
                          from_mem["cfg"].eq(bus.read & is_cfg),
-                         from_mem["idx_pos"].eq(bus.read & hit["idx_pos"]),
-                         from_mem["ut_pos"].eq(bus.read & hit["ut_pos"])]
+                         *(from_mem[n].eq(bus.read & hit[n] & (lat_valid[n] & chsel).any())
+                           for n in ("idx_pos", "ut_pos"))]
             for name in snap_words:
-                m.d.sync += from_mem[name].eq(bus.read & hit[name])
+                m.d.sync += from_mem[name].eq(bus.read & hit[name] &
+                                              (lat_valid["snap"] & chsel).any())
         out = rdq | Mux(from_mem["cfg"], cbr.data, 0)
         out = out | Mux(from_mem["idx_pos"], lat_rd["idx_pos"], 0)
         out = out | Mux(from_mem["ut_pos"], lat_rd["ut_pos"], 0)

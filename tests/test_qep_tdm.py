@@ -178,6 +178,7 @@ def test_watchdog_stall_and_capture_period():
 def test_info_and_holes():
     async def t(bus):
         info = await bus.read("info")
+        assert [await bus.read(r, 1) for r in ("idx_pos", "ut_pos", "snap_pos")] == [0, 0, 0]
         v, r = await bus._xfer(woff("snap_cap", 2) + 1, write=False)   # a hole after snap_cap
         return info, r
     info, resp = sim(t)
