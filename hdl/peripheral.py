@@ -75,13 +75,17 @@ class Peripheral(wiring.Component):
     talks to the registers through ``self.bank[reg][field]``.
     """
 
+    #: Whether the core's registers are a :class:`RegisterBank` (a core that
+    #: implements its bus agent itself sets this False; ``self.bank`` is then None).
+    uses_bank = True
+
     def __init__(self, core: Core, *, name, members=None):
         if not isinstance(core, Core):
             raise TypeError(f"Peripheral {name!r}: expected a hdl.spec Core, not {core!r}")
         self.core = core
         self.name = name
         self.bank = RegisterBank(name=name, registers=core.registers,
-                                 addr_width=core.addr_width)
+                                 addr_width=core.addr_width) if self.uses_bank else None
         super().__init__(members_of(core, members))
 
     @property
@@ -97,7 +101,8 @@ class Peripheral(wiring.Component):
 
     @property
     def span(self):
-        return self.bank.span
+        """Bytes of the core's window (word addressed, a byte-enable bit a byte)."""
+        return len(self.bus.byteenable) << self.core.addr_width
 
     def drive_constants(self, m, *names):
         """Drive every (R) field of registers ``names`` with the value the

@@ -55,7 +55,7 @@ from amaranth.lib.memory import Memory
 
 from . import avalon
 from .peripheral import Peripheral
-from .qep import CH, _pack
+from .qep import CH, _pack, _width
 from .spec import qep as spec
 from .spec.base import DATA_WIDTH
 from .spec.qep import (FLAGS, MODES, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W,
@@ -63,12 +63,16 @@ from .spec.qep import (FLAGS, MODES, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, 
 
 __all__ = ["QEPTDM", "LIVE"]
 
+#: the position's width; the bus's byte lane
+POS_W = CH["pos"]["value"].width
+LANE = DATA_WIDTH // avalon.Signature(addr_width=1).members["byteenable"].shape
+
 #: A channel's live state (one ring slot). ``ca``/``cb``/``ci`` and ``na``/``nb``/
 #: ``ni``: the filters' decision for the coming step (accepted change, new output).
 LIVE = data.StructLayout({
     "fa": 1, "fa_cnt": FILT_W, "fb": 1, "fb_cnt": FILT_W, "fi": 1, "fi_cnt": FILT_W,
     "ca": 1, "cb": 1, "ci": 1, "na": 1, "nb": 1, "ni": 1,
-    "pos": 32, "dir": 1, "dir_known": 1, "idx_seen": 1,
+    "pos": POS_W, "dir": 1, "dir_known": 1, "idx_seen": 1,
     "upc": UPC_W, "pre": PRE_W, "timer": CAP_W, "cdir": 1,
     "acc": UT_W, "ut_cnt": UT_W, "ut_delta": UT_W,
     "cap_period": CAP_W, "cap_povf": 1, "cap_pdchg": 1,
@@ -84,7 +88,8 @@ SLOW = data.StructLayout({k: v.shape for k, v in LIVE if k in SLOW_FIELDS})
 #: bus-readable configuration registers (a word each in the bus copy)
 CONFIG = ("ctrl", "max", "ut_period", "wd_timeout")
 #: the datapath's configuration word: register -> bits stored (byte lanes)
-DP_WORD = {"ctrl": 24, "max": 32, "ut_period": UT_W, "wd_timeout": WD_W}
+DP_WORD = {"ctrl": _width(CH["ctrl"]), "max": CH["max"]["value"].width, "ut_period": UT_W,
+           "wd_timeout": WD_W}
 
 
 def _mask(name):
@@ -92,12 +97,13 @@ def _mask(name):
     return sum(((1 << f.width) - 1) << f.shift for f in CH[name].fields)
 
 
-def _info_reg():
-    return next(r for r in spec.describe(channels=1).registers if r.name == "info")
 
 
 class QEPTDM(Peripheral):
-    """The N-channel QEP block, one datapath time-multiplexed (module docs)."""
+    """The N-channel QEP block, one datapath time-multiplexed (module docs).
+    Its bus agent is its own (no :class:`hdl.regs.RegisterBank`)."""
+
+    uses_bank = False
 
     def __init__(self, *, name="qep", **params):
         super().__init__(spec.describe(**params), name=name)
@@ -136,15 +142,17 @@ class QEPTDM(Peripheral):
         if N > 1:
             m.d.comb += [ph0.eq(ph), ph1.eq(mod_p(ph + 1)), ph2.eq(mod_p(ph + 2))]
 
-        # -- reset: clear the memories (4N cycles, reads off), then refill the
-        #    fetches (2 cycles); the ring holds its reset state meanwhile
+        # -- reset: clear the memories (a word per cycle, reads off), then refill
+        #    the two fetches; the ring holds its reset state meanwhile
+        n_cfg = len(CONFIG) * N               # the bus copy's words, the deepest memory
+        refill = 2
         clearing = Signal(init=1, name="clearing")
         wiping = Signal(name="wiping")
-        clr_at = Signal(range(4 * N + 2), name="clear_at")
-        m.d.comb += wiping.eq(clearing & (clr_at < 4 * N))
+        clr_at = Signal(range(n_cfg + refill), name="clear_at")
+        m.d.comb += wiping.eq(clearing & (clr_at < n_cfg))
         with m.If(clearing):
             m.d.sync += clr_at.eq(clr_at + 1)
-            with m.If(clr_at == 4 * N + 1):
+            with m.If(clr_at == n_cfg + refill - 1):
                 m.d.sync += clearing.eq(0)
 
         # -- synchronizers at the full clock
@@ -156,7 +164,7 @@ class QEPTDM(Peripheral):
         # -- bus decode
         ack = Signal(name="ack")
         in_ch = Signal(name="in_ch")
-        bch = Signal(range(max(N, 2)), name="bus_ch")
+        bch = Signal(range(P), name="bus_ch")
         boff = Signal(chb, name="bus_off")
         m.d.comb += [in_ch.eq((bus.address >= CH_BASE) &
                               (bus.address < CH_BASE + N * CH_STRIDE)),
@@ -202,11 +210,11 @@ class QEPTDM(Peripheral):
         lanes = []          # (register, byte lane in the register, bit offset in the word)
         at = 0
         for name, bits in DP_WORD.items():
-            for lane in range((bits + 7) // 8):
+            for lane in range(-(-bits // LANE)):
                 lanes.append((name, lane, at))
-                at += 8
+                at += LANE
         dp = mem("cfg_dp", at, N)
-        dpw = dp.write_port(granularity=8)
+        dpw = dp.write_port(granularity=LANE)
         dpr = dp.read_port()
         defer = Signal(name="cfg_defer")
         m.d.sync += defer.eq(wr & in_ch & (bch == ph1) & (N > 1))
@@ -219,7 +227,7 @@ class QEPTDM(Peripheral):
         masked = {name: bus.writedata & _mask(name) for name in DP_WORD}
         m.d.comb += [
             dpw.addr.eq(Mux(wiping, clr_at, bch)), dpw.en.eq(Cat(*dp_en)),
-            dpw.data.eq(Mux(wiping, 0, Cat(masked[name][8 * lane:8 * lane + 8]
+            dpw.data.eq(Mux(wiping, 0, Cat(masked[name][LANE * lane:LANE * (lane + 1)]
                                              for name, lane, off in lanes))),
             dpr.addr.eq(ph1), dpr.en.eq(~wiping & ~((N == 1) & wr)),
         ]
@@ -238,17 +246,17 @@ class QEPTDM(Peripheral):
         m.d.comb += [
             flw.addr.eq(Mux(wiping, clr_at, bch)),
             flw.data.eq(Mux(wiping, 0, Mux(wfilt == 0, 0, wfilt - 1))),
-            flw.en.eq(wiping | (hit["ctrl"] & bus.byteenable[filt_f.shift // 8] &
+            flw.en.eq(wiping | (hit["ctrl"] & bus.byteenable[filt_f.shift // LANE] &
                                   ((wr & ~((bch == ph2) & (N > 1))) | (ack & defer2)))),
             flr.addr.eq(ph2), flr.en.eq(~wiping & ~((N == 1) & wr)),
         ]
         n_less = flr.data                     # max(filt - 1, 0) of the channel at ring[1]
 
-        # -- the bus's copy of the configuration: word ch * 4 + register
-        cb = mem("cfg_bus", DATA_WIDTH, 4 * N)
-        cbw = cb.write_port(granularity=8)
+        # -- the bus's copy of the configuration: word ch * len(CONFIG) + register
+        cb = mem("cfg_bus", DATA_WIDTH, n_cfg)
+        cbw = cb.write_port(granularity=LANE)
         cbr = cb.read_port()
-        cfg_idx = Signal(2, name="cfg_idx")
+        cfg_idx = Signal(range(len(CONFIG)), name="cfg_idx")
         m.d.comb += cfg_idx.eq(0)
         for i, name in enumerate(CONFIG):
             with m.If(hit[name]):
@@ -262,7 +270,8 @@ class QEPTDM(Peripheral):
         m.d.comb += [
             cbw.addr.eq(Mux(wiping, clr_at, Cat(cfg_idx, bch))),
             cbw.data.eq(Mux(wiping, 0, bus.writedata & cfg_mask)),
-            cbw.en.eq(Mux(wiping, 0b1111, Mux(wr & is_cfg, bus.byteenable, 0))),
+            cbw.en.eq(Mux(wiping, (1 << len(bus.byteenable)) - 1,
+                          Mux(wr & is_cfg, bus.byteenable, 0))),
             cbr.addr.eq(Cat(cfg_idx, bch)), cbr.en.eq(rd & is_cfg),
         ]
 
@@ -271,13 +280,15 @@ class QEPTDM(Peripheral):
         clrp_p = Signal(N, name="clr_perr_pend")
         snap_p = Signal(N, name="snap_pend")
         cmd = CH["cmd"]
+        latch_f = next(r for r in spec.describe(channels=1).registers
+                       if r.name == "snapshot")["latch"]
+        latch_bit = bus.writedata[latch_f.shift] & bus.byteenable[latch_f.shift // LANE]
 
         def cmd_bit(f):
-            return bus.writedata[cmd[f].shift] & bus.byteenable[cmd[f].shift // 8]
+            return bus.writedata[cmd[f].shift] & bus.byteenable[cmd[f].shift // LANE]
         for vec, setb in ((rearm_p, Mux(wr & hit["cmd"] & cmd_bit("rearm"), chsel, 0)),
                           (clrp_p, Mux(wr & hit["cmd"] & cmd_bit("clr_perr"), chsel, 0)),
-                          (snap_p, Mux(wr & ghit["snapshot"] & bus.writedata[0] &
-                                       bus.byteenable[0], (1 << N) - 1, 0))):
+                          (snap_p, Mux(wr & ghit["snapshot"] & latch_bit, (1 << N) - 1, 0))):
             m.d.sync += vec.eq((vec & ~head[:N]) | setb)
 
         m.d.comb += snap_wait.eq((hit["snap_pos"] | hit["snap_delta"] | hit["snap_cap"]) &
@@ -311,8 +322,8 @@ class QEPTDM(Peripheral):
                      # fetched for the next cycle's head (one channel: when not written)
                      slr.addr.eq(ph1), slr.en.eq(~wiping & (~at_head if N == 1 else 1))]
         # the pins of the channel at ring[1] (N = 1: the one channel, in the idle phase)
-        nxt_hot = Cat(onehot[P - 1], onehot[:P - 1])[:N]
-        sample_pins = {p: (s2[p] & nxt_hot).any() if N > 1 else s2[p][0] for p in s2}
+        nxt_hot = Cat(onehot[P - 1], onehot[:P - 1])[:N] if N > 1 else Const(1, 1)
+        sample_pins = {p: (s2[p] & nxt_hot).any() for p in s2}
 
         def filt_stage(out, cnt, s, tag):
             accept = (s != out) & (cnt >= n_less)
@@ -333,7 +344,7 @@ class QEPTDM(Peripheral):
                 for name, _ in RING:
                     m.d.sync += ring[N - 1][name].eq(new[name])
             else:
-                with m.If(onehot[0]):
+                with m.If(at_head):
                     for name, _ in RING:
                         m.d.sync += ring[0][name].eq(new[name])
                 with m.Else():
@@ -365,17 +376,18 @@ class QEPTDM(Peripheral):
                     with m.Default():
                         m.d.comb += count.eq(ca & ~fb)
         pos, mx = st.pos, cfg["max"]
-        inc = Signal(32, name="inc")
-        m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << 32) - 1), 0))
+        inc = Signal(POS_W, name="inc")
+        m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << POS_W) - 1), 0))
         at_max, at_zero = pos >= mx, pos == 0
         max_en = cf("max_en")
-        step = Signal(32, name="step")
-        counted = Signal(32, name="counted")
-        m.d.comb += [step.eq((pos + inc)[:32]),
+        step = Signal(POS_W, name="step")
+        counted = Signal(POS_W, name="counted")
+        sign, step_sign = pos[POS_W - 1], step[POS_W - 1]
+        m.d.comb += [step.eq((pos + inc)[:POS_W]),
                      counted.eq(Mux(count & up & max_en & at_max, 0,
                                     Mux(count & ~up & max_en & at_zero, mx, step))),
-                     ev["ovf"].eq(count & up & Mux(max_en, at_max, ~pos[31] & step[31])),
-                     ev["unf"].eq(count & ~up & Mux(max_en, at_zero, pos[31] & ~step[31]))]
+                     ev["ovf"].eq(count & up & Mux(max_en, at_max, ~sign & step_sign)),
+                     ev["unf"].eq(count & ~up & Mux(max_en, at_zero, sign & ~step_sign))]
         on = CH["ctrl"]["idx_rst"].enum
         idx_rst = cf("idx_rst")
         idx_event = Signal(name="idx_event")
@@ -452,15 +464,16 @@ class QEPTDM(Peripheral):
                          lw.en.eq(lat_en[name] & at_head),
                          lr.addr.eq(bch), lr.en.eq(rd)]
             lat_rd[name] = lr.data
-        snap_words = {"snap_pos": lat_rd["snap"][:32], "snap_delta": lat_rd["snap"][32:32 + UT_W],
-                      "snap_cap": lat_rd["snap"][32 + UT_W:]}
+        snap_words = {"snap_pos": lat_rd["snap"][:POS_W],
+                      "snap_delta": lat_rd["snap"][POS_W:POS_W + UT_W],
+                      "snap_cap": lat_rd["snap"][POS_W + UT_W:]}
 
         # -- flags, irq_en (flip-flops per channel, the event manager's semantics)
         nf = len(FLAGS)
         evv = Cat(ev[name] for name in FLAGS)
         flags = [Signal(nf, name=f"ch{k}_flags") for k in range(N)]
         irq_en = [Signal(nf, name=f"ch{k}_irq_en") for k in range(N)]
-        wbits = bus.writedata[:nf] & Cat(b.replicate(8) for b in bus.byteenable)[:nf]
+        wbits = bus.writedata[:nf] & Cat(b.replicate(LANE) for b in bus.byteenable)[:nf]
         pending = []
         for k in range(N):
             wk = wr & chsel[k]
@@ -468,10 +481,10 @@ class QEPTDM(Peripheral):
                                     Mux(onehot[k] & ~clearing, evv, 0) |
                                     Mux(wk & hit["irq_force"], wbits, 0))
             with m.If(wk & hit["irq_en"]):
-                for b in range((nf + 7) // 8):
+                for b in range(-(-nf // LANE)):
+                    lo, hi = LANE * b, min(nf, LANE * (b + 1))
                     with m.If(bus.byteenable[b]):
-                        m.d.sync += irq_en[k][8 * b:min(nf, 8 * b + 8)].eq(
-                            bus.writedata[8 * b:min(nf, 8 * b + 8)])
+                        m.d.sync += irq_en[k][lo:hi].eq(bus.writedata[lo:hi])
             pending.append((flags[k] & irq_en[k]).any())
         m.d.comb += self.irq.eq(Cat(*pending).any())
 
@@ -484,6 +497,7 @@ class QEPTDM(Peripheral):
         for k in range(N):
             with m.If(chsel[k]):
                 m.d.comb += [fl_k.eq(flags[k]), en_k.eq(irq_en[k])]
+        info = next(r for r in self.core.registers if r.name == "info")
         parts = [
             (hit["pos"], live.pos),
             (hit["status"], _pack(CH["status"], a=live.fa, b=live.fb, index=live.fi,
@@ -492,9 +506,8 @@ class QEPTDM(Peripheral):
             (hit["cap_period"], _pack(CH["cap_period"], period=live.cap_period,
                                       ovf=live.cap_povf, dchg=live.cap_pdchg)),
             (hit["flags"], fl_k), (hit["irq_en"], en_k),
-            (ghit["info"], _pack(_info_reg(), channels=Const(N, 4),
-                                 stride=Const(CH_STRIDE * 4, 8),
-                                 ch_base=Const(CH_BASE * 4, 8))),
+            (ghit["info"], _pack(info, **{f.name: Const(f.reset, f.width)
+                                          for f in info.fields})),
             (ghit["irq_pending"], Cat(*pending)),
         ]
         word = Const(0, DATA_WIDTH)

@@ -47,11 +47,12 @@ RTL = {
 }
 
 
-def build(slot: Slot, core=None):
+def build(slot: Slot, core=None, rtl=None):
     """The RTL peripheral of ``slot``; checked against its description ``core``
-    (``slot.describe()`` if not given)."""
+    (``slot.describe()`` if not given). ``rtl``: core kind -> class, overriding
+    :data:`RTL` (another implementation of the same description)."""
     try:
-        cls = RTL[slot.kind]
+        cls = (rtl or {}).get(slot.kind) or RTL[slot.kind]
     except KeyError:
         raise ValueError(f"slot {slot.name!r}: no RTL for core kind {slot.kind!r}; kinds "
                          f"with RTL are {sorted(RTL)}") from None
@@ -69,6 +70,9 @@ class SoPC(wiring.Component):
     Parameters
     ----------
     config : SoPCConfig
+    rtl : dict, optional
+        Core kind -> RTL class instead of :data:`RTL`'s (``{"qep":
+        hdl.qep_tdm.QEPTDM}``: the same description, another implementation).
 
     Attributes
     ----------
@@ -78,14 +82,14 @@ class SoPC(wiring.Component):
         Slot name -> peripheral.
     """
 
-    def __init__(self, config: SoPCConfig | None = None):
+    def __init__(self, config: SoPCConfig | None = None, *, rtl=None):
         self.system: System = system(config)
         self.config = self.system.config
         self.peripherals = {}
         self.decoder = avalon.Decoder(addr_width=ADDR_WIDTH)
         members = {"bus": In(avalon.Signature(addr_width=ADDR_WIDTH)), "irq": Out(1)}
         for s in self.system.slots:
-            p = build(s, self.system.cores[s.name])
+            p = build(s, self.system.cores[s.name], rtl)
             self.peripherals[s.name] = p
             self.decoder.add(p.bus, name=s.name, addr=s.base)
             if "pins" in p.signature.members:

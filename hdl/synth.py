@@ -17,7 +17,9 @@ Designs: each IP core alone (as ``omnisopc generate`` writes it), the UART
 bridge, the SoPC (``sopc``: every core behind the decoder, no host), the SoPC
 without the link core (``sopc_nolink``: ``SoPCConfig(link=False)``, what the
 board tops carry) and the SoPC with the bridge (``sopc_bridge``, at 50 MHz /
-1 Mbaud).
+1 Mbaud); then issue 16's candidates (:data:`CANDIDATES`): the time-multiplexed
+QEP (``qep_tdm``, :mod:`hdl.qep_tdm`) and the SoPC without the link core built
+with it (``sopc_tdm``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,10 @@ from hdl.toolchain import find_tool
 
 __all__ = ["TARGETS", "designs", "summarise", "run_yosys", "synthesise", "report_markdown",
            "PAPER", "add_parser"]
+
+#: designs that are candidates, not the shipped SoPC (the report says so)
+CANDIDATES = {"qep_tdm": "the time-multiplexed QEP (hdl.qep_tdm), alone",
+              "sopc_tdm": "the SoPC without the link core, with that QEP"}
 
 #: target name -> yosys synthesis command (``{top}`` filled in)
 TARGETS = {
@@ -58,12 +64,13 @@ def designs(config=None, *, only=None):
     from .generate import ip_verilog, sopc_verilog
     from .sopc import SoPCConfig
     from .uart_bridge import UARTBridge, BridgedSoPC, divider_for
+    from .qep_tdm import QEPTDM
     config = config or SoPCConfig()
     out = {}
     want = (lambda n: True) if only is None else (lambda n: n in only)
     ips = {k: v for k, v in ip_verilog(config).items() if want(k)} if (
-        only is None or set(only) - {"uart_bridge", "sopc", "sopc_nolink", "sopc_bridge"}) \
-        else {}
+        only is None or set(only) - {"uart_bridge", "sopc", "sopc_nolink", "sopc_bridge",
+                                     *CANDIDATES}) else {}
     for name, text in ips.items():
         out[name] = (name, text)
     div = divider_for(config.clock_hz, 1_000_000)
@@ -77,6 +84,15 @@ def designs(config=None, *, only=None):
     if want("sopc_nolink") and config.link:
         nolink = dataclasses.replace(config, link=False)
         out["sopc_nolink"] = ("sopc_nolink", sopc_verilog(nolink, name="sopc_nolink")[0])
+    # issue 16's candidate QEP (hdl.qep_tdm): alone, and in the SoPC without the link
+    if want("qep_tdm"):
+        out["qep_tdm"] = ("qep_tdm", _clean(verilog.convert(
+            QEPTDM(name="qep_tdm", channels=config.qep_channels), name="qep_tdm",
+            emit_src=False)))
+    if want("sopc_tdm"):
+        out["sopc_tdm"] = ("sopc_tdm", sopc_verilog(
+            dataclasses.replace(config, link=False), name="sopc_tdm",
+            rtl={"qep": QEPTDM})[0])
     if want("sopc_bridge"):
         out["sopc_bridge"] = ("sopc_bridge", _clean(verilog.convert(
             BridgedSoPC(config, divider=div, frame_timeout=timeout), name="sopc_bridge",
@@ -210,6 +226,12 @@ def report_markdown(report) -> str:
                       "SB_CARRY shares a cell with a LUT when nextpnr can pack them) and 30 "
                       "SB_RAM40_4K: the three-channel SoPC does not fit, the board build "
                       "holds one QEP channel (`build/icebreaker/timing.md`)."]
+        cand = [f"`{n}`: {what}" for n, what in CANDIDATES.items() if n in d]
+        if cand:
+            lines += ["", "Candidates, not the shipped SoPC (issue 16; their golden model "
+                          "does not exist yet, so the co-simulation does not model them): "
+                          + "; ".join(cand) + ". `make bitstream BOARD=icebreaker3` builds "
+                          "the UP5K with three channels on that QEP."]
     for target, title in (("cycloneive", "Cyclone IV E (`synth_intel -family cycloneive`)"),
                           ("max10", "MAX 10 (`synth_intel -family max10`)")):
         if any(target in v for v in d.values()):
@@ -267,7 +289,7 @@ def add_parser(sub):
     p.add_argument("--out", default="build/synth", help="output folder (default: build/synth)")
     p.add_argument("--design", action="append", dest="only", metavar="NAME",
                    help="only this design (repeatable): an IP name, uart_bridge, sopc, "
-                        "sopc_nolink, sopc_bridge")
+                        "sopc_nolink, sopc_bridge, or a candidate: " + ", ".join(CANDIDATES))
     p.add_argument("--target", action="append", dest="targets", choices=sorted(TARGETS),
                    help="only this target (repeatable; default: all)")
     p.add_argument("--jobs", type=int, default=2, help="parallel yosys runs (default: 2)")

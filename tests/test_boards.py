@@ -11,11 +11,11 @@ ALL = sorted(BOARDS)
 
 
 def test_registry():
-    assert ALL == ["de0nano", "de10_lite", "hx8k", "icebreaker", "ulx3s"]
+    assert ALL == ["de0nano", "de10_lite", "hx8k", "icebreaker", "icebreaker3", "ulx3s"]
     with pytest.raises(ValueError, match=r"unknown board 'de2'; boards are \['de0nano', "):
         get_board("de2")
     # the UP5K's PLL: 12 MHz x 66 / 32
-    assert get_board("icebreaker").clock_hz == 24_750_000
+    assert get_board("icebreaker").clock_hz == get_board("icebreaker3").clock_hz == 24_750_000
     assert {get_board(b).clock_hz for b in ("de0nano", "de10_lite", "ulx3s")} == {50_000_000}
     # the HX8K's PLL: 12 MHz x 67 / 16
     assert get_board("hx8k").clock_hz == 50_250_000
@@ -46,7 +46,7 @@ def check_verilog(path):
         assert re.search(rf"\b{sub}\b", verilog), sub
 
 
-@pytest.mark.parametrize("name", ["icebreaker", "hx8k"])
+@pytest.mark.parametrize("name", ["icebreaker", "icebreaker3", "hx8k"])
 def test_ice40_top_elaborates(name, tmp_path):
     """The iCE40 project without the toolchain run: the flow reads RTLIL, the same
     design is written as debug Verilog; every pin is constrained; the HX8K's
@@ -60,6 +60,8 @@ def test_ice40_top_elaborates(name, tmp_path):
         assert re.search(rf" {fpga}$", pcf, re.M), (signal, bit, fpga)
     assert "| dac.ldac | 0 |" in (folder / "pins.md").read_text()
     assert ("SB_PLL40_CORE" in verilog) == (name == "hx8k")
+    # icebreaker3: three channels on the time-multiplexed QEP (its memories)
+    assert ("cfg_dp" in verilog) == (name == "icebreaker3")
 
 
 def test_ecp5_top_elaborates(tmp_path):

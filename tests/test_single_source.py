@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: an edit here) and the modules that build them
 RTL_FILES = sorted({Path(inspect.getsourcefile(cls)).relative_to(ROOT).as_posix()
                     for cls in RTL.values()}) + ["hdl/regs.py", "hdl/peripheral.py",
-                                                 "hdl/sopc.py"]
+                                                 "hdl/sopc.py", "hdl/qep_tdm.py"]
 
 
 def width(member):
@@ -58,6 +58,10 @@ ALLOWED = {
     ("hdl/qep.py", "[:2]"): "a register path: (array, index)",
     ("hdl/qep.py", "[0]"): "edge[0]: the 1-bit idx_edge selects by its enum values",
     ("hdl/qep.py", "[1]"): "edge[1]: the 1-bit idx_edge selects by its enum values",
+    ("hdl/qep_tdm.py", 2): "the pipeline: at least 2 phases, the fetch two cycles ahead, "
+                           "the 2-cycle refill after the clear",
+    ("hdl/qep_tdm.py", "[0]"): "ring[0]: the head slot of the ring",
+    ("hdl/qep_tdm.py", "[1]"): "ring[1]: the next slot of the ring",
 }
 #: (file, call) of the description's functions an RTL module may call, and why
 ALLOWED_CALLS = {("hdl/regs.py", "place"): "the bank re-checks the placement it is given "

@@ -10,14 +10,17 @@ the SoPC's ``irq`` on an LED.
 board          FPGA                          clock      QEP    UART
 =============  ============================  =========  =====  =================================
 icebreaker     iCE40UP5K-SG48 (Lattice)      24.75 MHz  1 ch   the on-board FT2232H, channel B
+icebreaker3    iCE40UP5K-SG48 (Lattice)      24.75 MHz  3 ch   as icebreaker; hdl.qep_tdm's QEP
 hx8k           iCE40HX8K-CT256 (Lattice)     50.25 MHz  3 ch   the on-board FT2232H, channel B
 ulx3s          LFE5U-25F-BG381 (ECP5)        50 MHz     3 ch   the on-board FT231X
 de0nano        EP4CE22F17C6 (Cyclone IV E)   50 MHz     3 ch   GPIO-0 header → 3.3 V USB-serial
 de10_lite      10M50DAF484C7G (MAX 10)       50 MHz     3 ch   Arduino header D0/D1 → USB-serial
 =============  ============================  =========  =====  =================================
 
-The UP5K is too small for three QEP channels (``make synth``): the iCEBreaker
-build carries one, for bring-up and the open flow's timing report.
+The UP5K is too small for three channels of the shipped QEP (``make synth``):
+the iCEBreaker build carries one, for bring-up and the open flow's timing
+report. ``icebreaker3`` carries three on the time-multiplexed QEP of issue 16
+(:mod:`hdl.qep_tdm`), which the co-simulation does not model yet.
 
 ``docs/fpga.md`` has the pin tables; :func:`pinout` gives them as data.
 """

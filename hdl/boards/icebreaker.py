@@ -14,6 +14,12 @@
   the snap-off LED/button board: break it off (or unplug it) before wiring
   an encoder.
 * LEDs: red (``led`` 0) = SoPC ``irq``; green (``led`` 1) = heartbeat.
+* ``icebreaker3`` (:data:`BOARD3`): the same board with **three** encoder
+  channels on issue 16's time-multiplexed QEP (:mod:`hdl.qep_tdm`): 85 % of
+  the UP5K's logic cells, 28 of its 30 block RAMs. A and B of channels 0-2
+  and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
+  button's pin. That QEP has no golden model yet, so no co-simulation models
+  this build: it is hardware to measure (docs/fpga.md).
 
 Clock: the SoPC runs at :data:`CLOCK_HZ` = 24.75 MHz from the UP5K's PLL
 (SB_PLL40_PAD on the 12 MHz oscillator's pin 35, the PLL pad: DIVR 0, DIVF 65,
@@ -26,10 +32,13 @@ counts up to 24.75 M edges/s, the DAC strobe timing is derived from the clock
 divider of 25 gives 990 kbaud (1 % below 1 Mbaud, within a UART's tolerance).
 """
 
+import dataclasses
+
 from amaranth.build import Attrs
 from amaranth.hdl import ClockDomain, ClockSignal, Instance, ResetSignal, Signal
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
+from ..qep_tdm import QEPTDM
 from .top import Board, signal_resources
 
 _OUT = Attrs(IO_STANDARD="SB_LVCMOS")
@@ -56,15 +65,19 @@ def pll(m, platform):
     m.d.comb += ResetSignal("sync").eq(~lock)
 
 
-def resources(system):
+def _resources(system, qep):
     # The DAC spans two PMODs: its data bus on 1A (bits 7:0) and 1B (bits 11:8).
     data = " ".join([f"pmod_0:{p}" for p in (1, 2, 3, 4, 7, 8, 9, 10)] +
                     [f"pmod_1:{p}" for p in (1, 2, 3, 4)])
     return signal_resources(system, {
-        "qep": {"a": "1", "b": "2", "index": "3"},
+        "qep": qep,
         "dac": {"data": (data, None), "le": ("7 8 9", ("pmod", 1)),
                 "ldac": ("10", ("pmod", 1))},
     }, conn=("pmod", 2), attrs=_OUT, in_attrs=_IN)
+
+
+def resources(system):
+    return _resources(system, {"a": "1", "b": "2", "index": "3"})
 
 
 BOARD = Board(
@@ -73,3 +86,20 @@ BOARD = Board(
     qep_channels=1, pll=pll,
     notes="FT2232H channel B UART; PMOD1A/1B DAC, PMOD2 one encoder (the UP5K is too small "
           "for three QEP channels)")
+
+
+def resources3(system):
+    """Three encoder channels: A and B of channels 0-2 and the index of 0 and 1 on
+    PMOD2 (pins 1-4 and 7-10 are all there is), the index of channel 2 on the user
+    button's pin (FPGA pin 10, BTN_N: it reads the button unless rewired)."""
+    return _resources(system, {"a": "1 2 3", "b": "4 7 8",
+                               "index": ("pmod_2:9 pmod_2:10 10", None)})
+
+
+#: The iCEBreaker with three encoder channels on the time-multiplexed QEP
+#: (:mod:`hdl.qep_tdm`, issue 16's candidate). Its QEP has no golden model yet:
+#: the co-simulation does not model this build.
+BOARD3 = dataclasses.replace(
+    BOARD, name="icebreaker3", resources=resources3, qep_channels=3, rtl=(("qep", QEPTDM),),
+    notes="as icebreaker, three encoders on the time-multiplexed QEP (hdl.qep_tdm, not "
+          "co-simulated): PMOD2 A/B of 0-2 and index 0-1, index 2 on the button pin")

@@ -48,6 +48,9 @@ class Board:
         The link core on this board's SoPC (``SoPCConfig.link``). Off on every
         board so far: none has a MAC for its frame stream (its board pins would
         be unconnected and the core trimmed away); ``make synth`` gives its cost.
+    rtl : tuple
+        ``(core kind, RTL class)`` pairs for this board's SoPC
+        (:class:`hdl.sopc.SoPC`'s ``rtl``); empty: the shipped cores.
     nextpnr_opts : str
         Extra nextpnr options of this board's build (e.g. ``--opt-timing``).
     pll : callable or None
@@ -67,6 +70,7 @@ class Board:
     qep_channels: int = 3
     link: bool = False
     pll: Callable | None = None
+    rtl: tuple = ()
     nextpnr_opts: str = ""
     notes: str = ""
 
@@ -163,7 +167,8 @@ class BoardTop(Elaboratable):
 
     def __init__(self, board: Board, *, baud=DEFAULT_BAUD, frame_timeout_s=10e-3):
         self.board = board
-        self.soc = BridgedSoPC(board.config(), baud=baud, frame_timeout_s=frame_timeout_s)
+        self.soc = BridgedSoPC(board.config(), baud=baud, frame_timeout_s=frame_timeout_s,
+                               rtl=dict(board.rtl))
 
     def elaborate(self, platform):
         m = Module()
@@ -202,8 +207,8 @@ class BoardTop(Elaboratable):
 
 def _registry():
     from . import icebreaker, hx8k, ulx3s, de0nano, de10_lite
-    return {b.name: b for b in (icebreaker.BOARD, hx8k.BOARD, ulx3s.BOARD, de0nano.BOARD,
-                                de10_lite.BOARD)}
+    return {b.name: b for b in (icebreaker.BOARD, icebreaker.BOARD3, hx8k.BOARD, ulx3s.BOARD,
+                                de0nano.BOARD, de10_lite.BOARD)}
 
 
 class _Lazy(dict):
