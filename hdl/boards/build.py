@@ -22,6 +22,7 @@ Quartus's programmer); then talk to it with ``firmware.serial_bus.SerialBus``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shlex
@@ -33,7 +34,13 @@ from pathlib import Path
 
 from hdl.toolchain import find_tool
 
+from ..qep_tdm import QEPTDM
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
+
+#: ``--qep``: the QEP core a board's SoPC is built with (``Board.rtl``'s pair):
+#: the shipped one (:mod:`hdl.qep`) or issue 16's time-multiplexed candidate
+#: (:mod:`hdl.qep_tdm`, not co-simulated yet)
+QEP_CORES = {"channel": (), "tdm": (("qep", QEPTDM),)}
 
 __all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv",
            "seed_pack_argv", "best_placement", "over_seeds", "add_parser", "NAME"]
@@ -233,8 +240,10 @@ def _run_tool(argv, folder):
 
 
 def timing_markdown(board, report, *, wall_s=None):
-    extra = (f", {report['qep_channels']} QEP channel(s), UART {report['baud']:.0f} baud"
-             if "baud" in report else "")
+    core = "time-multiplexed, hdl.qep_tdm" if dict(board.rtl).get("qep") is QEPTDM else \
+        "hdl.qep"
+    extra = (f", {report['qep_channels']} QEP channel(s) ({core}), UART "
+             f"{report['baud']:.0f} baud" if "baud" in report else "")
     lines = [f"# Timing and utilisation: {board.name}", "",
              f"nextpnr-{board.family}, post-route; SoPC clock {board.clock_hz / 1e6:g} MHz "
              f"(the constraint){extra}.", "",
@@ -279,8 +288,12 @@ def timing_markdown(board, report, *, wall_s=None):
     return "\n".join(lines) + "\n"
 
 
-def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, seeds=1):
+def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, seeds=1,
+                qep=None):
     """Build board ``name`` into ``out/<name>``; return the output folder.
+
+    ``qep``: a key of :data:`QEP_CORES`, the QEP core instead of the board's own
+    (the folder is then ``out/<name>-<qep>``).
 
     ``build=False`` only writes the project files (Verilog, constraints,
     scripts) — the default for Intel boards, which need Quartus. ``seeds`` > 1
@@ -294,11 +307,16 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds {seeds!r}: expected an integer >= 1")
     board = get_board(name)
+    folder = Path(out) / board.name
+    if qep is not None:
+        if qep not in QEP_CORES:
+            raise ValueError(f"qep {qep!r}: expected one of {sorted(QEP_CORES)}")
+        board = dataclasses.replace(board, rtl=QEP_CORES[qep])
+        folder = Path(out) / f"{name}-{qep}"
     if seeds > 1 and (board.family not in NEXTPNR_VAR or not build):
         why = "has no nextpnr run" if build else "with --no-build runs none"
         raise ValueError(f"seeds {seeds}: placements are for an open-flow build (iCE40, "
                          f"ECP5) that runs nextpnr; {name} {why}")
-    folder = Path(out) / board.name
     plat = board.make_platform()
     top = BoardTop(board, baud=baud)
     if board.family == "intel":
@@ -368,6 +386,11 @@ def add_parser(sub):
                         "nextpnr --seed 2..N), report Fmax of each and min/median/max, and "
                         "pack the bitstream from the placement with the most slack "
                         "(default 1: the build alone)")
+    p.add_argument("--qep", choices=sorted(QEP_CORES),
+                   help="the QEP core: channel (hdl.qep, the shipped one) or tdm "
+                        "(hdl.qep_tdm, issue 16's time-multiplexed candidate, not "
+                        "co-simulated yet); default: the board's own. The build goes to "
+                        "OUT/BOARD-QEP")
     p.set_defaults(func=_run)
     return p
 
@@ -375,7 +398,8 @@ def add_parser(sub):
 def _run(args):
     try:
         folder = build_board(args.board, args.out, baud=args.baud, build=not args.no_build,
-                             log=lambda s: print(s, file=sys.stderr), seeds=args.seeds)
+                             log=lambda s: print(s, file=sys.stderr), seeds=args.seeds,
+                             qep=args.qep)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"omnisopc board: {e}", file=sys.stderr)
         return 2
