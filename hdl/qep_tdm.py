@@ -61,7 +61,10 @@ from .spec.base import DATA_WIDTH
 from .spec.qep import (FLAGS, MODES, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W,
                        CH_BASE, CH_STRIDE, CH_REGS, GLOBAL_REGS)
 
-__all__ = ["QEPTDM", "LIVE"]
+__all__ = ["QEPTDM", "LIVE", "KIND"]
+
+#: the core kind it implements (the key of :data:`hdl.sopc.RTL` it replaces)
+KIND = spec.describe(channels=1).kind
 
 #: the position's width; the bus's byte lane
 POS_W = CH["pos"]["value"].width
@@ -132,8 +135,8 @@ class QEPTDM(Peripheral):
         m.d.sync += [ph.eq(Mux(ph == P - 1, 0, ph + 1)),
                      onehot.eq(Cat(onehot[P - 1], onehot[:P - 1]))]
 
-        def mod_p(v):
-            return v % P if isinstance(v, int) else Mux(v >= P, v - P, v)
+        def mod_p(v):                         # v in 0 .. 2P - 1
+            return Mux(v >= P, v - P, v)
         # channel addresses of the memories: the head, the next cycle's, the one after
         # (one channel: always 0)
         ph0 = Signal(range(N), name="ph0")
@@ -183,9 +186,10 @@ class QEPTDM(Peripheral):
         # channel: the idle phase): no slot multiplexer, no latch being written
         nxt_ch = Signal(range(P), name="next_ch")
         m.d.comb += nxt_ch.eq(Mux(ph == P - 1, 0, ph + 1))
+        # and a snapshot register's read while its channel's snapshot is pending
         rwait = Signal(name="read_wait")
-        snap_wait = Signal(name="snap_wait")  # or, for a snapshot register, while the
-        m.d.comb += rwait.eq(bus.read & in_ch & ((bch != nxt_ch) | snap_wait))  # snapshot
+        snap_wait = Signal(name="snap_wait")
+        m.d.comb += rwait.eq(bus.read & in_ch & ((bch != nxt_ch) | snap_wait))
         hold = Signal(name="load_hold")       # a load waits for the channel's step cycle
         m.d.comb += hold.eq(bus.write & hit["load"] & (bch != ph))
         sample = Signal(name="sample")        # the cycle a transfer acts in
@@ -292,12 +296,11 @@ class QEPTDM(Peripheral):
             m.d.sync += vec.eq((vec & ~head[:N]) | setb)
 
         m.d.comb += snap_wait.eq((hit["snap_pos"] | hit["snap_delta"] | hit["snap_cap"]) &
-                                 (snap_p & chsel).any())   # of its channel is pending
+                                 (snap_p & chsel).any())
 
         def taken(vec):
             return (vec & head[:N]).any()
         do_rearm, do_clrp, do_snap = (taken(v) for v in (rearm_p, clrp_p, snap_p))
-        self._dbg = dict(ph=ph)
         do_load = wr & hit["load"]            # sampled in the channel's step cycle
 
         # -- the ring: ring[0] is the head; ring[1] the next (its filters decide now)
@@ -310,7 +313,6 @@ class QEPTDM(Peripheral):
         slw = sl.write_port()
         slr = sl.read_port()
         slow_rd = SLOW(slr.data)
-        self._dbg.update(st=st, new=new, slr=slr, slw=slw)
         slow_wr = Signal(SLOW, name="slow_next")
         for name, _ in RING:
             m.d.comb += st[name].eq(ring[0][name])

@@ -34,13 +34,13 @@ from pathlib import Path
 
 from hdl.toolchain import find_tool
 
-from ..qep_tdm import QEPTDM
+from ..qep_tdm import QEPTDM, KIND as QEP_KIND
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
 
 #: ``--qep``: the QEP core a board's SoPC is built with (``Board.rtl``'s pair):
 #: the shipped one (:mod:`hdl.qep`) or issue 16's time-multiplexed candidate
 #: (:mod:`hdl.qep_tdm`, not co-simulated yet)
-QEP_CORES = {"channel": (), "tdm": (("qep", QEPTDM),)}
+QEP_CORES = {"channel": (), "tdm": ((QEP_KIND, QEPTDM),)}
 
 __all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv",
            "seed_pack_argv", "best_placement", "over_seeds", "add_parser", "NAME"]
@@ -240,7 +240,7 @@ def _run_tool(argv, folder):
 
 
 def timing_markdown(board, report, *, wall_s=None):
-    core = "time-multiplexed, hdl.qep_tdm" if dict(board.rtl).get("qep") is QEPTDM else \
+    core = "time-multiplexed, hdl.qep_tdm" if dict(board.rtl).get(QEP_KIND) is QEPTDM else \
         "hdl.qep"
     extra = (f", {report['qep_channels']} QEP channel(s) ({core}), UART "
              f"{report['baud']:.0f} baud" if "baud" in report else "")

@@ -38,7 +38,7 @@ from amaranth.build import Attrs
 from amaranth.hdl import ClockDomain, ClockSignal, Instance, ResetSignal, Signal
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
-from ..qep_tdm import QEPTDM
+from ..qep_tdm import QEPTDM, KIND as QEP_KIND
 from .top import Board, signal_resources
 
 _OUT = Attrs(IO_STANDARD="SB_LVCMOS")
@@ -100,6 +100,6 @@ def resources3(system):
 #: (:mod:`hdl.qep_tdm`, issue 16's candidate). Its QEP has no golden model yet:
 #: the co-simulation does not model this build.
 BOARD3 = dataclasses.replace(
-    BOARD, name="icebreaker3", resources=resources3, qep_channels=3, rtl=(("qep", QEPTDM),),
+    BOARD, name="icebreaker3", resources=resources3, qep_channels=3, rtl=((QEP_KIND, QEPTDM),),
     notes="as icebreaker, three encoders on the time-multiplexed QEP (hdl.qep_tdm, not "
           "co-simulated): PMOD2 A/B of 0-2 and index 0-1, index 2 on the button pin")
