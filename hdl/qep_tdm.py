@@ -100,8 +100,6 @@ def _mask(name):
     return sum(((1 << f.width) - 1) << f.shift for f in CH[name].fields)
 
 
-
-
 class QEPTDM(Peripheral):
     """The N-channel QEP block, one datapath time-multiplexed (module docs).
     Its bus agent is its own (no :class:`hdl.regs.RegisterBank`)."""
@@ -226,8 +224,7 @@ class QEPTDM(Peripheral):
         m.d.comb += commit.eq((wr & ~((bch == ph1) & (N > 1))) | (ack & defer))
         dp_en = []
         for name, lane, off in lanes:
-            reg_hit = hit[name] if name in hit else Const(0)
-            dp_en.append(wiping | (commit & reg_hit & bus.byteenable[lane]))
+            dp_en.append(wiping | (commit & hit[name] & bus.byteenable[lane]))
         masked = {name: bus.writedata & _mask(name) for name in DP_WORD}
         m.d.comb += [
             dpw.addr.eq(Mux(wiping, clr_at, bch)), dpw.en.eq(Cat(*dp_en)),
@@ -284,8 +281,7 @@ class QEPTDM(Peripheral):
         clrp_p = Signal(N, name="clr_perr_pend")
         snap_p = Signal(N, name="snap_pend")
         cmd = CH["cmd"]
-        latch_f = next(r for r in spec.describe(channels=1).registers
-                       if r.name == "snapshot")["latch"]
+        latch_f = next(r for r in self.core.registers if r.name == "snapshot")["latch"]
         latch_bit = bus.writedata[latch_f.shift] & bus.byteenable[latch_f.shift // LANE]
 
         def cmd_bit(f):

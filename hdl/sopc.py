@@ -88,6 +88,10 @@ class SoPC(wiring.Component):
         self.peripherals = {}
         self.decoder = avalon.Decoder(addr_width=ADDR_WIDTH)
         members = {"bus": In(avalon.Signature(addr_width=ADDR_WIDTH)), "irq": Out(1)}
+        unknown = sorted(set(rtl or {}) - {s.kind for s in self.system.slots})
+        if unknown:
+            raise ValueError(f"rtl: no slot of core kind {unknown}; the SoPC's kinds are "
+                             f"{sorted({s.kind for s in self.system.slots})}")
         for s in self.system.slots:
             p = build(s, self.system.cores[s.name], rtl)
             self.peripherals[s.name] = p

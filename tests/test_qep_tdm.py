@@ -183,3 +183,15 @@ def test_info_and_holes():
         return info, r
     info, resp = sim(t)
     assert info & 0xF == 3 and resp == Response.SLVERR
+
+
+def test_in_the_sopc_the_memory_map_is_unchanged():
+    from hdl.sopc import SoPC, SoPCConfig, silence
+    shipped, tdm = SoPC(SoPCConfig()), SoPC(SoPCConfig(), rtl={"qep": QEPTDM})
+    silence(shipped), silence(tdm)
+    assert type(tdm.peripherals["qep"]) is QEPTDM
+    assert tdm.memory_map() == shipped.memory_map()
+    assert {k: p.span for k, p in tdm.peripherals.items()} == \
+        {k: p.span for k, p in shipped.peripherals.items()}
+    with pytest.raises(ValueError, match=r"rtl: no slot of core kind \['qepx'\]"):
+        SoPC(SoPCConfig(), rtl={"qepx": QEPTDM})
