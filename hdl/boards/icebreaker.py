@@ -18,8 +18,10 @@
   channels on issue 16's time-multiplexed QEP (:mod:`hdl.qep_tdm`): 85 % of
   the UP5K's logic cells, 28 of its 30 block RAMs. A and B of channels 0-2
   and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
-  button's pin. That QEP has no golden model yet, so no co-simulation models
-  this build: it is hardware to measure (docs/fpga.md).
+  button's pin. It runs at 24 MHz (:data:`PLL3`), where it meets timing on
+  every placement tried (24.75 MHz on one of three). That QEP has no golden
+  model yet, so no co-simulation models this build: it is hardware to measure
+  (docs/fpga.md).
 
 Clock: the SoPC runs at :data:`CLOCK_HZ` = 24.75 MHz from the UP5K's PLL
 (SB_PLL40_PAD on the 12 MHz oscillator's pin 35, the PLL pad: DIVR 0, DIVF 65,
@@ -49,20 +51,36 @@ _IN = Attrs(IO_STANDARD="SB_LVCMOS", PULLUP=1)
 #: with the VCO (12 MHz * (DIVF + 1)) in 533..1066 MHz and the phase detector
 #: (12 MHz / (DIVR + 1)) at least 10 MHz
 PLL = dict(DIVR=0, DIVF=65, DIVQ=5, FILTER_RANGE=1)
-CLOCK_HZ = 12_000_000 * (PLL["DIVF"] + 1) // (2 ** PLL["DIVQ"] * (PLL["DIVR"] + 1))
+#: icebreaker3's: 12 MHz x 64 / 32 = 24 MHz, the step at which its three-channel
+#: build meets timing on every placement tried (docs/fpga.md)
+PLL3 = dict(PLL, DIVF=63)
 
 
-def pll(m, platform):
-    """The ``sync`` domain at :data:`CLOCK_HZ`: the oscillator's pin is the
-    UP5K's PLL pad, so the PLL takes it directly (no SB_IO on it)."""
-    pin = platform.request("clk12", 0, dir="-")
-    lock = Signal()
-    m.domains.sync = ClockDomain("sync")
-    m.submodules.pll = Instance(
-        "SB_PLL40_PAD", p_FEEDBACK_PATH="SIMPLE", **{f"p_{k}": v for k, v in PLL.items()},
-        i_PACKAGEPIN=pin.io, i_RESETB=1, i_BYPASS=0, o_PLLOUTGLOBAL=ClockSignal("sync"),
-        o_LOCK=lock)
-    m.d.comb += ResetSignal("sync").eq(~lock)
+def pll_hz(pll):
+    return 12_000_000 * (pll["DIVF"] + 1) // (2 ** pll["DIVQ"] * (pll["DIVR"] + 1))
+
+
+CLOCK_HZ = pll_hz(PLL)
+
+
+def make_pll(params):
+    """``pll(m, platform)``: the ``sync`` domain at :func:`pll_hz` ``(params)``; the
+    oscillator's pin is the UP5K's PLL pad, so the PLL takes it directly (no SB_IO
+    on it)."""
+    def pll(m, platform):
+        pin = platform.request("clk12", 0, dir="-")
+        lock = Signal()
+        m.domains.sync = ClockDomain("sync")
+        m.submodules.pll = Instance(
+            "SB_PLL40_PAD", p_FEEDBACK_PATH="SIMPLE",
+            **{f"p_{k}": v for k, v in params.items()},
+            i_PACKAGEPIN=pin.io, i_RESETB=1, i_BYPASS=0, o_PLLOUTGLOBAL=ClockSignal("sync"),
+            o_LOCK=lock)
+        m.d.comb += ResetSignal("sync").eq(~lock)
+    return pll
+
+
+pll = make_pll(PLL)
 
 
 def _resources(system, qep):
@@ -101,5 +119,6 @@ def resources3(system):
 #: the co-simulation does not model this build.
 BOARD3 = dataclasses.replace(
     BOARD, name="icebreaker3", resources=resources3, qep_channels=3, rtl=((QEP_KIND, QEPTDM),),
+    clock_hz=pll_hz(PLL3), pll=make_pll(PLL3),
     notes="as icebreaker, three encoders on the time-multiplexed QEP (hdl.qep_tdm, not "
           "co-simulated): PMOD2 A/B of 0-2 and index 0-1, index 2 on the button pin")
