@@ -515,16 +515,16 @@ class QEPTDM(Peripheral):
         err = Signal(name="err")
         from_mem = {name: Signal(name=f"rsel_{name}")
                     for name in ("cfg", "idx_pos", "ut_pos", *snap_words)}
+        # readdata holds a read's value until the next read (docs/avalon.md)
         with m.If(sample):
+            m.d.sync += err.eq(~hit_any)
             with m.If(bus.read):
-                m.d.sync += rdq.eq(word)
-            m.d.sync += [err.eq(~hit_any),
-                         from_mem["cfg"].eq(bus.read & is_cfg),
-                         *(from_mem[n].eq(bus.read & hit[n] & (lat_valid[n] & chsel).any())
-                           for n in ("idx_pos", "ut_pos"))]
-            for name in snap_words:
-                m.d.sync += from_mem[name].eq(bus.read & hit[name] &
-                                              (lat_valid["snap"] & chsel).any())
+                m.d.sync += [rdq.eq(word), from_mem["cfg"].eq(is_cfg),
+                             *(from_mem[n].eq(hit[n] & (lat_valid[n] & chsel).any())
+                               for n in ("idx_pos", "ut_pos"))]
+                for name in snap_words:
+                    m.d.sync += from_mem[name].eq(hit[name] &
+                                                  (lat_valid["snap"] & chsel).any())
         out = rdq | Mux(from_mem["cfg"], cbr.data, 0)
         out = out | Mux(from_mem["idx_pos"], lat_rd["idx_pos"], 0)
         out = out | Mux(from_mem["ut_pos"], lat_rd["ut_pos"], 0)

@@ -10,7 +10,7 @@ import pytest
 from hdl.avalon import Response
 from hdl.qep_tdm import QEPTDM
 from tests.hdlsim import run
-from qep_regs import F, FWD, woff, ctrl, signed
+from qep_regs import F, FWD, QMAP, woff, ctrl, signed
 
 
 class Bus:
@@ -195,3 +195,83 @@ def test_in_the_sopc_the_memory_map_is_unchanged():
         {k: p.span for k, p in shipped.peripherals.items()}
     with pytest.raises(ValueError, match=r"rtl: no slot of core kind \['qepx'\]"):
         SoPC(SoPCConfig(), rtl={"qepx": QEPTDM})
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_random_traffic_keeps_the_protocol_the_counts_and_the_configuration(seed):
+    """Random bus traffic (configuration writes read back, position reads,
+    snapshots, flag writes) while three encoders walk at random, under the
+    Avalon-MM protocol checker: every transfer completes, every configuration
+    register reads what was last written (its fields' bits), and the positions
+    end at the net count of each walk. No memory collides (``sim``)."""
+    import random
+    from hdl.avalon import ProtocolChecker
+    rng = random.Random(seed)
+    dut = QEPTDM(channels=3)
+    regs = {r.name: r for r in QMAP.registers}
+    masks = {r: sum(f.mask for f in regs[f"ch0_{r}"].fields)
+             for r in ("ctrl", "max", "ut_period", "wd_timeout", "irq_en")}
+    out = {}
+
+    async def tb(ctx):
+        bus = Bus(ctx, dut, 3)
+        await ctx.tick().repeat(16)
+        net = [0, 0, 0]
+        state = [0, 0, 0]
+        next_edge = [rng.randrange(10, 30) for _ in range(3)]
+        cycle = 0
+        written = {}
+        for _ in range(260):
+            # the walks: an edge every 10..30 cycles per channel, random direction
+            for _ in range(rng.randrange(1, 12)):
+                cycle += 1
+                for k in range(3):
+                    if cycle >= next_edge[k]:
+                        d = rng.choice((1, -1))
+                        state[k] = (state[k] + d) % 4
+                        net[k] += d
+                        bus.set_pins(k, *FWD[state[k]])
+                        next_edge[k] = cycle + rng.randrange(10, 30)
+                await ctx.tick()
+            k = rng.randrange(3)
+            op = rng.randrange(6)
+            if op == 0:
+                reg = rng.choice(("max", "ut_period", "wd_timeout", "irq_en"))
+                value = rng.getrandbits(32)
+                await bus.write(reg, value, k, be=rng.choice((0xF, 0x1, 0x6, 0xF)))
+                written[(reg, k)] = None            # read back below, whatever lanes took
+                got = await bus.read(reg, k)
+                assert got & ~masks[reg] == 0, (reg, hex(got))
+                written[(reg, k)] = got
+            elif op == 1:
+                filt = rng.choice((0, 1))
+                value = ctrl(mode=0, filt=filt, ccps=rng.randrange(8), upps=rng.randrange(12))
+                await bus.write("ctrl", value, k)
+                assert await bus.read("ctrl", k) == value & masks["ctrl"]
+            elif op == 2:
+                await bus.read("pos", k)
+            elif op == 3:
+                await bus.write("snapshot", 1)
+                await bus.read("snap_pos", k)
+            elif op == 4:
+                await bus.write("flags", 0x3FF, k)
+            else:
+                for (reg, kk), v in written.items():
+                    assert await bus.read(reg, kk) == v, (reg, kk)
+        await ctx.tick().repeat(64)
+        out["pos"] = [signed("pos", await bus.read("pos", k)) for k in range(3)]
+        out["net"] = net
+        out["waits"] = max(bus.waits)
+
+    checker = ProtocolChecker(dut.bus, max_wait=16)
+
+    async def no_collision(ctx):
+        async for _ in ctx.tick():
+            for name, mem in dut.memories:
+                for wp in mem.write_ports:
+                    if ctx.get(wp.en):
+                        for rp in mem.read_ports:
+                            assert not (ctx.get(rp.en) and ctx.get(rp.addr) == ctx.get(wp.addr)), name
+    run(dut, tb, background=[checker.testbench, no_collision])
+    assert out["pos"] == out["net"], out
+    assert out["waits"] <= 8 and len(checker.transfers) > 300
