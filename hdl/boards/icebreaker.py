@@ -18,8 +18,10 @@
   channels on issue 16's time-multiplexed QEP (:mod:`hdl.qep_tdm`): 85 % of
   the UP5K's logic cells, 28 of its 30 block RAMs. A and B of channels 0-2
   and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
-  button's pin. It runs at 24 MHz (:data:`PLL3`), where it meets timing on
-  every placement tried (24.75 MHz on one of three). That QEP has no golden
+  button's pin. It runs at 24 MHz (:data:`PLL3`): the highest PLL step at
+  which one netlist met timing on three placements of three (24.75 MHz: one);
+  the final netlist on one of three, so build it with ``SEEDS=3`` or more.
+  That QEP has no golden
   model yet, so no co-simulation models this build: it is hardware to measure
   (docs/fpga.md).
 
@@ -51,8 +53,8 @@ _IN = Attrs(IO_STANDARD="SB_LVCMOS", PULLUP=1)
 #: with the VCO (12 MHz * (DIVF + 1)) in 533..1066 MHz and the phase detector
 #: (12 MHz / (DIVR + 1)) at least 10 MHz
 PLL = dict(DIVR=0, DIVF=65, DIVQ=5, FILTER_RANGE=1)
-#: icebreaker3's: 12 MHz x 64 / 32 = 24 MHz, the step at which its three-channel
-#: build meets timing on every placement tried (docs/fpga.md)
+#: icebreaker3's: 12 MHz x 64 / 32 = 24 MHz, the highest step at which its
+#: three-channel build met timing on every placement tried (docs/fpga.md)
 PLL3 = dict(PLL, DIVF=63)
 
 
