@@ -15,7 +15,7 @@
   an encoder.
 * LEDs: red (``led`` 0) = SoPC ``irq``; green (``led`` 1) = heartbeat.
 * ``icebreaker3`` (:data:`BOARD3`): the same board with **three** encoder
-  channels on issue 16's time-multiplexed QEP (:mod:`hdl.qep_tdm`): 85 % of
+  channels on issue 16's time-multiplexed QEP (:mod:`hdl.qep_tdm`): 86 % of
   the UP5K's logic cells, 28 of its 30 block RAMs. A and B of channels 0-2
   and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
   button's pin. It runs at 24 MHz (:data:`PLL3`): the highest PLL step at
