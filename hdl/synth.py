@@ -44,10 +44,14 @@ CANDIDATES = {"qep_tdm": "the time-multiplexed QEP (hdl.qep_tdm), alone",
               "sopc_tdm": "the SoPC without the link core, with that QEP"}
 
 #: target name -> yosys synthesis command (``{top}`` filled in)
+#: ``synth_intel`` runs with ``-nobram``: Yosys 0.70's M9K mapping stops on a
+#: memory with an initial value ("brams_map_m9k.v: Can't find object for defparam
+#: `INIT`"), which the link core's frame buffers have, so every memory is logic
+#: there (Quartus would put them in M9K blocks).
 TARGETS = {
     "ice40": "synth_ice40 -top {top}",
-    "cycloneive": "synth_intel -family cycloneive -top {top}",
-    "max10": "synth_intel -family max10 -top {top}",
+    "cycloneive": "synth_intel -family cycloneive -nobram -top {top}",
+    "max10": "synth_intel -family max10 -nobram -top {top}",
 }
 
 #: The paper's figure (§4, "Stratix EP1S10F780C6 with 10,570 LEs ... 920,448 RAM bits"):
@@ -246,12 +250,18 @@ def report_markdown(report) -> str:
     lines += ["", "Yosys's `synth_intel` is experimental: it maps to the same cells for "
                   "both families (hence equal tables), builds adders from `lcell_comb` "
                   "cells (an LE in arithmetic mode), does not pack LUTs with FFs into "
-                  "logic elements, and here inferred no RAM block (the bridge's FIFOs "
-                  "became flip-flops). The LE estimate runs from max(LUT, FF) (full "
+                  "logic elements, and runs here with `-nobram` (Yosys 0.70's M9K "
+                  "mapping stops on a memory with an initial value, as the link core's), "
+                  "so every memory is logic: the bridge's FIFOs, the link core's buffers, "
+                  "the time-multiplexed QEP's state. The LE estimate runs from max(LUT, FF) (full "
                   "packing) to LUT + FF (none). Only Quartus's fitter gives the real "
                   "number."]
     p = report["paper"]
-    ours = d.get("sopc_bridge", d.get("sopc", {})).get("cycloneive")
+    # the SoPC the boards carry (no link core, whose frame buffers synth_intel
+    # -nobram makes logic) plus the bridge; else the bridged SoPC as it is
+    nolink, bridge = (d.get(n, {}).get("cycloneive") for n in ("sopc_nolink", "uart_bridge"))
+    ours = ({k: nolink[k] + bridge[k] for k in ("le_min", "le_max")} if nolink and bridge
+            else d.get("sopc_bridge", d.get("sopc", {})).get("cycloneive"))
     lines += ["", "## Against the paper", "",
               f"The paper reports {p['logic_elements']:,} LEs (95 % of {p['device_les']:,}) and "
               f"{p['ram_bits']:,} memory bits (80 % of {p['device_ram_bits']:,}) on a "
@@ -262,7 +272,8 @@ def report_markdown(report) -> str:
                  f"32-bit position, index latch, unit-time and capture velocity "
                  f"measurement, a watchdog) is {qep['le_min']:,}–{qep['le_max']:,} of "
                  f"them." if qep else "")
-        lines += [f"Our SoPC with the UART bridge needs about {ours['le_min']:,}–"
+        lines += [f"Our SoPC with the UART bridge (without the link core, as the boards "
+                  f"carry it) needs about {ours['le_min']:,}–"
                   f"{ours['le_max']:,} LEs (Cyclone IV E estimate) and no RAM bits beyond "
                   f"the bridge's two 16-byte FIFOs (256 + 288 bits); it holds **no CPU and "
                   f"no software memory**: the firmware runs on a PC.{share} So ours is not "

@@ -43,6 +43,16 @@ def test_synth_sysid_on_real_yosys(tmp_path):
     assert "Yosys 0." in report["tool"]
 
 
+@needs_yosys
+def test_synth_intel_takes_the_link_cores_memories(tmp_path):
+    """The link core's frame buffers (memories with an initial value) on
+    synth_intel: Yosys 0.70's M9K mapping failed on them and stopped
+    ``make synth``; with ``-nobram`` they are logic."""
+    report = synth.synthesise(tmp_path, only=["link"], targets=["cycloneive"], jobs=1)
+    intel = report["designs"]["link"]["cycloneive"]
+    assert intel["lut4"] > 0 and intel["ff"] > 0 and intel["bram"] == 0
+
+
 def test_summarise_counts_cells():
     stat = {"design": {"num_cells_by_type": {
         "SB_LUT4": 10, "SB_DFFESR": 4, "SB_DFF": 2, "SB_CARRY": 3, "SB_RAM40_4K": 1,
