@@ -49,7 +49,8 @@ from .spec import qep as spec
 from .spec.base import DATA_WIDTH
 from .spec.qep import EVENTS, FLAGS, MODES, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W
 
-__all__ = ["QEPPins", "QEPChannel", "QEP", "MAX_EDGE_RATE_PER_CLOCK"]
+__all__ = ["QEPPins", "QEPChannel", "QEP", "MAX_EDGE_RATE_PER_CLOCK", "decode",
+           "count_position"]
 
 #: Counted edges per clock the decoder handles without loss (x4, filter <= 1).
 MAX_EDGE_RATE_PER_CLOCK = 1
@@ -89,6 +90,56 @@ def _pack(reg, **values):
         parts.append(values[f.name])
         at = f.shift + f.width
     return Cat(*parts)
+
+
+def decode(m, mode, inv, ca, cb, na, nb, fa, fb, perr):
+    """The decoder (every decode mode of ``ctrl.mode``): from the filters' outputs
+    before (``fa``, ``fb``) and after (``na``, ``nb``) this edge and their changes
+    ``ca``, ``cb``, the signals ``(count, up)``; drives ``perr`` (A and B changed
+    together in a quadrature mode). One step of :class:`QEPChannel` and of
+    :class:`hdl.qep_tdm.QEPTDM`."""
+    count = Signal(name="count")
+    up = Signal(name="up")
+    with m.If(mode == MODES["dir"]):
+        m.d.comb += [count.eq(ca & na), up.eq(nb ^ inv)]
+    with m.Else():
+        m.d.comb += [perr.eq(ca & cb), up.eq(Mux(ca, na != fb, nb == fa) ^ inv)]
+        with m.If(ca ^ cb):
+            with m.Switch(mode):
+                with m.Case(MODES["x4"]):
+                    m.d.comb += count.eq(1)
+                with m.Case(MODES["x2"]):
+                    m.d.comb += count.eq(ca)
+                with m.Default():            # x1 (dir is decoded above)
+                    m.d.comb += count.eq(ca & ~fb)
+    return count, up
+
+
+def count_position(m, pos, max_, max_en, count, up, ovf, unf):
+    """The position counter's next value with its wraps: one adder (``pos +
+    inc``, ``inc`` = +1, -1 or 0) and the two wrap cases of ``max_en``; returns
+    ``(inc, counted)`` and drives the events ``ovf``, ``unf``. One step of
+    :class:`QEPChannel` and of :class:`hdl.qep_tdm.QEPTDM`."""
+    width = len(pos)
+    inc = Signal(width, name="inc")     # +1, -1 or 0 in two's complement
+    counted = Signal(width, name="counted")
+    m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << width) - 1), 0))
+    at_max, at_zero = Signal(), Signal()
+    m.d.comb += [at_max.eq(pos >= max_), at_zero.eq(pos == 0)]
+    wrap_up = count & up & max_en & at_max
+    wrap_dn = count & ~up & max_en & at_zero
+    step = Signal(width, name="step")       # pos + inc
+    # The signed wraps from the sign bits of pos and pos + inc: counting up
+    # from 2^31 - 1 is the one step that turns the sign bit on, counting
+    # down from -2^31 the one that turns it off (no 32-bit compares).
+    sign, step_sign = pos[width - 1], step[width - 1]
+    m.d.comb += [
+        step.eq((pos + inc)[:width]),
+        counted.eq(Mux(wrap_up, 0, Mux(wrap_dn, max_, step))),
+        ovf.eq(count & up & Mux(max_en, at_max, ~sign & step_sign)),
+        unf.eq(count & ~up & Mux(max_en, at_zero, sign & ~step_sign)),
+    ]
+    return inc, counted
 
 
 class QEPChannel(wiring.Component):
@@ -170,46 +221,10 @@ class QEPChannel(wiring.Component):
         ca, cb = Signal(), Signal()
         m.d.comb += [ca.eq(na != fa), cb.eq(nb != fb)]
 
-        # -- decode
-        count = Signal()
-        up = Signal()
-        with m.If(mode == MODES["dir"]):
-            m.d.comb += [count.eq(ca & na), up.eq(nb ^ inv)]
-        with m.Else():
-            m.d.comb += [ev["perr"].eq(ca & cb),
-                         up.eq(Mux(ca, na != fb, nb == fa) ^ inv)]
-            with m.If(ca ^ cb):
-                with m.Switch(mode):
-                    with m.Case(MODES["x4"]):
-                        m.d.comb += count.eq(1)
-                    with m.Case(MODES["x2"]):
-                        m.d.comb += count.eq(ca)
-                    with m.Default():            # x1 (dir is decoded above)
-                        m.d.comb += count.eq(ca & ~fb)
-
-        # -- position counter with wrap: one adder (pos + inc, inc = +1, -1 or 0)
-        #    and the two wrap cases of max_en
-        width = len(self.pos)
-        pos = Signal(width, name="pos")
-        counted = Signal(width, name="counted")
-        max_en = self._ctrl("max_en")
-        inc = Signal(width, name="inc")     # +1, -1 or 0 in two's complement
-        m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << width) - 1), 0))
-        at_max, at_zero = Signal(), Signal()
-        m.d.comb += [at_max.eq(pos >= self.max), at_zero.eq(pos == 0)]
-        wrap_up = count & up & max_en & at_max
-        wrap_dn = count & ~up & max_en & at_zero
-        step = Signal(width, name="step")       # pos + inc
-        # The signed wraps from the sign bits of pos and pos + inc: counting up
-        # from 2^31 - 1 is the one step that turns the sign bit on, counting
-        # down from -2^31 the one that turns it off (no 32-bit compares).
-        sign, step_sign = pos[width - 1], step[width - 1]
-        m.d.comb += [
-            step.eq((pos + inc)[:width]),
-            counted.eq(Mux(wrap_up, 0, Mux(wrap_dn, self.max, step))),
-            ev["ovf"].eq(count & up & Mux(max_en, at_max, ~sign & step_sign)),
-            ev["unf"].eq(count & ~up & Mux(max_en, at_zero, sign & ~step_sign)),
-        ]
+        count, up = decode(m, mode, inv, ca, cb, na, nb, fa, fb, ev["perr"])
+        pos = Signal(len(self.pos), name="pos")
+        inc, counted = count_position(m, pos, self.max, self._ctrl("max_en"), count, up,
+                                      ev["ovf"], ev["unf"])
 
         # -- index
         idx_event = Signal()

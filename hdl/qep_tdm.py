@@ -55,10 +55,10 @@ from amaranth.lib.memory import Memory
 
 from . import avalon
 from .peripheral import Peripheral
-from .qep import CH, _pack, _width
+from .qep import CH, _pack, _width, decode, count_position
 from .spec import qep as spec
 from .spec.base import DATA_WIDTH
-from .spec.qep import (FLAGS, MODES, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W,
+from .spec.qep import (FLAGS, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W,
                        CH_BASE, CH_STRIDE, CH_REGS, GLOBAL_REGS)
 
 __all__ = ["QEPTDM", "LIVE", "KIND"]
@@ -358,34 +358,9 @@ class QEPTDM(Peripheral):
         ca, cb_, ci = st.ca, st.cb, st.ci
         na, nb, ni = st.na, st.nb, st.ni
         fa, fb, fi = st.fa, st.fb, st.fi
-        mode, inv = cf("mode"), cf("inv")
-        count = Signal(name="count")
-        up = Signal(name="up")
-        with m.If(mode == MODES["dir"]):
-            m.d.comb += [count.eq(ca & na), up.eq(nb ^ inv)]
-        with m.Else():
-            m.d.comb += [ev["perr"].eq(ca & cb_), up.eq(Mux(ca, na != fb, nb == fa) ^ inv)]
-            with m.If(ca ^ cb_):
-                with m.Switch(mode):
-                    with m.Case(MODES["x4"]):
-                        m.d.comb += count.eq(1)
-                    with m.Case(MODES["x2"]):
-                        m.d.comb += count.eq(ca)
-                    with m.Default():
-                        m.d.comb += count.eq(ca & ~fb)
-        pos, mx = st.pos, cfg["max"]
-        inc = Signal(POS_W, name="inc")
-        m.d.comb += inc.eq(Mux(count, Mux(up, 1, (1 << POS_W) - 1), 0))
-        at_max, at_zero = pos >= mx, pos == 0
-        max_en = cf("max_en")
-        step = Signal(POS_W, name="step")
-        counted = Signal(POS_W, name="counted")
-        sign, step_sign = pos[POS_W - 1], step[POS_W - 1]
-        m.d.comb += [step.eq((pos + inc)[:POS_W]),
-                     counted.eq(Mux(count & up & max_en & at_max, 0,
-                                    Mux(count & ~up & max_en & at_zero, mx, step))),
-                     ev["ovf"].eq(count & up & Mux(max_en, at_max, ~sign & step_sign)),
-                     ev["unf"].eq(count & ~up & Mux(max_en, at_zero, sign & ~step_sign))]
+        count, up = decode(m, cf("mode"), cf("inv"), ca, cb_, na, nb, fa, fb, ev["perr"])
+        inc, counted = count_position(m, st.pos, cfg["max"], cf("max_en"), count, up,
+                                      ev["ovf"], ev["unf"])
         on = CH["ctrl"]["idx_rst"].enum
         idx_rst = cf("idx_rst")
         idx_event = Signal(name="idx_event")

@@ -62,8 +62,11 @@ class Bus:
             await self.ctx.tick().repeat(gap)
 
 
-def sim(test, *, channels=3):
-    dut = QEPTDM(channels=channels)
+def sim(test, *, channels=3, dut=None, background=()):
+    """Run ``test(bus)`` after the reset clear, on ``dut`` (a new block of
+    ``channels`` if None), with the collision check and ``background``."""
+    dut = dut if dut is not None else QEPTDM(channels=channels)
+    channels = dut.channels
     out = {}
 
     async def tb(ctx):
@@ -82,7 +85,7 @@ def sim(test, *, channels=3):
                         if ctx.get(rp.en) and ctx.get(rp.addr) == ctx.get(wp.addr):
                             raise AssertionError(f"memory {name}: read and write at "
                                                  f"{ctx.get(wp.addr)} in one cycle")
-    run(dut, tb, background=[no_collision])
+    run(dut, tb, background=[no_collision, *background])
     return out.get("value")
 
 
@@ -208,14 +211,13 @@ def test_random_traffic_keeps_the_protocol_the_counts_and_the_configuration(seed
     from hdl.avalon import ProtocolChecker
     rng = random.Random(seed)
     dut = QEPTDM(channels=3)
+    checker = ProtocolChecker(dut.bus, max_wait=16)
     regs = {r.name: r for r in QMAP.registers}
     masks = {r: sum(f.mask for f in regs[f"ch0_{r}"].fields)
              for r in ("ctrl", "max", "ut_period", "wd_timeout", "irq_en")}
-    out = {}
 
-    async def tb(ctx):
-        bus = Bus(ctx, dut, 3)
-        await ctx.tick().repeat(16)
+    async def t(bus):
+        ctx = bus.ctx
         net = [0, 0, 0]
         state = [0, 0, 0]
         next_edge = [rng.randrange(10, 30) for _ in range(3)]
@@ -259,19 +261,9 @@ def test_random_traffic_keeps_the_protocol_the_counts_and_the_configuration(seed
                 for (reg, kk), v in written.items():
                     assert await bus.read(reg, kk) == v, (reg, kk)
         await ctx.tick().repeat(64)
-        out["pos"] = [signed("pos", await bus.read("pos", k)) for k in range(3)]
-        out["net"] = net
-        out["waits"] = max(bus.waits)
+        return ([signed("pos", await bus.read("pos", k)) for k in range(3)], net,
+                max(bus.waits))
 
-    checker = ProtocolChecker(dut.bus, max_wait=16)
-
-    async def no_collision(ctx):
-        async for _ in ctx.tick():
-            for name, mem in dut.memories:
-                for wp in mem.write_ports:
-                    if ctx.get(wp.en):
-                        for rp in mem.read_ports:
-                            assert not (ctx.get(rp.en) and ctx.get(rp.addr) == ctx.get(wp.addr)), name
-    run(dut, tb, background=[checker.testbench, no_collision])
-    assert out["pos"] == out["net"], out
-    assert out["waits"] <= 8 and len(checker.transfers) > 300
+    pos, net, waits = sim(t, dut=dut, background=[checker.testbench])
+    assert pos == net, (pos, net)
+    assert waits <= 8 and len(checker.transfers) > 300
