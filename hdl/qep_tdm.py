@@ -1,6 +1,7 @@
-"""The QEP block with one time-multiplexed channel datapath (the candidate of
-issue 16: its golden model and the co-simulation do not follow it yet, so the
-SoPC still builds :mod:`hdl.qep`).
+"""The QEP block with one time-multiplexed channel datapath (issue 16's small
+QEP; its golden model is ``hdl/model/csrc/qep_tdm.cpp``,
+:class:`hdl.model.qep.QEPTDMModel`, and tests/test_qep_tdm.py ties the two
+cycle for cycle).
 
 The register map is :mod:`hdl.spec.qep`'s, unchanged, and so is the eQEP
 feature set of :mod:`hdl.qep`. What changes is time:
@@ -38,9 +39,10 @@ Bus
     cycles), and a read of a snapshot register also while its channel's
     snapshot is pending; it returns the state after the edges before its
     sampling cycle. A write to ``load`` waits for its channel's step cycle and
-    loads at that step. Other writes (configuration, ``cmd``, ``snapshot``)
-    whose first cycle is ``c`` act at the channel's steps in cycles ``>= c +
-    2`` (``filt``: at the filter stages in cycles ``>= c + 2``); ``flags``,
+    loads at that step (the whole word: a write with fewer byte lanes loads
+    nothing). Other writes (configuration, ``cmd``, ``snapshot``) that sample
+    in cycle ``c`` act at the channel's steps in cycles ``>= c + 2``
+    (``filt``: at the filter stages in cycles ``>= c + 2``); ``flags``,
     ``irq_en``, ``irq_force`` at the write's edge, as the event manager's.
     After reset the block clears its configuration and slow-field memories,
     ``4 N + 2`` cycles with ``waitrequest`` held; a latched register reads 0
@@ -72,6 +74,8 @@ LANE = DATA_WIDTH // avalon.Signature(addr_width=1).members["byteenable"].shape
 
 #: A channel's live state (one ring slot). ``ca``/``cb``/``ci`` and ``na``/``nb``/
 #: ``ni``: the filters' decision for the coming step (accepted change, new output).
+#: ``wd`` is a bit wider than the register: a step adds ``P`` clocks, which may go
+#: past a time-out near ``2**WD_W``.
 LIVE = data.StructLayout({
     "fa": 1, "fa_cnt": FILT_W, "fb": 1, "fb_cnt": FILT_W, "fi": 1, "fi_cnt": FILT_W,
     "ca": 1, "cb": 1, "ci": 1, "na": 1, "nb": 1, "ni": 1,
@@ -79,7 +83,7 @@ LIVE = data.StructLayout({
     "upc": UPC_W, "pre": PRE_W, "timer": CAP_W, "cdir": 1,
     "acc": UT_W, "ut_cnt": UT_W, "ut_delta": UT_W,
     "cap_period": CAP_W, "cap_povf": 1, "cap_pdchg": 1,
-    "wd": WD_W, "stall": 1, "perr": PERR_W,
+    "wd": WD_W + 1, "stall": 1, "perr": PERR_W,
 })
 
 #: the live fields no read returns and no filter uses: in block RAM, not in the ring
@@ -196,13 +200,6 @@ class QEPTDM(Peripheral):
                      bus.writeresponsevalid.eq(ack & bus.write)]
         wr = sample & bus.write
         rd = sample & bus.read
-        wr_ch = Signal(N, name="wr_ch")       # channels a write in this cycle addresses
-        m.d.comb += wr_ch.eq(Mux(wr & in_ch, chsel, 0) |
-                             Mux(wr & ghit["snapshot"], (1 << N) - 1, 0))
-        fresh = Signal(P, name="fresh")       # written in the last cycle: not this step
-        m.d.sync += fresh.eq(wr_ch)
-        head = Signal(P, name="head")         # onehot of a channel stepped now
-        m.d.comb += head.eq(onehot & ~fresh)
         at_head = Signal(name="at_head")      # a channel is stepped now
         m.d.comb += at_head.eq((onehot[:N]).any() & ~clearing)
 
@@ -286,18 +283,24 @@ class QEPTDM(Peripheral):
 
         def cmd_bit(f):
             return bus.writedata[cmd[f].shift] & bus.byteenable[cmd[f].shift // LANE]
+        # a command written in cycle c becomes pending at edge c + 1, so that it
+        # is taken at the channel's first step in a cycle >= c + 2, as a
+        # configuration write (the step of cycle c + 1 does not see it)
         for vec, setb in ((rearm_p, Mux(wr & hit["cmd"] & cmd_bit("rearm"), chsel, 0)),
                           (clrp_p, Mux(wr & hit["cmd"] & cmd_bit("clr_perr"), chsel, 0)),
                           (snap_p, Mux(wr & ghit["snapshot"] & latch_bit, (1 << N) - 1, 0))):
-            m.d.sync += vec.eq((vec & ~head[:N]) | setb)
+            new_bits = Signal(N, name=f"{vec.name}_new")
+            m.d.sync += [new_bits.eq(setb), vec.eq((vec & ~onehot[:N]) | new_bits)]
 
         m.d.comb += snap_wait.eq((hit["snap_pos"] | hit["snap_delta"] | hit["snap_cap"]) &
                                  (snap_p & chsel).any())
 
         def taken(vec):
-            return (vec & head[:N]).any()
+            return (vec & onehot[:N]).any()
         do_rearm, do_clrp, do_snap = (taken(v) for v in (rearm_p, clrp_p, snap_p))
-        do_load = wr & hit["load"]            # sampled in the channel's step cycle
+        # sampled in the channel's step cycle; a load takes the whole word (a
+        # write with fewer byte lanes loads nothing)
+        do_load = wr & hit["load"] & bus.byteenable.all()
 
         # -- the ring: ring[0] is the head; ring[1] the next (its filters decide now)
         ring = [Signal(RING, name=f"ring{j}") for j in range(N)]
@@ -375,7 +378,11 @@ class QEPTDM(Peripheral):
         ut_to = Signal(name="ut_to")
         m.d.comb += [ut_sum.eq(st.ut_cnt + P), ut_to.eq((utp != 0) & (ut_sum >= utp)),
                      ev["ut"].eq(ut_to)]
-        ut_rem = Mux(utp < P, 0, (ut_sum - utp)[:UT_W])
+        # the clocks of the step past the period; none when the period is shorter
+        # than a step, or when the count was past it (the period was lowered)
+        ut_over = Signal(UT_W + 1, name="ut_over")
+        m.d.comb += ut_over.eq(ut_sum - utp)
+        ut_rem = Mux((utp < P) | (ut_over >= P), 0, ut_over[:UT_W])
         # capture unit: the prescaler counts steps
         cap_max = (1 << CAP_W) - 1
         pmask = Signal(PRE_W, name="pmask")
@@ -435,7 +442,7 @@ class QEPTDM(Peripheral):
             m.d.sync += valid.eq(valid | Mux(lat_en[name] & at_head, head_ch, 0))
             m.d.comb += [lw.addr.eq(ph0), lw.data.eq(value),
                          lw.en.eq(lat_en[name] & at_head),
-                         lr.addr.eq(bch), lr.en.eq(rd)]
+                         lr.addr.eq(bch), lr.en.eq(rd & in_ch)]
             lat_rd[name] = lr.data
         snap_words = {"snap_pos": lat_rd["snap"][:POS_W],
                       "snap_delta": lat_rd["snap"][POS_W:POS_W + UT_W],

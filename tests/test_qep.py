@@ -6,17 +6,18 @@ against the model's ``read`` before the test asserts the expected value.
 Addresses come from the memory map.
 """
 
+import copy
 import random
 
 import pytest
 
 from hdl.avalon import Response
 from hdl.model import qep as L
-from hdl.model.qep import QEPModel
+from hdl.model.qep import QEPModel, QEPTDMModel
 from hdl.qep import QEP, QEPChannel
 from hdl.sopc import SoPCConfig, memory_map
 from tests.hdlsim import run
-from qep_regs import F, FWD, woff, ctrl, signed
+from qep_regs import F, FWD, woff, ctrl, signed, random_pins, random_write
 
 MM = memory_map()
 QMAP = MM["qep"]
@@ -627,10 +628,6 @@ def test_snapshot_same_cycle():
 
 # -- model vs RTL, random --------------------------------------------------
 
-WRITABLE = ["ctrl", "load", "max", "flags", "irq_en", "irq_force", "cmd", "ut_period",
-            "wd_timeout"]
-
-
 @pytest.mark.parametrize("seed", [1, 2])
 def test_random_equivalence(seed):
     """Random pins (glitches, simultaneous edges) and random bus accesses;
@@ -641,16 +638,7 @@ def test_random_equivalence(seed):
     async def t(ls):
         reads = 0
         for _ in range(700):
-            for k in range(3):
-                r = rng.random()
-                if r < 0.25:
-                    ls.set_pins(k, a=rng.getrandbits(1))
-                elif r < 0.5:
-                    ls.set_pins(k, b=rng.getrandbits(1))
-                elif r < 0.55:
-                    ls.set_pins(k, index=rng.getrandbits(1))
-                elif r < 0.6:
-                    ls.set_pins(k, a=rng.getrandbits(1), b=rng.getrandbits(1))
+            random_pins(rng, ls.set_pins, 3)
             op = rng.random()
             k = rng.randrange(3)
             if op < 0.45:
@@ -658,19 +646,8 @@ def test_random_equivalence(seed):
                                   rng.choice([0, 1, 2, 3, 0x1F, woff("snap_cap", k) + 1]))
                 reads += 1
             elif op < 0.6:
-                name = rng.choice(WRITABLE)
-                if name == "ctrl":
-                    v = ctrl(mode=rng.randrange(4), inv=rng.getrandbits(1),
-                             idx_edge=rng.getrandbits(1), idx_rst=rng.randrange(4),
-                             max_en=rng.getrandbits(1), filt=rng.choice([0, 1, 2, 3]),
-                             ccps=rng.randrange(8), upps=rng.randrange(16))
-                elif name in ("ut_period", "wd_timeout"):
-                    v = rng.randrange(40)
-                elif name == "max":
-                    v = rng.randrange(64)
-                else:
-                    v = rng.getrandbits(32)
-                await ls.write(name, v, ch=k, be=rng.choice([0xF, 0xF, 0x1, 0x2, 0xC]))
+                name, v, be = random_write(rng)
+                await ls.write(name, v, ch=k, be=be)
             elif op < 0.63:
                 await ls.write("snapshot", 1)
             else:
@@ -679,62 +656,60 @@ def test_random_equivalence(seed):
     sim(t)
 
 
-# -- the model on its own ---------------------------------------------------
+# -- the model on its own (both QEP models: this block's and hdl.qep_tdm's) -----------
 
-def _random_model(rng):
-    m = QEPModel(channels=3)
-    for k in range(3):
-        m.write(L.reg_offset("ctrl", k), ctrl(ccps=rng.randrange(8), upps=rng.randrange(12),
-                                              filt=rng.randrange(6), mode=rng.randrange(4)))
-        m.write(L.reg_offset("ut_period", k), rng.choice([0, rng.randrange(1, 500)]))
-        m.write(L.reg_offset("wd_timeout", k), rng.choice([0, rng.randrange(1, 3000)]))
-        m.write(L.reg_offset("irq_en", k), rng.getrandbits(10))
-    m.tick(1)
+MODELS = [QEPModel, QEPTDMModel]
+
+
+def _random_model(cls, rng, channels=3):
+    m = cls(channels=channels)
+    m.tick(getattr(m, "clear_end", 0))
+    for k in range(channels):
+        for name, v in (("ctrl", ctrl(ccps=rng.randrange(8), upps=rng.randrange(12),
+                                      filt=rng.randrange(6), mode=rng.randrange(4))),
+                        ("ut_period", rng.choice([0, rng.randrange(1, 500)])),
+                        ("wd_timeout", rng.choice([0, rng.randrange(1, 3000)])),
+                        ("irq_en", rng.getrandbits(10))):
+            m.write(L.reg_offset(name, k), v)
+            m.tick(2)
     return m
 
 
-def _state(m):
-    import copy
-    s = copy.deepcopy(m.ch)
-    return [vars(c) | {"f": [vars(f) if hasattr(f, "__dict__") else
-                             {x: getattr(f, x) for x in f.__slots__}
-                             for f in (c.fa, c.fb, c.fi)]} for c in s]
-
-
-def _norm(state):
-    return [{k: v for k, v in c.items() if k not in ("fa", "fb", "fi")} for c in state]
-
-
-def test_model_tick_n_equals_n_ticks():
+@pytest.mark.parametrize("cls", MODELS)
+def test_model_tick_n_equals_n_ticks(cls):
     rng = random.Random(7)
     for trial in range(24):
-        m1 = _random_model(rng)
-        m2 = __import__("copy").deepcopy(m1)
+        n_ch = rng.choice([1, 2, 3, 5])
+        m1 = _random_model(cls, rng, n_ch)
+        m2 = copy.deepcopy(m1)
         for _ in range(8):
-            m1.a = m2.a = rng.getrandbits(3)
-            m1.b = m2.b = rng.getrandbits(3)
-            m1.index = m2.index = rng.getrandbits(3)
+            m1.a = m2.a = rng.getrandbits(n_ch)
+            m1.b = m2.b = rng.getrandbits(n_ch)
+            m1.index = m2.index = rng.getrandbits(n_ch)
             n = rng.choice([1, 2, 5, 17, 300, 3000] + ([70000] if trial < 2 else []))
             m1.tick(n)
             for _ in range(n):
                 m2.tick(1)
-            assert _norm(_state(m1)) == _norm(_state(m2)), (trial, n)
+            assert [m1.channel_state(k) for k in range(n_ch)] == \
+                [m2.channel_state(k) for k in range(n_ch)], (trial, n)
             assert m1.irq == m2.irq
-            for off in range(L.reg_offset("ctrl", 0), L.reg_offset("snap_cap", 2) + 1):
+            for off in range(L.reg_offset("ctrl", 0), L.reg_offset("snap_cap", n_ch - 1) + 1):
                 assert m1.read(off) == m2.read(off)
 
 
-def test_model_next_event():
+@pytest.mark.parametrize("cls", MODELS)
+def test_model_next_event(cls):
     rng = random.Random(11)
     found = 0
     for trial in range(60):
-        m = _random_model(rng)
+        m = _random_model(cls, rng)
         for k in range(3):
             m.write(L.reg_offset("flags", k), 0x3FF)
+            m.tick(2)
         m.a, m.b, m.index = rng.getrandbits(3), rng.getrandbits(3), rng.getrandbits(3)
         n = m.next_event(1 << 22)
         if n is None:
-            ref = __import__("copy").deepcopy(m)
+            ref = copy.deepcopy(m)
             irq0 = ref.irq
             ref.tick(1 << 22)
             assert ref.irq == irq0 or m.irq

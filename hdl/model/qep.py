@@ -32,7 +32,7 @@ from hdl.spec.qep import (CAP_MAX, CAP_PERIOD, CAP_W, CH_BASE, CH_REGS, CH_STRID
 
 from . import NativeModel, _cores
 
-__all__ = ["QEPModel", "QEPChannelState", "GLOBAL_REGS", "CH_REGS", "CH_BASE", "CH_STRIDE",
+__all__ = ["QEPModel", "QEPTDMModel", "QEPChannelState", "GLOBAL_REGS", "CH_REGS", "CH_BASE", "CH_STRIDE",
            "FLAGS", "NFLAGS", "CTRL", "STATUS", "CMD", "CAP_PERIOD", "SNAP_CAP", "INFO",
            "MODE_X4", "MODE_X2", "MODE_X1", "MODE_DIR", "MAX_CHANNELS", "CAP_MAX", "PERR_MAX",
            "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W", "UT_W", "reg_offset"]
@@ -49,7 +49,22 @@ class QEPChannelState(SimpleNamespace):
     ``cnt``). Changing it does not change the model."""
 
 
-class QEPModel(NativeModel, _cores.QEP):
+class _Block(NativeModel):
+    """What both QEP models' Python faces add: the channel count checked with
+    the description's error, ``n``."""
+
+    __slots__ = ()
+
+    def __init__(self, *, channels=3):
+        check_channels(channels)
+        super().__init__(channels)
+
+    @property
+    def n(self) -> int:
+        return self.channels
+
+
+class QEPModel(_Block, _cores.QEP):
     """Cycle-exact model of :class:`hdl.qep.QEP` (bus-visible registers, irq).
 
     Parameters
@@ -81,14 +96,6 @@ class QEPModel(NativeModel, _cores.QEP):
 
     __slots__ = ()
 
-    def __init__(self, *, channels=3):
-        check_channels(channels)
-        super().__init__(channels)
-
-    @property
-    def n(self) -> int:
-        return self.channels
-
     @property
     def ch(self) -> list:
         """Every channel's state now, as :class:`QEPChannelState` snapshots."""
@@ -100,3 +107,18 @@ class QEPModel(NativeModel, _cores.QEP):
                        for f in ("fa", "fb", "fi")}
             out.append(QEPChannelState(**s, **filters))
         return out
+
+
+class QEPTDMModel(_Block, _cores.QEPTDM):
+    """Cycle-exact model of :class:`hdl.qep_tdm.QEPTDM`, the time-multiplexed
+    block (``hdl/model/csrc/qep_tdm.hpp`` has its cycle semantics).
+
+    As :class:`QEPModel`, plus the bus waits: ``wait(offset, write=False)`` is
+    the number of cycles of ``waitrequest`` before a transfer of ``offset``
+    starting now samples; tick that many cycles, then ``read`` or ``write``.
+    ``phases`` (P = max(channels, 2)) and ``clear_end`` (the first cycle after
+    the reset's clear) describe its time base; ``channel_state(k)`` is every
+    state variable of channel ``k`` under the RTL's names.
+    """
+
+    __slots__ = ()

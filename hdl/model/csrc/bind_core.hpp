@@ -27,6 +27,11 @@ py::class_<T> bind_core(py::module_& m, const char* name, const char* doc) {
             "cycle", [](const T& t) { return t.cycle; }, "Clock edges applied since reset.")
         .def("has_register", &T::has_register, py::arg("offset"),
              "Whether the word ``offset`` of the window holds a register (else: a hole).")
+        .def(
+            "wait", [](const T& t, int offset, bool write) { return t.wait(write, offset); },
+            py::arg("offset"), py::arg("write") = false,
+            "Cycles of waitrequest before a transfer of word ``offset`` starting now samples "
+            "(0 for a register bank's two-cycle transfer).")
         .def("read", &T::read, py::arg("offset"),
              "What a bus read of word ``offset`` starting in the current cycle returns.")
         .def(

@@ -6,30 +6,31 @@
 
 #include "bind_core.hpp"
 #include "qep.hpp"
+#include "qep_tdm.hpp"
 
 namespace py = pybind11;
 
-void bind_qep(py::module_& m) {
+namespace {
+
+// the pins and the channel state of either QEP model
+template <class Q>
+py::class_<Q>& qep_face(py::class_<Q>& c) {
     namespace L = layout::qep;
-    using omni::QepModel;
-    omni::bind_core<QepModel>(m, "QEP", "Native model of the QEP block (hdl/qep.py)")
-        .def(py::init<int64_t>(), py::arg("channels"))
-        .def_property_readonly("channels", &QepModel::channels, "Number of channels.")
+    c.def(py::init<int64_t>(), py::arg("channels"))
+        .def_property_readonly("channels", &Q::channels, "Number of channels.")
         .def_property(
-            "a", [](const QepModel& q) { return q.pin(L::PIN_A); },
-            [](QepModel& q, uint32_t v) { q.set_pin(L::PIN_A, v); },
-            "Encoder A pins, bit i = channel i.")
+            "a", [](const Q& q) { return q.pin(L::PIN_A); },
+            [](Q& q, uint32_t v) { q.set_pin(L::PIN_A, v); }, "Encoder A pins, bit i = channel i.")
         .def_property(
-            "b", [](const QepModel& q) { return q.pin(L::PIN_B); },
-            [](QepModel& q, uint32_t v) { q.set_pin(L::PIN_B, v); },
-            "Encoder B pins, bit i = channel i.")
+            "b", [](const Q& q) { return q.pin(L::PIN_B); },
+            [](Q& q, uint32_t v) { q.set_pin(L::PIN_B, v); }, "Encoder B pins, bit i = channel i.")
         .def_property(
-            "index", [](const QepModel& q) { return q.pin(L::PIN_INDEX); },
-            [](QepModel& q, uint32_t v) { q.set_pin(L::PIN_INDEX, v); },
+            "index", [](const Q& q) { return q.pin(L::PIN_INDEX); },
+            [](Q& q, uint32_t v) { q.set_pin(L::PIN_INDEX, v); },
             "Encoder index pins, bit i = channel i.")
         .def(
             "channel_state",
-            [](const QepModel& q, int k) {
+            [](const Q& q, int k) {
                 if (k < 0 || k >= q.channels())
                     throw py::index_error("QEP channel " + std::to_string(k) +
                                           " out of range 0.." + std::to_string(q.channels() - 1));
@@ -37,8 +38,17 @@ void bind_qep(py::module_& m) {
                 q.visit_channel(k, [&d](const char* name, uint32_t v) { d[name] = v; });
                 return d;
             },
-            py::arg("k"),
-            "Every state variable of channel ``k`` (filters as ``fa_s1`` ...), for tests.")
+            py::arg("k"), "Every state variable of channel ``k`` under the RTL's names, for tests.");
+    return c;
+}
+
+}  // namespace
+
+void bind_qep(py::module_& m) {
+    namespace L = layout::qep;
+    using omni::QepModel;
+    auto qep = omni::bind_core<QepModel>(m, "QEP", "Native model of the QEP block (hdl/qep.py)");
+    qep_face(qep)
         .def(
             "advance_quiet",
             [](QepModel& q, int64_t nmax, bool irq0) {
@@ -64,4 +74,12 @@ void bind_qep(py::module_& m) {
             py::arg("events"), py::arg("k"), py::arg("limit"),
             "The edge fast path over (cycle, pin index, value) events from ``k``, up to "
             "``limit``: (first event not applied, cycle reached).");
+    using omni::QepTdmModel;
+    auto tdm = omni::bind_core<QepTdmModel>(
+        m, "QEPTDM", "Native model of the time-multiplexed QEP block (hdl/qep_tdm.py)");
+    qep_face(tdm)
+        .def_property_readonly("phases", &QepTdmModel::phases,
+                               "P = max(channels, 2): channel k steps when cycle % P == k.")
+        .def_property_readonly("clear_end", &QepTdmModel::clear_end,
+                               "The first cycle after the reset's clear of the memories.");
 }

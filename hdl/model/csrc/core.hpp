@@ -57,6 +57,11 @@ public:
 
     // the word offsets of the window that hold a register (others answer SLVERR)
     virtual bool has_register(int word) const = 0;
+    // The cycles of waitrequest before a transfer of word (a register or a
+    // hole) whose first cycle is now samples; the caller brings the core to
+    // that cycle and reads or writes there. 0 for every core whose transfers
+    // take the register bank's fixed two cycles.
+    virtual int64_t wait(bool /*write*/, int /*word*/) const { return 0; }
     virtual uint32_t read(int word) = 0;
     virtual void write(int word, uint32_t data, unsigned byteenable) = 0;
     virtual void tick(int64_t n) = 0;

@@ -10,48 +10,9 @@
 namespace omni {
 
 namespace L = layout::qep;
+using namespace qep;
 
 namespace {
-
-// field of a register value
-constexpr uint32_t field(uint32_t v, int shift, uint32_t mask) { return (v >> shift) & mask; }
-constexpr uint32_t bit(int event) { return 1u << event; }
-
-constexpr uint32_t FLAG_MASK = L::CH_FLAGS_BITS;
-constexpr uint32_t CAP_MAX = (1u << L::CAP_W) - 1;
-constexpr uint32_t PERR_MAX = (1u << L::PERR_W) - 1;
-constexpr uint32_t FILT_MASK = (1u << L::FILT_W) - 1;
-constexpr uint32_t PRE_MASK = (1u << L::PRE_W) - 1;
-constexpr uint32_t UPC_MASK = (1u << L::UPC_W) - 1;
-// the 32-bit signed position's extremes: counting past them is an over/underflow
-constexpr uint32_t POS_MAX = 0x7FFFFFFFu;
-constexpr uint32_t POS_MIN = 0x80000000u;
-
-constexpr uint32_t OVF = bit(L::EV_OVF), UNF = bit(L::EV_UNF), IDX = bit(L::EV_IDX),
-                   FIDX = bit(L::EV_FIDX), PERR = bit(L::EV_PERR), UT = bit(L::EV_UT),
-                   CAP = bit(L::EV_CAP), CAP_OVF = bit(L::EV_CAP_OVF),
-                   CAP_DIR = bit(L::EV_CAP_DIR), WD = bit(L::EV_WD);
-
-static_assert(L::N_EVENTS <= 32, "QEP events must fit a 32-bit flags register");
-static_assert(CAP_MAX < (1u << 16) && L::CH_SNAP_CAP_TIMER_WIDTH == L::CAP_W,
-              "snap_cap holds the capture timer");
-
-inline uint32_t filt_of(uint32_t ctrl) {
-    return field(ctrl, L::CH_CTRL_FILT_SHIFT, L::CH_CTRL_FILT_MASK);
-}
-// filter length that takes effect: 0 and 1 both mean "no filtering"
-inline int64_t filt_len(uint32_t ctrl) { return std::max<int64_t>(filt_of(ctrl), 1); }
-inline uint32_t ccps_of(uint32_t ctrl) {
-    return field(ctrl, L::CH_CTRL_CCPS_SHIFT, L::CH_CTRL_CCPS_MASK);
-}
-inline bool max_en_of(uint32_t ctrl) {
-    return field(ctrl, L::CH_CTRL_MAX_EN_SHIFT, L::CH_CTRL_MAX_EN_MASK) != 0;
-}
-// an index event may reset the position (idx_rst every or first)
-inline bool index_may_reset(uint32_t ctrl) {
-    const uint32_t r = field(ctrl, L::CH_CTRL_IDX_RST_SHIFT, L::CH_CTRL_IDX_RST_MASK);
-    return r == uint32_t(L::CH_CTRL_IDX_RST_EVERY) || r == uint32_t(L::CH_CTRL_IDX_RST_FIRST);
-}
 
 // the filter's output after the next edge (hdl/qep.py _filter: a change is
 // accepted once the synchronized input has differed for `n` samples)
@@ -99,73 +60,22 @@ uint32_t Channel::step(uint32_t a, uint32_t b, uint32_t i, const Commands* cmd) 
 
 uint32_t Channel::logic(uint32_t na, uint32_t nb, uint32_t ni, const Commands* cmd) {
     const uint32_t c = ctrl;
-    const uint32_t mode = field(c, L::CH_CTRL_MODE_SHIFT, L::CH_CTRL_MODE_MASK);
-    const uint32_t inv = field(c, L::CH_CTRL_INV_SHIFT, L::CH_CTRL_INV_MASK);
     const uint32_t fa_o = fa.out, fb_o = fb.out, fi_o = fi.out;
     const bool ca = na != fa_o, cb = nb != fb_o;
     uint32_t ev = 0;
-    // -- decode (hdl/qep.py: x4/x2/x1 quadrature, or clock + direction)
-    bool count = false;
-    uint32_t up = 0;
-    if (mode == L::CH_CTRL_MODE_DIR) {
-        if (ca && na) {
-            count = true;
-            up = nb ^ inv;
-        }
-    } else {
-        if (ca && cb) {
-            ev |= PERR;
-        } else if (ca || cb) {
-            up = (ca ? uint32_t(na != fb_o) : uint32_t(nb == fa_o)) ^ inv;
-            if (mode == L::CH_CTRL_MODE_X4)
-                count = true;
-            else if (mode == L::CH_CTRL_MODE_X2)
-                count = ca;
-            else
-                count = ca && fb_o == 0;
-        }
-    }
-    // -- position counter with wrap
+    // -- decode (x4/x2/x1 quadrature, or clock + direction) and the position counter
+    const Decoded d = decode(c, na, nb, fa_o, fb_o, &ev);
+    const bool count = d.count;
+    const uint32_t up = d.up;
     const uint32_t p0 = pos;
-    uint32_t counted = p0;
-    uint32_t inc = 0;       // +1 / -1 as a 32-bit two's complement step
-    if (count) {
-        const bool wrap = max_en_of(c);
-        if (up) {
-            if (wrap) {
-                if (p0 >= max) {
-                    counted = 0;
-                    ev |= OVF;
-                } else {
-                    counted = p0 + 1;
-                }
-            } else {
-                counted = p0 + 1;
-                if (p0 == POS_MAX) ev |= OVF;
-            }
-            inc = 1;
-        } else {
-            if (wrap) {
-                if (p0 == 0) {
-                    counted = max;
-                    ev |= UNF;
-                } else {
-                    counted = p0 - 1;
-                }
-            } else {
-                counted = p0 - 1;
-                if (p0 == POS_MIN) ev |= UNF;
-            }
-            inc = 0xFFFFFFFFu;
-        }
-    }
+    uint32_t inc;       // +1 / -1 as a 32-bit two's complement step
+    const uint32_t counted = count_position(p0, max, max_en_of(c), d, &inc, &ev);
     // -- index
-    const bool falling = field(c, L::CH_CTRL_IDX_EDGE_SHIFT, L::CH_CTRL_IDX_EDGE_MASK) ==
-                         uint32_t(L::CH_CTRL_IDX_EDGE_FALLING);
+    const bool falling = idx_falling_of(c);
     const bool idx_event = falling ? (fi_o && !ni) : (ni && !fi_o);
     bool idx_reset = false;
     if (idx_event) {
-        const uint32_t idx_rst = field(c, L::CH_CTRL_IDX_RST_SHIFT, L::CH_CTRL_IDX_RST_MASK);
+        const uint32_t idx_rst = idx_rst_of(c);
         ev |= IDX;
         if (!idx_seen) ev |= FIDX;
         idx_reset = idx_rst == uint32_t(L::CH_CTRL_IDX_RST_EVERY) ||
@@ -200,8 +110,7 @@ uint32_t Channel::logic(uint32_t na, uint32_t nb, uint32_t ni, const Commands* c
     const bool dchg_now = count && dir_known && up != dir;
     bool uev = false;
     if (count) {
-        const uint32_t upps = field(c, L::CH_CTRL_UPPS_SHIFT, L::CH_CTRL_UPPS_MASK);
-        if (upc + 1 >= (1u << upps)) {
+        if (upc + 1 >= (1u << upps_of(c))) {
             uev = true;
             upc = 0;
         } else {
@@ -274,18 +183,7 @@ uint32_t Channel::jump(int64_t n) {
         }
     }
     // capture prescaler and timer
-    const int ccps = ccps_of(ctrl);
-    const int64_t pr = pre;
-    const int64_t ticks = ((pr + n) >> ccps) - (pr >> ccps);
-    pre = uint32_t((pr + n) & PRE_MASK);
-    if (timer != CAP_MAX) {
-        if (int64_t(timer) + ticks >= int64_t(CAP_MAX)) {
-            ev |= CAP_OVF;
-            timer = CAP_MAX;
-        } else {
-            timer = uint32_t(timer + ticks);
-        }
-    }
+    ev |= capture_run(ctrl, n, &pre, &timer);
     // watchdog
     const int64_t t = wd_timeout;
     if (t != 0 && int64_t(wd) < t) {
@@ -299,11 +197,7 @@ int64_t Channel::cycles_to_event(uint32_t bits) const {
     int64_t best = NEVER;
     if ((bits & UT) && ut_period)
         best = std::min<int64_t>(best, std::max<int64_t>(int64_t(ut_period) - 1 - ut_cnt, 0) + 1);
-    if ((bits & CAP_OVF) && timer != CAP_MAX) {
-        const int64_t mask = (int64_t(1) << ccps_of(ctrl)) - 1;
-        const int64_t first = mask - (pre & mask) + 1;
-        best = std::min<int64_t>(best, first + (int64_t(CAP_MAX) - timer - 1) * (mask + 1));
-    }
+    if (bits & CAP_OVF) best = std::min(best, capture_ovf_in(ctrl, pre, timer));
     const uint32_t t = wd_timeout;
     if ((bits & WD) && t && wd < t) best = std::min<int64_t>(best, int64_t(t) - wd);
     return best;
@@ -323,27 +217,7 @@ QepModel::QepModel(int64_t channels) : n_(int(channels)), all_(0) {
 }
 
 bool QepModel::decode(int word, int* k, int* reg) const {
-    if (word == L::INFO || word == L::SNAPSHOT || word == L::IRQ_PENDING) {
-        *k = -1;
-        *reg = word;
-        return true;
-    }
-    const int rel = word - L::CH_BASE;
-    if (rel < 0) return false;
-    const int kk = rel / L::CH_STRIDE, r = rel % L::CH_STRIDE;
-    if (kk >= n_) return false;
-    switch (r) {
-    case L::CH_CTRL: case L::CH_POS: case L::CH_LOAD: case L::CH_MAX: case L::CH_IDX_POS:
-    case L::CH_STATUS: case L::CH_FLAGS: case L::CH_IRQ_EN: case L::CH_IRQ_FORCE:
-    case L::CH_CMD: case L::CH_PERR_COUNT: case L::CH_UT_PERIOD: case L::CH_UT_POS:
-    case L::CH_UT_DELTA: case L::CH_CAP_PERIOD: case L::CH_WD_TIMEOUT: case L::CH_SNAP_POS:
-    case L::CH_SNAP_DELTA: case L::CH_SNAP_CAP:
-        *k = kk;
-        *reg = r;
-        return true;
-    default:
-        return false;
-    }
+    return decode_word(word, n_, k, reg);
 }
 
 bool QepModel::has_register(int word) const {
@@ -351,43 +225,7 @@ bool QepModel::has_register(int word) const {
     return decode(word, &k, &r);
 }
 
-uint32_t QepModel::read(int word) {
-    int k, r;
-    if (!decode(word, &k, &r)) return 0;
-    if (k < 0) {
-        if (r == L::INFO)
-            return uint32_t(n_) << L::INFO_CHANNELS_SHIFT |
-                   uint32_t(L::CH_STRIDE * layout::WORD_BYTES) << L::INFO_STRIDE_SHIFT |
-                   uint32_t(L::CH_BASE * layout::WORD_BYTES) << L::INFO_CH_BASE_SHIFT;
-        if (r == L::IRQ_PENDING) {
-            uint32_t v = 0;
-            for (int j = 0; j < n_; ++j)
-                if (ch_[j].pending()) v |= 1u << j;
-            return v << L::IRQ_PENDING_CHANNELS_SHIFT;
-        }
-        return 0;       // snapshot: write-only
-    }
-    const qep::Channel& c = ch_[k];
-    switch (r) {
-    case L::CH_CTRL: return c.ctrl;
-    case L::CH_POS: return c.pos;
-    case L::CH_MAX: return c.max;
-    case L::CH_IDX_POS: return c.idx_pos;
-    case L::CH_STATUS: return c.status();
-    case L::CH_FLAGS: return c.flags;
-    case L::CH_IRQ_EN: return c.irq_en;
-    case L::CH_PERR_COUNT: return c.perr_count;
-    case L::CH_UT_PERIOD: return c.ut_period;
-    case L::CH_UT_POS: return c.ut_pos;
-    case L::CH_UT_DELTA: return c.ut_delta;
-    case L::CH_CAP_PERIOD: return c.cap_period_reg();
-    case L::CH_WD_TIMEOUT: return c.wd_timeout;
-    case L::CH_SNAP_POS: return c.snap_pos;
-    case L::CH_SNAP_DELTA: return c.snap_delta;
-    case L::CH_SNAP_CAP: return c.snap_cap;
-    default: return 0;  // load, irq_force, cmd: write-only
-    }
-}
+uint32_t QepModel::read(int word) { return read_register(ch_, n_, word); }
 
 void QepModel::write(int word, uint32_t data, unsigned byteenable) {
     writes_.push_back({word, data, byteenable & 0xF});
@@ -471,16 +309,11 @@ void QepModel::step_writes() {
         if (!decode(w.word, &k, &r) || k < 0) continue;
         const uint32_t lanes = lane_mask(w.byteenable);
         qep::Channel& c = ch_[k];
-        uint32_t* reg;
         uint32_t bits;
-        switch (r) {
-        case L::CH_CTRL: reg = &c.ctrl; bits = L::CH_CTRL_BITS; break;
-        case L::CH_MAX: reg = &c.max; bits = L::CH_MAX_BITS; break;
-        case L::CH_UT_PERIOD: reg = &c.ut_period; bits = L::CH_UT_PERIOD_BITS; break;
-        case L::CH_WD_TIMEOUT: reg = &c.wd_timeout; bits = L::CH_WD_TIMEOUT_BITS; break;
-        case L::CH_IRQ_EN: reg = &c.irq_en; bits = L::CH_IRQ_EN_BITS; break;
-        default: continue;
-        }
+        if (!config_bits(r, &bits)) continue;
+        uint32_t* reg = r == L::CH_CTRL ? &c.ctrl : r == L::CH_MAX ? &c.max
+                      : r == L::CH_UT_PERIOD ? &c.ut_period
+                      : r == L::CH_WD_TIMEOUT ? &c.wd_timeout : &c.irq_en;
         const uint32_t m = lanes & bits;
         *reg = (*reg & ~m) | (w.data & m);
     }

@@ -38,6 +38,7 @@
 
 #include "core.hpp"
 #include "layout.hpp"
+#include "qep_logic.hpp"
 
 namespace omni {
 
@@ -133,11 +134,7 @@ public:
         std::vector<std::tuple<int, uint32_t, unsigned>> w;
         for (const Write& x : writes_) w.emplace_back(x.word, x.data, x.byteenable);
         f("writes", w);
-        for (int k = 0; k < n_; ++k) {
-            std::map<std::string, uint32_t> c;
-            visit_channel(k, [&c](const char* name, uint32_t v) { c[name] = v; });
-            f(("ch" + std::to_string(k)).c_str(), c);
-        }
+        qep::visit_channels(*this, n_, f);
     }
     // every state variable of channel k under the RTL's names (hdl/qep.py
     // QEPChannel), the filters' as fa_s1, fa_s2, fa_out, fa_cnt, fb_..., fi_...

@@ -8,6 +8,7 @@
 #include "intc.hpp"
 #include "link.hpp"
 #include "qep.hpp"
+#include "qep_tdm.hpp"
 #include "sysid.hpp"
 #include "timer.hpp"
 #include "watchdog.hpp"
@@ -52,6 +53,8 @@ const std::map<std::string, Factory>& kinds() {
                                           param(k, p, "clock_hz"));
          }},
         {"qep", [](const std::string& k, const Params& p) -> std::unique_ptr<CoreModel> {
+             if (p.count("tdm") && param(k, p, "tdm"))
+                 return std::make_unique<QepTdmModel>(param(k, p, "channels"));
              return std::make_unique<QepModel>(param(k, p, "channels"));
          }},
         {"link", [](const std::string&, const Params&) -> std::unique_ptr<CoreModel> {
@@ -340,19 +343,26 @@ BusResult SoPCModel::transfer(bool write, int64_t address, uint32_t data, unsign
         }
     uint32_t rdata = 0, resp;
     int cycles;
+    size_t k = 0;
     if (!win) {
         resp = bus.decodeerror;
         cycles = bus.error_cycles;
     } else {
         const int word = int((address - win->base) >> 2);
+        // the agent's waitrequest: the transfer samples `wait` cycles on (the pins
+        // of those cycles are applied on time)
+        sync(win->core, start);
+        CoreModel& m = *cores_[win->core].model;
+        const int64_t wait = m.wait(write, word);
+        if (wait > 0) {
+            run(start + wait, pins, npins, false, false, &k);
+            sync(win->core, cycle_);
+        }
+        cycles = bus.transfer_cycles + int(wait);
         if (!win->words[word]) {
             resp = bus.slverr;
-            cycles = bus.transfer_cycles;
         } else {
             resp = bus.okay;
-            cycles = bus.transfer_cycles;
-            sync(win->core, start);
-            CoreModel& m = *cores_[win->core].model;
             if (write) {
                 m.write(word, data, byteenable & 0xF);
                 cores_[win->core].next = UNKNOWN;
@@ -361,8 +371,9 @@ BusResult SoPCModel::transfer(bool write, int64_t address, uint32_t data, unsign
             }
         }
     }
-    size_t k = 0;
-    run(start + cycles, pins, npins, false, false, &k);
+    size_t k2 = 0;
+    run(start + cycles, pins + k, npins - k, false, false, &k2);
+    k += k2;
     if (record_transfers)
         transfers.push_back({start, cycles, write, uint32_t(address), write ? data : rdata, resp});
     return {rdata, resp, cycles, k};

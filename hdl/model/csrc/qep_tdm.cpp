@@ -1,0 +1,433 @@
+// Golden model of the time-multiplexed QEP block: see qep_tdm.hpp.
+#include "qep_tdm.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+#include "bus.hpp"
+
+namespace omni {
+
+namespace L = layout::qep;
+using namespace qep;
+
+namespace {
+
+constexpr uint32_t UT_MASK = L::CH_UT_DELTA_VALUE_MASK;   // UT_W bits
+
+inline bool is_snap_reg(int r) {
+    return r == L::CH_SNAP_POS || r == L::CH_SNAP_DELTA || r == L::CH_SNAP_CAP;
+}
+
+// the filter stage of one input (hdl/qep_tdm.py filt_stage): accept a change
+// after filt equal samples (n_less = max(filt - 1, 0) counted before this one)
+inline void filter_stage(uint32_t s, uint32_t out, uint32_t* cnt, uint32_t n_less, uint32_t* c,
+                         uint32_t* n) {
+    const bool accept = s != out && *cnt >= n_less;
+    *c = accept;
+    *n = accept ? s : out;
+    *cnt = (s == out || accept) ? 0 : (*cnt + 1) & FILT_MASK;
+}
+
+inline int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
+
+}  // namespace
+
+namespace qep_tdm {
+
+uint32_t Channel::status() const {
+    return fa << L::CH_STATUS_A_SHIFT | fb << L::CH_STATUS_B_SHIFT |
+           fi << L::CH_STATUS_INDEX_SHIFT | dir << L::CH_STATUS_DIR_SHIFT |
+           idx_seen << L::CH_STATUS_IDX_SEEN_SHIFT | stall << L::CH_STATUS_STALL_SHIFT;
+}
+
+uint32_t Channel::cap_period_reg() const {
+    return cap_period << L::CH_CAP_PERIOD_PERIOD_SHIFT |
+           cap_povf << L::CH_CAP_PERIOD_OVF_SHIFT | cap_pdchg << L::CH_CAP_PERIOD_DCHG_SHIFT;
+}
+
+bool Channel::settled(uint32_t a, uint32_t b, uint32_t i) const {
+    return fa == a && fb == b && fi == i && !fa_cnt && !fb_cnt && !fi_cnt && !ca && !cb &&
+           !ci && !(rearm_p | clrp_p | snap_p | rearm_n | clrp_n | snap_n);
+}
+
+void Channel::decide(uint32_t a, uint32_t b, uint32_t i) {
+    const uint32_t f = filt_of(dp_ctrl);
+    const uint32_t n_less = f ? f - 1 : 0;
+    filter_stage(a, fa, &fa_cnt, n_less, &ca, &na);
+    filter_stage(b, fb, &fb_cnt, n_less, &cb, &nb);
+    filter_stage(i, fi, &fi_cnt, n_less, &ci, &ni);
+}
+
+uint32_t Channel::step(int P, bool rearm, bool clr_perr, bool snap, bool load,
+                       uint32_t load_value) {
+    const uint32_t c = dp_ctrl;
+    uint32_t ev = 0;
+    // the decision made in the cycle before: outputs fa.. before, na.. after
+    const uint32_t oa = na, ob = nb, oi = ni;
+    const Decoded d = decode(c, oa, ob, fa, fb, &ev);
+    uint32_t inc;
+    const uint32_t counted = count_position(pos, dp_max, max_en_of(c), d, &inc, &ev);
+    // index
+    const bool idx_event = oi != fi && (idx_falling_of(c) ? (fi && !oi) : (oi && !fi));
+    const bool seen = idx_seen && !rearm;
+    const uint32_t rst = idx_rst_of(c);
+    const bool idx_reset =
+        idx_event && (rst == uint32_t(L::CH_CTRL_IDX_RST_EVERY) ||
+                      (rst == uint32_t(L::CH_CTRL_IDX_RST_FIRST) && !seen));
+    if (idx_event) ev |= seen ? IDX : IDX | FIDX;
+    // the snapshot: the values before this step
+    if (snap) {
+        snap_pos = pos;
+        snap_delta = ut_delta;
+        snap_cap = cap_period << L::CH_SNAP_CAP_PERIOD_SHIFT | timer << L::CH_SNAP_CAP_TIMER_SHIFT;
+    }
+    // unit timer: P clocks a step, the clocks past the period kept
+    const uint32_t utp = dp_ut_period;
+    const uint32_t acc_inc = (acc + inc) & UT_MASK;
+    const uint32_t ut_sum = ut_cnt + uint32_t(P);
+    const bool ut_to = utp != 0 && ut_sum >= utp;
+    if (ut_to) {
+        const uint32_t over = ut_sum - utp;
+        ev |= UT;
+        ut_pos = counted;
+        ut_delta = acc_inc;
+        acc = 0;
+        ut_cnt = (utp < uint32_t(P) || over >= uint32_t(P)) ? 0 : over;
+    } else {
+        acc = acc_inc;
+        ut_cnt = utp == 0 ? 0 : ut_sum;
+    }
+    // capture unit: the prescaler counts steps
+    const uint32_t pmask = ((1u << ccps_of(c)) - 1) & PRE_MASK;
+    const bool tick = (pre & pmask) == pmask;
+    const bool dchg_now = d.count && dir_known && d.up != dir;
+    const bool uev = d.count && upc + 1 >= (1u << upps_of(c));
+    if (uev) {
+        ev |= CAP;
+        const bool dd = cdir || dchg_now;
+        if (dd) ev |= CAP_DIR;
+        cap_period = timer;
+        cap_povf = timer == CAP_MAX;
+        cap_pdchg = dd;
+        cdir = 0;
+        timer = pmask == 0;
+        pre = 1;
+    } else {
+        if (tick && timer == CAP_MAX - 1) ev |= CAP_OVF;
+        if (tick && timer != CAP_MAX) timer += 1;
+        cdir = cdir || dchg_now;
+        pre = (pre + 1) & PRE_MASK;
+    }
+    if (d.count) {
+        upc = uev ? 0 : (upc + 1) & UPC_MASK;
+        dir = d.up;
+        dir_known = 1;
+    }
+    // watchdog: P clocks a step
+    const uint32_t wdt = dp_wd_timeout;
+    const bool edge = ca || cb;
+    const bool wd_run = wdt != 0 && wd < wdt;
+    const uint32_t wd_sum = wd + uint32_t(P);
+    if (!edge && wd_run && wd_sum >= wdt) ev |= WD;
+    stall = !edge && wdt != 0 && (!wd_run || wd_sum >= wdt);
+    wd = edge ? 0 : wd_run ? wd_sum : wd;
+    // phase errors
+    uint32_t pc = clr_perr ? 0 : perr_count;
+    if ((ev & PERR) && pc != PERR_MAX) pc += 1;
+    perr_count = pc;
+    // position, index latch
+    if (idx_event) {
+        idx_pos = counted;
+    }
+    pos = load ? load_value : idx_reset ? 0 : counted;
+    idx_seen = seen || idx_event;
+    fa = oa, fb = ob, fi = oi;
+    return ev;
+}
+
+uint32_t Channel::jump(int P, int64_t m) {
+    uint32_t ev = 0;
+    if (m <= 0) return 0;
+    // unit timer
+    const int64_t utp = dp_ut_period;
+    if (utp == 0) {
+        ut_cnt = 0;
+    } else {
+        int64_t left = m;
+        if (utp < P || int64_t(ut_cnt) >= utp) {
+            // this step times out, and its remainder is 0
+            ev |= UT;
+            ut_pos = pos;
+                ut_delta = acc;
+            acc = 0;
+            ut_cnt = 0;
+            left -= 1;
+            if (utp < P && left > 0) ut_delta = 0;     // every step times out
+        }
+        if (left > 0 && utp >= P) {
+            const int64_t total = int64_t(ut_cnt) + left * P;
+            const int64_t outs = total / utp;
+            if (outs > 0) {
+                ev |= UT;
+                ut_pos = pos;
+                        ut_delta = (outs == 1) ? acc : 0;
+                acc = 0;
+            }
+            ut_cnt = uint32_t(total % utp);
+        }
+    }
+    // capture prescaler and timer
+    ev |= capture_run(dp_ctrl, m, &pre, &timer);
+    // watchdog
+    const int64_t t = dp_wd_timeout;
+    if (t != 0 && int64_t(wd) < t) {
+        const int64_t need = ceil_div(t - int64_t(wd), P);
+        if (m >= need) {
+            ev |= WD;
+            wd = uint32_t(int64_t(wd) + need * P);
+        } else {
+            wd = uint32_t(int64_t(wd) + m * P);
+        }
+    }
+    stall = t != 0 && int64_t(wd) >= t;
+    return ev;
+}
+
+int64_t Channel::steps_to_event(int P, uint32_t bits) const {
+    int64_t best = NEVER;
+    const int64_t utp = dp_ut_period;
+    if ((bits & UT) && utp) {
+        const int64_t i = (utp < P || int64_t(ut_cnt) >= utp) ? 1
+                                                                : ceil_div(utp - ut_cnt, P);
+        best = std::min(best, i);
+    }
+    if (bits & CAP_OVF) best = std::min(best, capture_ovf_in(dp_ctrl, pre, timer));
+    const int64_t t = dp_wd_timeout;
+    if ((bits & WD) && t && int64_t(wd) < t) best = std::min(best, ceil_div(t - wd, P));
+    return best;
+}
+
+}  // namespace qep_tdm
+
+// -- the block --------------------------------------------------------------------
+
+QepTdmModel::QepTdmModel(int64_t channels) : n_(int(channels)), p_(0), all_(0) {
+    if (channels < 1 || channels > L::MAX_CHANNELS)
+        throw std::invalid_argument("QEP channels must be an integer in 1.." +
+                                    std::to_string(L::MAX_CHANNELS) + ", not " +
+                                    std::to_string(channels));
+    p_ = std::max(n_, 2);
+    all_ = (1u << n_) - 1;
+    writes_.reserve(2);
+    dp_.reserve(4);
+}
+
+bool QepTdmModel::has_register(int word) const {
+    int k, r;
+    return decode_word(word, n_, &k, &r);
+}
+
+int64_t QepTdmModel::first_step(int k, int64_t from) const {
+    const int64_t t = std::max(from, clear_end());
+    return t + ((k - t % p_) % p_ + p_) % p_;
+}
+
+int64_t QepTdmModel::wait(bool write, int word) const {
+    const int64_t now = cycle;
+    const int64_t s0 = std::max(now, clear_end());
+    const int rel = word - L::CH_BASE;
+    // the channel words (registers and holes) of the channels there are
+    if (rel < 0 || rel >= n_ * L::CH_STRIDE) return s0 - now;
+    const int k = rel / L::CH_STRIDE, r = rel % L::CH_STRIDE;
+    if (write) return r == L::CH_LOAD ? first_step(k, s0) - now : s0 - now;
+    // a read samples when its channel is next: (s + 1) % P == k
+    int64_t from = s0;
+    const qep_tdm::Channel& c = ch_[k];
+    if (is_snap_reg(r) && (c.snap_p || c.snap_n)) {
+        // pending from the next edge on (snap_n) or now: taken at the channel's
+        // first step from then, readable in the cycle after it
+        from = std::max(from, first_step(k, c.snap_p ? now : now + 1) + 1);
+    }
+    return first_step((k + p_ - 1) % p_, from) - now;
+}
+
+uint32_t QepTdmModel::read(int word) { return read_register(ch_, n_, word); }
+
+void QepTdmModel::write(int word, uint32_t data, unsigned byteenable) {
+    int k, r;
+    if (decode_word(word, n_, &k, &r) && k >= 0 && r == L::CH_LOAD &&
+        (cycle < clear_end() || cycle % p_ != k))
+        throw std::logic_error("QEP load of channel " + std::to_string(k) + " sampled in cycle " +
+                               std::to_string(cycle) + ", not in one of its steps (wait() first)");
+    writes_.push_back({word, data, byteenable & 0xF});
+}
+
+bool QepTdmModel::irq() const {
+    for (int k = 0; k < n_; ++k)
+        if (ch_[k].pending()) return true;
+    return false;
+}
+
+void QepTdmModel::set_pin(int index, uint32_t value) {
+    uint32_t* p = index == L::PIN_A ? &a_ : index == L::PIN_B ? &b_ : &index_;
+    *p = value & all_;
+}
+
+uint32_t QepTdmModel::pin(int index) const {
+    return index == L::PIN_A ? a_ : index == L::PIN_B ? b_ : index_;
+}
+
+void QepTdmModel::edge() {
+    const int64_t c = cycle;
+    // the datapath's copy of the configuration: the values written two cycles ago
+    if (!dp_.empty()) {
+        size_t keep = 0;
+        for (const DpWrite& w : dp_) {
+            if (w.at > c) {
+                dp_[keep++] = w;
+                continue;
+            }
+            qep_tdm::Channel& ch = ch_[w.k];
+            uint32_t* reg = w.reg == L::CH_CTRL ? &ch.dp_ctrl : w.reg == L::CH_MAX ? &ch.dp_max
+                          : w.reg == L::CH_UT_PERIOD ? &ch.dp_ut_period : &ch.dp_wd_timeout;
+            *reg = w.value;
+        }
+        dp_.resize(keep);
+    }
+    // the bus write sampled in this cycle
+    uint32_t clears[L::MAX_CHANNELS] = {}, force[L::MAX_CHANNELS] = {};
+    uint32_t set_rearm = 0, set_clrp = 0, set_snap = 0;
+    bool load = false;
+    uint32_t load_value = 0;
+    for (const Write& w : writes_) {
+        int k, r;
+        if (!decode_word(w.word, n_, &k, &r)) continue;
+        const uint32_t lanes = lane_mask(w.byteenable);
+        const uint32_t d = w.data & lanes;
+        if (k < 0) {
+            if (r == L::SNAPSHOT && (d >> L::SNAPSHOT_LATCH_SHIFT & 1)) set_snap = all_;
+            continue;
+        }
+        qep_tdm::Channel& ch = ch_[k];
+        uint32_t bits;
+        switch (r) {
+        case L::CH_LOAD:
+            if (w.byteenable == 0xF) {
+                load = true;
+                load_value = w.data;
+            }
+            break;
+        case L::CH_CMD:
+            if (d >> L::CH_CMD_REARM_SHIFT & 1) set_rearm |= 1u << k;
+            if (d >> L::CH_CMD_CLR_PERR_SHIFT & 1) set_clrp |= 1u << k;
+            break;
+        case L::CH_IRQ_FORCE: force[k] |= d & FLAG_MASK; break;
+        case L::CH_FLAGS: clears[k] |= d & FLAG_MASK; break;
+        default:
+            if (config_bits(r, &bits)) {
+                const uint32_t m = lanes & bits;
+                uint32_t* reg = r == L::CH_CTRL ? &ch.ctrl : r == L::CH_MAX ? &ch.max
+                              : r == L::CH_UT_PERIOD ? &ch.ut_period
+                              : r == L::CH_WD_TIMEOUT ? &ch.wd_timeout : &ch.irq_en;
+                *reg = (*reg & ~m) | (w.data & m);
+                if (r != L::CH_IRQ_EN) dp_.push_back({c + 2, k, r, *reg});
+            }
+            break;
+        }
+    }
+    // the step of the head channel and the filters' decision for the next
+    int head = -1;
+    uint32_t ev = 0;
+    if (c >= clear_end()) {
+        const int k = int(c % p_);
+        if (k < n_) {
+            head = k;
+            qep_tdm::Channel& ch = ch_[k];
+            ev = ch.step(p_, ch.rearm_p, ch.clrp_p, ch.snap_p, load, load_value);
+        }
+        const int j = int((c + 1) % p_);
+        if (j < n_ && (n_ > 1 || k >= n_))
+            ch_[j].decide(s2_[0] >> j & 1, s2_[1] >> j & 1, s2_[2] >> j & 1);
+    }
+    for (int k = 0; k < n_; ++k) {
+        qep_tdm::Channel& ch = ch_[k];
+        ch.flags = (ch.flags & ~clears[k]) | (k == head ? ev : 0) | force[k];
+        // commands: taken at the head (cleared), those of the last cycle pending now
+        if (k == int(c % p_)) ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
+        ch.rearm_p |= ch.rearm_n;
+        ch.clrp_p |= ch.clrp_n;
+        ch.snap_p |= ch.snap_n;
+        ch.rearm_n = set_rearm >> k & 1;
+        ch.clrp_n = set_clrp >> k & 1;
+        ch.snap_n = set_snap >> k & 1;
+    }
+    // the synchronizers
+    const uint32_t pins[3] = {a_, b_, index_};
+    for (int j = 0; j < 3; ++j) {
+        s2_[j] = s1_[j];
+        s1_[j] = pins[j];
+    }
+    writes_.clear();
+    cycle += 1;
+}
+
+bool QepTdmModel::quiet() const {
+    if (!writes_.empty() || !dp_.empty() || cycle < clear_end()) return false;
+    const uint32_t pins[3] = {a_, b_, index_};
+    for (int j = 0; j < 3; ++j)
+        if (s1_[j] != pins[j] || s2_[j] != pins[j]) return false;
+    for (int k = 0; k < n_; ++k)
+        if (!ch_[k].settled(a_ >> k & 1, b_ >> k & 1, index_ >> k & 1)) return false;
+    return true;
+}
+
+void QepTdmModel::jump(int64_t n) {
+    const int64_t c = cycle;
+    for (int k = 0; k < n_; ++k) {
+        // the step cycles t = k (mod P) in [c, c + n); c > k
+        const int64_t m = (c + n - 1 - k) / p_ - (c - 1 - k) / p_;
+        ch_[k].flags |= ch_[k].jump(p_, m);
+    }
+    cycle += n;
+}
+
+void QepTdmModel::tick(int64_t n) {
+    check_tick(n);
+    while (n > 0 && !quiet()) {
+        edge();
+        n -= 1;
+    }
+    if (n > 0) jump(n);
+}
+
+int64_t QepTdmModel::quiet_event(int64_t limit) const {
+    if (irq()) return NEVER;        // settled: hardware only sets flags, irq cannot fall
+    int64_t best = NEVER;
+    for (int k = 0; k < n_; ++k) {
+        const qep_tdm::Channel& ch = ch_[k];
+        const int64_t i = ch.steps_to_event(p_, ch.irq_en & ~ch.flags);
+        if (i == NEVER) continue;
+        // the flag is set at the edge of the i-th step from now
+        best = std::min(best, first_step(k, cycle) + (i - 1) * p_ - cycle + 1);
+    }
+    return best > limit ? NEVER : best;
+}
+
+int64_t QepTdmModel::next_event(int64_t limit) {
+    if (quiet()) return quiet_event(limit);
+    const bool irq0 = irq();
+    QepTdmModel sim(*this);
+    int64_t k = 0;
+    while (k < limit && !sim.quiet()) {
+        sim.edge();
+        k += 1;
+        if (sim.irq() != irq0) return k;
+    }
+    if (k >= limit) return NEVER;
+    const int64_t e = sim.quiet_event(limit - k);
+    return e == NEVER ? NEVER : k + e;
+}
+
+}  // namespace omni
