@@ -217,8 +217,9 @@ def hardware_bench(*, backends=("pysim", "model", "verilator"), cycles=None, log
 
 
 # -- scenarios in every mode ------------------------------------------------------------
-MODES = ("ideal", "sampled", "model", "verilator", "pysim")
-DEFAULT_MODES = ("ideal", "sampled", "model", "verilator")
+#: ``model-tdm``: the model backend with the time-multiplexed QEP block (``--qep tdm``)
+MODES = ("ideal", "sampled", "model", "model-tdm", "verilator", "pysim")
+DEFAULT_MODES = ("ideal", "sampled", "model", "model-tdm", "verilator")
 DEFAULT_CONTROLLERS = ("improved", "adaptive")
 
 
@@ -236,8 +237,10 @@ def _one_run(sc, controller, mode, seconds, profile=None):
         run_case_sampled(sc, case, controller, seconds, profile=profile)
     else:
         from .run import run_case_cosim
-        _tel, rep = run_case_cosim(sc, case, controller, seconds, backend=mode,
-                                   profile=profile)
+        from .scenario import with_rates
+        backend, _, qep = mode.partition("-")
+        _tel, rep = run_case_cosim(sc, case, controller, seconds, backend=backend,
+                                   hw=with_rates(sc, qep=qep or None), profile=profile)
         e = rep["engine"]
         extra = {"loop_wall_s": e["wall_s"], "edges": e["encoder_pin_events"],
                  "transfers": e["bus_transfers"], "cycles": e["cycles"]}

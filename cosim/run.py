@@ -71,7 +71,8 @@ from .metrics import run_metrics
 from .args import UserError, check_seconds, check_window, nonneg_int, out_folder, positive_int, \
     seconds, window
 from .runner import Progress, RunFolder, describe_error, gc_paused, profiled, write_profile
-from .scenario import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, with_rates
+from .scenario import CONTROLLER_NAMES, QEP_BLOCKS, Scenario, ScenarioError, load_scenario, \
+    with_rates
 
 __all__ = ["run_cosim", "run_case_cosim", "add_parser", "CoSimResult", "FIRMWARES",
            "DEFAULT_FIRMWARE", "resolve_firmware", "case_config",
@@ -205,7 +206,7 @@ def run_case_cosim(sc: Scenario, case, controller: str, duration: float, *, back
     hw = _check_dac(hw or sc.hardware)
     clock, rate = hw.clock_hz, hw.control_hz
     period = clock // rate
-    config = SoPCConfig(clock_hz=clock)
+    config = hw.sopc()
     # the model backend lives inside the native engine; the others are objects
     if link is not None and backend != "model":
         raise UserError(f"backend {backend!r}: the PC link runs on the model backend only")
@@ -383,7 +384,7 @@ def _assemble(truth, fw):
 
 
 def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, control_hz=None,
-              duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
+              qep=None, duration=None, seed=0, out=None, waves=None, ideal=True, plots=True,
               progress=True, cases=None, firmware=None, link=None,
               token=None, token_sha256=None, profile=False, image=None) -> CoSimResult:
     """Co-simulate a scenario and write its run folder (see the module docs).
@@ -417,7 +418,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     if image and _image_refusal(firmware, None, link):     # refused before a file is written
         raise UserError(f"--image on: the firmware image cannot run this case: "
                         f"{_image_refusal(firmware, None, link)}")
-    hw = _check_dac(with_rates(sc, clock_hz, control_hz))
+    hw = _check_dac(with_rates(sc, clock_hz, control_hz, qep))
     duration = sc.duration if duration is None else check_seconds(duration)
     if waves:
         check_window(waves, duration)
@@ -464,7 +465,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
             if waves and i == 0:
                 from .waves import WaveRecorder
                 # the board pins and their widths from the SoPC's description
-                pins = system(SoPCConfig(clock_hz=hw.clock_hz)).pins
+                pins = system(hw.sopc()).pins
                 rec = WaveRecorder(int(waves[0] * hw.clock_hz), int(waves[1] * hw.clock_hz),
                                    inputs=pins("in"), outputs=pins("out"),
                                    clock_hz=hw.clock_hz)
@@ -682,7 +683,8 @@ def _cmd(args) -> int:
             raise UserError("--realtime and --wait-client pace a --listen run; give "
                             "--listen HOST:PORT as well")
         kw = dict(scenario=args.scenario, controller=args.controller, backend=args.backend,
-                  clock_hz=args.clock_hz, control_hz=args.control_hz, duration=args.duration,
+                  clock_hz=args.clock_hz, control_hz=args.control_hz, qep=args.qep,
+                  duration=args.duration,
                   seed=args.seed, out=args.out, firmware=args.firmware, link=link,
                   token=args.token)
     scenario = kw.pop("scenario")
@@ -732,6 +734,10 @@ def add_parser(subparsers):
                    help="FPGA clock, Hz (default: the scenario's, 50 MHz)")
     p.add_argument("--control-hz", type=positive_int, default=None,
                    help="control/OS tick rate, Hz (default: the scenario's)")
+    p.add_argument("--qep", choices=sorted(QEP_BLOCKS), default=None,
+                   help="the QEP block: channel (a datapath per channel, hdl.qep) or tdm (one "
+                        "time-multiplexed datapath, hdl.qep_tdm: a third of the logic, reads "
+                        "wait for their channel); default: the scenario's hardware.qep.tdm")
     p.add_argument("--duration", type=seconds, default=None, help="simulated time, s")
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (encoder phases)")
     p.add_argument("--out", type=out_folder, default=None, help="run folder")

@@ -33,6 +33,8 @@ Layout (all SI units; defaults are the paper's values)::
     [hardware.dac]   bits, vref (V, DAC full scale)
     [hardware.drive] u_max (V): the amplifier rail = the voltage limit of
                      every controller
+    [hardware.qep]   tdm: the time-multiplexed QEP block (hdl.qep_tdm; false: a
+                     datapath per channel, hdl.qep)
     [metrics]        steady_from (s): start of the "steady" metrics window
     [link]           enabled (the PC link's firmware task, docs/pc_link.md; also on
                      with ``omnisopc run --listen`` / ``--replay``), timeout_ms (no
@@ -70,7 +72,8 @@ from .args import UserError
 from .plant import PayloadEvent, PlantParams, WheelStall
 
 __all__ = ["ScenarioError", "Scenario", "HardwareConfig", "Case", "load_scenario",
-           "scenario_names", "parse_scenario", "scenario_from_text", "with_rates", "key_path",
+           "scenario_names", "parse_scenario", "scenario_from_text", "with_rates", "QEP_BLOCKS",
+           "key_path",
            "CONTROLLER_NAMES"]
 
 #: the registered controllers, in registry order (firmware.control.REGISTRY)
@@ -207,6 +210,7 @@ _SCHEMA: dict = {
         "dac": {"bits": _F(_int(lambda v: 1 <= v <= 24, "an integer in 1..24"), DAC_BITS),
                 "vref": _F(POS, 10.0)},
         "drive": {"u_max": _F(POS, 24.0)},
+        "qep": {"tdm": _F(_bool, False)},
     },
     "metrics": {"steady_from": _F(NONNEG, 20.0)},
     "link": {"enabled": _F(_bool, False), "timeout_ms": _F(POS, 500.0),
@@ -285,6 +289,8 @@ class HardwareConfig:
         DAC full-scale voltage, V (bipolar, +-vref).
     u_max : float
         Amplifier rail, V: the voltage limit of every controller.
+    qep_tdm : bool
+        The time-multiplexed QEP block (``hdl.sopc.SoPCConfig.qep_tdm``).
     """
     clock_hz: int
     control_hz: int
@@ -293,6 +299,12 @@ class HardwareConfig:
     dac_bits: int
     dac_vref: float
     u_max: float
+    qep_tdm: bool = False
+
+    def sopc(self):
+        """The SoPC this hardware is (:class:`hdl.sopc.SoPCConfig`)."""
+        from hdl.spec.soc import SoPCConfig
+        return SoPCConfig(clock_hz=self.clock_hz, qep_tdm=self.qep_tdm)
 
     @property
     def dt(self) -> float:
@@ -387,7 +399,7 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     _check_rates(hw["clock_hz"], hw["control_hz"])
     hardware = HardwareConfig(hw["clock_hz"], hw["control_hz"], hw["encoder"]["counts_per_rev"],
                               hw["encoder"]["gear_ratio"], hw["dac"]["bits"], hw["dac"]["vref"],
-                              hw["drive"]["u_max"])
+                              hw["drive"]["u_max"], hw["qep"]["tdm"])
     cases = []
     for label, ref in _reference(v["reference"]):
         phi0 = ini["phi"]
@@ -425,9 +437,14 @@ def _check_rates(clock_hz, control_hz):
                             f"({clock_hz}), got {control_hz!r}")
 
 
-def with_rates(sc: Scenario, clock_hz=None, control_hz=None) -> HardwareConfig:
+#: the QEP blocks by name (``--qep``): ``hardware.qep.tdm``
+QEP_BLOCKS = {"channel": False, "tdm": True}
+
+
+def with_rates(sc: Scenario, clock_hz=None, control_hz=None, qep=None) -> HardwareConfig:
     """The scenario's hardware with ``hardware.clock_hz`` / ``hardware.control_hz``
-    replaced (None: kept), checked as in a scenario file."""
+    and the QEP block (``qep``: a name of :data:`QEP_BLOCKS`) replaced (None:
+    kept), checked as in a scenario file."""
     hw = sc.hardware
     new = {}
     for key, v in (("clock_hz", clock_hz), ("control_hz", control_hz)):
@@ -436,6 +453,10 @@ def with_rates(sc: Scenario, clock_hz=None, control_hz=None) -> HardwareConfig:
                 new[key] = _SCHEMA["hardware"][key].check(v)
             except ValueError as e:
                 raise ScenarioError(f"hardware.{key}: expected {e}, got {v!r}") from None
+    if qep is not None:
+        if qep not in QEP_BLOCKS:
+            raise ScenarioError(f"qep {qep!r}: expected one of {sorted(QEP_BLOCKS)}")
+        new["qep_tdm"] = QEP_BLOCKS[qep]
     hw = replace(hw, **new)
     _check_rates(hw.clock_hz, hw.control_hz)
     return hw

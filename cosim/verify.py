@@ -76,29 +76,32 @@ def _first_row(x, y):
 
 
 def differential(scenario: str, controller: str | None, seconds: float, *, seed=0,
-                 backends=("model", "verilator")) -> dict:
-    """Run one scenario on two backends; return the comparison."""
+                 backends=("model", "verilator"), qep=None) -> dict:
+    """Run one scenario on two backends; return the comparison. ``qep``: the QEP
+    block (:data:`cosim.scenario.QEP_BLOCKS`; None: the scenario's)."""
     from .run import run_case_cosim
-    from .scenario import load_scenario
+    from .scenario import load_scenario, with_rates
     sc = load_scenario(scenario)
+    hw = with_rates(sc, qep=qep)
     controller = controller or sc.controller
     runs, walls = [], []
     for be in backends:
         t0 = time.perf_counter()
         tel, rep = run_case_cosim(sc, sc.cases[0], controller, seconds, backend=be, seed=seed,
-                                  trace=True)
+                                  trace=True, hw=hw)
         walls.append(time.perf_counter() - t0)
         runs.append(streams_of(tel, rep))
     diff = first_difference(*runs)
     return {"scenario": sc.name, "controller": controller, "seconds": seconds,
+            "qep": "tdm" if hw.qep_tdm else "channel",
             "backends": list(backends), "wall_s": walls, "identical": diff is None,
             "difference": diff,
             "rows": {k: int(len(v)) for k, v in runs[0].items() if not k.startswith("tel.")}}
 
 
 def _one(job):
-    name, controller, seconds, seed = job
-    return differential(name, controller, seconds, seed=seed)
+    name, controller, seconds, seed, qep = job
+    return differential(name, controller, seconds, seed=seed, qep=qep)
 
 
 def _cmd(args) -> int:
@@ -106,7 +109,7 @@ def _cmd(args) -> int:
     names = args.scenarios or scenario_names()
     for name in names:                  # every name checked before the first run
         load_scenario(name)
-    jobs = [(name, args.controller, args.seconds, args.seed) for name in names]
+    jobs = [(name, args.controller, args.seconds, args.seed, args.qep) for name in names]
     print(f"{len(jobs)} differential run(s) of {args.seconds:g} s, model vs verilator, "
           f"{args.jobs} at a time ...", file=sys.stderr, flush=True)
     results = []
@@ -131,7 +134,8 @@ def _cmd(args) -> int:
 
 def _say(r, seconds):
     verdict = "identical" if r["identical"] else f"DIFFERENT: {r['difference']}"
-    print(f"{r['scenario']}/{r['controller']} {seconds:g} s, model vs verilator "
+    print(f"{r['scenario']}/{r['controller']} ({r['qep']} QEP) {seconds:g} s, model vs "
+          f"verilator "
           f"({r['rows']['transfers']} transfers, {r['rows']['outputs']} output events, "
           f"{r['rows']['latches']} latches; {r['wall_s'][0]:.1f} s / {r['wall_s'][1]:.1f} s "
           f"wall): {verdict}", flush=True)
@@ -140,7 +144,7 @@ def _say(r, seconds):
 
 def add_parser(subparsers):
     from .args import nonneg_int, out_file, positive_int, seconds
-    from .scenario import CONTROLLER_NAMES
+    from .scenario import CONTROLLER_NAMES, QEP_BLOCKS
     p = subparsers.add_parser("verify", help="differential runs: model backend vs the "
                                              "Verilated RTL, every log and array equal",
                               description=__doc__,
@@ -153,6 +157,8 @@ def add_parser(subparsers):
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (encoder phases)")
     p.add_argument("--jobs", type=positive_int, default=1,
                    help="scenarios run at once (default 1)")
+    p.add_argument("--qep", choices=sorted(QEP_BLOCKS), default=None,
+                   help="the QEP block (channel or tdm; default: each scenario's)")
     p.add_argument("--out", type=out_file, default=None, help="write the results as JSON here")
     p.set_defaults(func=_cmd)
     return p

@@ -57,6 +57,7 @@ from firmware.odometry import Odometry, OdometryParams, VelocityEstimator, pose_
     pose_rate_from_wheels
 from firmware.rtos import OS_FLAG_WAIT_SET_ANY, OS_ERR_TIMEOUT
 from hdl.spec.dac import BITS as DAC_BITS
+from hdl.spec.qep import step_clocks as qep_step_clocks
 
 __all__ = ["AppConfig", "App", "build_app", "dead_reckoning", "CONTROLLER_OPS",
            "TELEMETRY_FIELDS", "PRIO_CONTROL", "PRIO_SUPERVISOR", "PRIO_COMM", "PRIO_TELEMETRY",
@@ -127,6 +128,10 @@ class AppConfig:
     velocity, velocity_tau, upps, ccps
         Velocity estimator (:class:`firmware.odometry.VelocityEstimator`) and the
         QEP capture configuration.
+    qep_step : int
+        Clocks between two steps of a QEP channel (:func:`hdl.spec.qep.step_clocks`:
+        1, or P for the time-multiplexed block; the capture prescaler counts
+        steps). Checked against the memory map's QEP block.
     qep_filter : int
         QEP glitch filter (samples).
     qep_watchdog_periods : int
@@ -184,6 +189,7 @@ class AppConfig:
     velocity_tau: float = 0.0
     upps: int = 2
     ccps: int = 4
+    qep_step: int = 1
     qep_filter: int = 2
     qep_watchdog_periods: int = 0
     watchdog_periods: int = 10
@@ -203,7 +209,7 @@ class AppConfig:
 
     def __post_init__(self):
         for n in ("clock_hz", "control_hz", "counts_per_rev", "dac_bits", "watchdog_periods",
-                  "telemetry_len", "stall_periods", "perr_limit"):
+                  "telemetry_len", "stall_periods", "perr_limit", "qep_step"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
                 raise ValueError(f"AppConfig.{n} {v!r}, expected a positive integer")
@@ -240,10 +246,13 @@ class AppConfig:
 
     @classmethod
     def from_hardware(cls, hw, **kw) -> "AppConfig":
-        """From a ``cosim.scenario.HardwareConfig``-like object (duck-typed)."""
+        """From a ``cosim.scenario.HardwareConfig``-like object (duck-typed; its
+        ``sopc()`` is the SoPC, whose QEP block gives ``qep_step``)."""
+        qep = hw.sopc()
         base = dict(clock_hz=hw.clock_hz, control_hz=hw.control_hz,
                     counts_per_rev=hw.counts_per_rev, gear_ratio=float(hw.gear_ratio),
-                    dac_bits=hw.dac_bits, dac_vref=float(hw.dac_vref), u_max=float(hw.u_max))
+                    dac_bits=hw.dac_bits, dac_vref=float(hw.dac_vref), u_max=float(hw.u_max),
+                    qep_step=qep_step_clocks(channels=qep.qep_channels, tdm=qep.qep_tdm))
         base.update(kw)
         return cls(**base)
 
@@ -275,6 +284,11 @@ class App:
         if hal.mm.clock_hz != config.clock_hz:
             raise ValueError(f"memory-map clock {hal.mm.clock_hz} Hz, expected "
                              f"config.clock_hz {config.clock_hz}")
+        step = qep_step_clocks(**hal.mm["qep"].params)
+        if step != config.qep_step:
+            raise ValueError(f"the QEP block steps a channel every {step} clock(s) "
+                             f"({hal.mm['qep'].params}), expected config.qep_step "
+                             f"{config.qep_step}")
         name = controller_name or getattr(controller, "name", None)
         #: the control job's computation (odometry to voltages) as measured on the
         #: compiled C (firmware/calibration.json), or None: the hand counts
@@ -754,7 +768,8 @@ def dead_reckoning(config: AppConfig, *, code: str = "python", meter: CostMeter 
     odo = odo_cls(op, config.pose0, meter=meter, **kw)
     vel = vel_cls(op, 1.0 / config.control_hz, method=config.velocity,
                   tau=config.velocity_tau, clock_hz=config.clock_hz,
-                  upps=config.upps, ccps=config.ccps, meter=meter, **kw)
+                  upps=config.upps, ccps=config.ccps, qep_step=config.qep_step, meter=meter,
+                  **kw)
     return odo, vel, pose_rate
 
 

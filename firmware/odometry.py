@@ -348,6 +348,9 @@ class VelocityEstimator:
         FPGA clock (capture method).
     upps, ccps : int
         The QEP capture configuration (capture method).
+    qep_step : int
+        Clocks a QEP channel step (1; the time-multiplexed block's P): the
+        capture prescaler's input clock is ``clock_hz / qep_step``.
     mt_switch : int
         ``"mt"``: counts per period below which the capture estimate is used.
     meter : CostMeter, optional
@@ -357,7 +360,8 @@ class VelocityEstimator:
 
     def __init__(self, params: OdometryParams, dt: float, *, method: str = "delta",
                  tau: float = 0.0, clock_hz: int = 50_000_000, upps: int = 2, ccps: int = 4,
-                 mt_switch: int = 8, meter: CostMeter | None = None, float32: bool = False):
+                 qep_step: int = 1, mt_switch: int = 8, meter: CostMeter | None = None,
+                 float32: bool = False):
         if method not in VELOCITY_METHODS:
             raise ValueError(f"velocity method {method!r}, expected one of "
                              f"{list(VELOCITY_METHODS)}")
@@ -370,7 +374,7 @@ class VelocityEstimator:
         self.tau = float(tau)
         self.a = self.dt / (self.tau + self.dt)
         self.clock_hz = clock_hz
-        self.upps, self.ccps = upps, ccps
+        self.upps, self.ccps, self.qep_step = upps, ccps, qep_step
         self.mt_switch = mt_switch
         self.meter = meter
         self.float32 = bool(float32)
@@ -392,7 +396,7 @@ class VelocityEstimator:
         t = max(period, timer) if timer > period else period
         if t <= 0 or t >= cap_max:
             return 0.0
-        f_cap = self.clock_hz / (1 << self.ccps)
+        f_cap = self.clock_hz / (self.qep_step << self.ccps)
         return self._sign[i] * (1 << self.upps) * self.params.m_per_count * f_cap / t
 
     def _update_cost(self, meter) -> int:

@@ -525,8 +525,13 @@ def hw_tcl(core, slot, *, verilog_dir="../verilog", version=None) -> str:
     L += ["", "# Avalon-MM agent: word addresses; waitrequest is high in the first cycle of",
           "# every transfer, low in the second, with the registered readdata and a",
           "# read's response; a write's response comes with writeresponsevalid in the",
-          "# cycle after. Holes answer SLVERR (reads give 0, writes change nothing).",
-          "add_interface s0 avalon end"]
+          "# cycle after. Holes answer SLVERR (reads give 0, writes change nothing)."]
+    if core.kind == "qep" and core.params.get("tdm"):
+        L += ["# The time-multiplexed QEP holds waitrequest longer: a read of a channel",
+              "# register until its channel is next (0 .. P - 1 cycles), a load until the",
+              "# channel's step; the host must honour waitrequest (readWaitTime is the",
+              "# least wait)."]
+    L += ["add_interface s0 avalon end"]
     props = [("addressUnits", AVALON_TIMING["addressUnits"]), ("associatedClock", "clock"),
              ("associatedReset", "reset"), ("bitsPerSymbol", 8),
              ("burstOnBurstBoundariesOnly", "false"), ("burstcountUnits", "WORDS"),

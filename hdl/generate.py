@@ -37,8 +37,8 @@ def _clean(text):
     return re.sub(r'\(\* src = "[^"]*" \*\)\n?\s*', "", text)
 
 
-def sopc_verilog(config: SoPCConfig | None = None, *, name="sopc", rtl=None):
-    top = SoPC(config, rtl=rtl)
+def sopc_verilog(config: SoPCConfig | None = None, *, name="sopc"):
+    top = SoPC(config)
     return _clean(verilog.convert(top, name=name, emit_src=False)), top
 
 

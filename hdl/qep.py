@@ -375,8 +375,11 @@ class QEP(Peripheral):
     irq : Out(1), high while any channel has an enabled flag set.
     """
 
-    def __init__(self, *, name="qep", **params):
-        super().__init__(spec.describe(**params), name=name)
+    def __init__(self, *, name="qep", tdm=False, **params):
+        if tdm is not False:
+            raise ValueError(f"QEP is the block with a datapath per channel (tdm=False), not "
+                             f"tdm={tdm!r}: hdl.qep_tdm.QEPTDM is the other")
+        super().__init__(spec.describe(tdm=False, **params), name=name)
         self.channels = self.core.params["channels"]
         self.cores = [QEPChannel() for _ in range(self.channels)]
 

@@ -63,10 +63,7 @@ from .spec.base import DATA_WIDTH
 from .spec.qep import (FLAGS, FILT_W, PERR_W, WD_W, CAP_W, PRE_W, UPC_W, UT_W,
                        CH_BASE, CH_STRIDE, CH_REGS, GLOBAL_REGS)
 
-__all__ = ["QEPTDM", "LIVE", "KIND"]
-
-#: the core kind it implements (the key of :data:`hdl.sopc.RTL` it replaces)
-KIND = spec.describe(channels=1).kind
+__all__ = ["QEPTDM", "LIVE"]
 
 #: the position's width; the bus's byte lane
 POS_W = CH["pos"]["value"].width
@@ -110,8 +107,11 @@ class QEPTDM(Peripheral):
 
     uses_bank = False
 
-    def __init__(self, *, name="qep", **params):
-        super().__init__(spec.describe(**params), name=name)
+    def __init__(self, *, name="qep", tdm=True, **params):
+        if tdm is not True:
+            raise ValueError(f"QEPTDM is the time-multiplexed block (tdm=True), not tdm={tdm!r}: "
+                             f"hdl.qep.QEP is the other")
+        super().__init__(spec.describe(tdm=True, **params), name=name)
         self.channels = self.core.params["channels"]
 
     def elaborate(self, platform):

@@ -30,36 +30,42 @@ from .timer import IntervalTimer
 from .watchdog import Watchdog
 from .dac import DAC
 from .qep import QEP
+from .qep_tdm import QEPTDM
 from .link import Link
 
 __all__ = ["SoPCConfig", "Slot", "SoPC", "RTL", "build", "slots", "memory_map", "silence",
            "ADDR_WIDTH", "DESIGN_VERSION"]
 
-#: core kind (:data:`hdl.spec.soc.KINDS`) -> RTL class, ``cls(name=..., **params)``
+def qep_block(*, name="qep", tdm=False, **params):
+    """The QEP block of the description's ``tdm``: :class:`hdl.qep_tdm.QEPTDM`
+    (one datapath time-multiplexed) or :class:`hdl.qep.QEP` (one a channel)."""
+    return (QEPTDM if tdm else QEP)(name=name, tdm=tdm, **params)
+
+
+#: core kind (:data:`hdl.spec.soc.KINDS`) -> RTL class (or factory), ``cls(name=..., **params)``
 RTL = {
     "sysid": SysID,
     "interrupt_controller": InterruptController,
     "interval_timer": IntervalTimer,
     "watchdog": Watchdog,
     "dac": DAC,
-    "qep": QEP,
+    "qep": qep_block,
     "link": Link,
 }
 
 
-def build(slot: Slot, core=None, rtl=None):
+def build(slot: Slot, core=None):
     """The RTL peripheral of ``slot``; checked against its description ``core``
-    (``slot.describe()`` if not given). ``rtl``: core kind -> class, overriding
-    :data:`RTL` (another implementation of the same description)."""
+    (``slot.describe()`` if not given)."""
     try:
-        cls = (rtl or {}).get(slot.kind) or RTL[slot.kind]
+        cls = RTL[slot.kind]
     except KeyError:
         raise ValueError(f"slot {slot.name!r}: no RTL for core kind {slot.kind!r}; kinds "
                          f"with RTL are {sorted(RTL)}") from None
     p = cls(name=slot.name, **slot.params)
     core = core if core is not None else slot.describe()
     if p.core != core:
-        raise ValueError(f"slot {slot.name!r}: the {cls.__name__} RTL was built from a "
+        raise ValueError(f"slot {slot.name!r}: the {type(p).__name__} RTL was built from a "
                          f"description other than the slot's")
     return p
 
@@ -70,9 +76,6 @@ class SoPC(wiring.Component):
     Parameters
     ----------
     config : SoPCConfig
-    rtl : dict, optional
-        Core kind -> RTL class instead of :data:`RTL`'s (``{"qep":
-        hdl.qep_tdm.QEPTDM}``: the same description, another implementation).
 
     Attributes
     ----------
@@ -82,18 +85,14 @@ class SoPC(wiring.Component):
         Slot name -> peripheral.
     """
 
-    def __init__(self, config: SoPCConfig | None = None, *, rtl=None):
+    def __init__(self, config: SoPCConfig | None = None):
         self.system: System = system(config)
         self.config = self.system.config
         self.peripherals = {}
         self.decoder = avalon.Decoder(addr_width=ADDR_WIDTH)
         members = {"bus": In(avalon.Signature(addr_width=ADDR_WIDTH)), "irq": Out(1)}
-        unknown = sorted(set(rtl or {}) - {s.kind for s in self.system.slots})
-        if unknown:
-            raise ValueError(f"rtl: no slot of core kind {unknown}; the SoPC's kinds are "
-                             f"{sorted({s.kind for s in self.system.slots})}")
         for s in self.system.slots:
-            p = build(s, self.system.cores[s.name], rtl)
+            p = build(s, self.system.cores[s.name])
             self.peripherals[s.name] = p
             self.decoder.add(p.bus, name=s.name, addr=s.base)
             if "pins" in p.signature.members:

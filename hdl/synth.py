@@ -17,9 +17,9 @@ Designs: each IP core alone (as ``omnisopc generate`` writes it), the UART
 bridge, the SoPC (``sopc``: every core behind the decoder, no host), the SoPC
 without the link core (``sopc_nolink``: ``SoPCConfig(link=False)``, what the
 board tops carry) and the SoPC with the bridge (``sopc_bridge``, at 50 MHz /
-1 Mbaud); then issue 16's candidates (:data:`CANDIDATES`): the time-multiplexed
-QEP (``qep_tdm``, :mod:`hdl.qep_tdm`) and the SoPC without the link core built
-with it (``sopc_tdm``).
+1 Mbaud); then the time-multiplexed QEP (:data:`CANDIDATES`: ``qep_tdm``,
+:mod:`hdl.qep_tdm`) and the SoPC without the link core built with it
+(``sopc_tdm``, ``SoPCConfig(qep_tdm=True)``).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from hdl.toolchain import find_tool
 __all__ = ["TARGETS", "designs", "summarise", "run_yosys", "synthesise", "report_markdown",
            "PAPER", "add_parser"]
 
-#: designs that are candidates, not the shipped SoPC (the report says so)
+#: the designs with the time-multiplexed QEP block, not the default SoPC's (the report says so)
 CANDIDATES = {"qep_tdm": "the time-multiplexed QEP (hdl.qep_tdm), alone",
               "sopc_tdm": "the SoPC without the link core, with that QEP"}
 
@@ -88,15 +88,14 @@ def designs(config=None, *, only=None):
     if want("sopc_nolink") and config.link:
         nolink = dataclasses.replace(config, link=False)
         out["sopc_nolink"] = ("sopc_nolink", sopc_verilog(nolink, name="sopc_nolink")[0])
-    # issue 16's candidate QEP (hdl.qep_tdm): alone, and in the SoPC without the link
+    # the time-multiplexed QEP (hdl.qep_tdm): alone, and in the SoPC without the link
     if want("qep_tdm"):
         out["qep_tdm"] = ("qep_tdm", _clean(verilog.convert(
             QEPTDM(name="qep_tdm", channels=config.qep_channels), name="qep_tdm",
             emit_src=False)))
     if want("sopc_tdm"):
         out["sopc_tdm"] = ("sopc_tdm", sopc_verilog(
-            dataclasses.replace(config, link=False), name="sopc_tdm",
-            rtl={"qep": QEPTDM})[0])
+            dataclasses.replace(config, link=False, qep_tdm=True), name="sopc_tdm")[0])
     if want("sopc_bridge"):
         out["sopc_bridge"] = ("sopc_bridge", _clean(verilog.convert(
             BridgedSoPC(config, divider=div, frame_timeout=timeout), name="sopc_bridge",
@@ -232,10 +231,10 @@ def report_markdown(report) -> str:
                       "holds one QEP channel (`build/icebreaker/timing.md`)."]
         cand = [f"`{n}`: {what}" for n, what in CANDIDATES.items() if n in d]
         if cand:
-            lines += ["", "Candidates, not the shipped SoPC (issue 16; their golden model "
-                          "does not exist yet, so the co-simulation does not model them): "
-                          + "; ".join(cand) + ". `make bitstream BOARD=icebreaker3` builds "
-                          "the UP5K with three channels on that QEP."]
+            lines += ["", "With the time-multiplexed QEP block (`SoPCConfig(qep_tdm=True)`, "
+                          "co-simulated like the default one): " + "; ".join(cand) +
+                          ". `make bitstream BOARD=icebreaker3` builds the UP5K with three "
+                          "channels on it."]
     for target, title in (("cycloneive", "Cyclone IV E (`synth_intel -family cycloneive`)"),
                           ("max10", "MAX 10 (`synth_intel -family max10`)")):
         if any(target in v for v in d.values()):
@@ -300,7 +299,8 @@ def add_parser(sub):
     p.add_argument("--out", default="build/synth", help="output folder (default: build/synth)")
     p.add_argument("--design", action="append", dest="only", metavar="NAME",
                    help="only this design (repeatable): an IP name, uart_bridge, sopc, "
-                        "sopc_nolink, sopc_bridge, or a candidate: " + ", ".join(CANDIDATES))
+                        "sopc_nolink, sopc_bridge, or one with the time-multiplexed QEP: " +
+                        ", ".join(CANDIDATES))
     p.add_argument("--target", action="append", dest="targets", choices=sorted(TARGETS),
                    help="only this target (repeatable; default: all)")
     p.add_argument("--jobs", type=int, default=2, help="parallel yosys runs (default: 2)")

@@ -414,12 +414,10 @@ class BridgedSoPC(wiring.Component):
         unless ``divider`` is given.
     frame_timeout_s : float
         Frame timeout in seconds (default 10 ms, see :class:`UARTBridge`).
-    rtl : dict, optional
-        Core kind -> RTL class, for :class:`hdl.sopc.SoPC`.
     """
 
     def __init__(self, config=None, *, baud=1_000_000, divider=None, frame_timeout_s=10e-3,
-                 frame_timeout=None, rtl=None):
+                 frame_timeout=None):
         from .sopc import SoPC, SoPCConfig
         self.config = config or SoPCConfig()
         self.divider = divider if divider is not None else divider_for(self.config.clock_hz,
@@ -427,7 +425,7 @@ class BridgedSoPC(wiring.Component):
         if frame_timeout is None:
             frame_timeout = max(12 * self.divider, round(frame_timeout_s * self.config.clock_hz))
         self.baud = self.config.clock_hz / self.divider
-        self.sopc = SoPC(self.config, rtl=rtl)
+        self.sopc = SoPC(self.config)
         self.bridge = UARTBridge(divider=self.divider, frame_timeout=frame_timeout)
         members = {"uart": Out(UARTPins()), "irq": Out(1), "overrun": Out(1)}
         for name, member in self.sopc.signature.members.items():

@@ -197,3 +197,31 @@ def test_app_on_a_sopc_with_a_fourth_encoder_channel():
     assert app.qep.snapshot().pos[3] == 12                # the fourth channel counted
     r = app.report()
     assert r["phase_errors"] == [0, 0, 0, 0]
+
+
+def test_app_on_the_time_multiplexed_qep():
+    """The app on the SoPC with hdl.qep_tdm's block: its configuration must say
+    so (``qep_step``, the capture prescaler's clock: a step is 3 clocks), the
+    reads wait for their channel, and the counts arrive."""
+    from cosim.model_backend import ModelBackend
+    cfg = SoPCConfig(clock_hz=1_000_000, qep_tdm=True)
+    be = ModelBackend(cfg)
+    p = SimPlatform(be)
+    hal = HAL(p, memory_map(cfg))
+    ctrl = make_controller("adaptive", rose(6.0, 5.0, 1 / 3), 1 / 250, 120.0)
+    os = Kernel(p, cost=NIOS2F_FPH2_50MHZ, ticks_per_sec=250)
+    config = dict(clock_hz=1_000_000, control_hz=250, u_max=120.0, pose0=(11.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=r"steps a channel every 3 clock\(s\) .* expected "
+                                         r"config.qep_step 1"):
+        build_app(os, hal, controller=ctrl, controller_ops={"calls": 1},
+                  config=AppConfig(**config))
+    app = build_app(os, hal, controller=ctrl, controller_ops={"calls": 1},
+                    config=AppConfig(**config, qep_step=3))
+    assert app.qep.step_clocks == 3
+    app.main()
+    t0 = p.now()
+    ev, _, _ = quad_events(t0 + 300, (40, -7, 0), gap=60, state=(0, 0, 0))
+    p.pins += ev
+    os.run_until(t0 + 2 * app.cfg.period_cycles + 2500)
+    assert app.jobs == 2 and app.overruns == 0
+    assert list(app.last_record[5]) == [40, -7, 0]

@@ -2,6 +2,7 @@
 identical bus read values, responses, transfer cycles, IRQ cycles and output
 events."""
 
+import dataclasses
 import random
 
 import pytest
@@ -9,8 +10,11 @@ import pytest
 from cosim.backend import BackendError, PysimBackend, make_backend
 from cosim.model_backend import ModelBackend
 from hdl.sopc import SoPCConfig
+from hdl.spec.qep import step_clocks
 
 CONFIG = SoPCConfig(clock_hz=1_000_000)   # short timer periods keep pysim fast
+#: the same with the time-multiplexed QEP (hdl.qep_tdm: its transfers wait)
+TDM = dataclasses.replace(CONFIG, qep_tdm=True)
 
 
 def stimulus(mm, seed, n_ops=120):
@@ -83,15 +87,16 @@ def replay(backend, ops):
     return log, backend.take_output_events(), backend.cycle
 
 
+@pytest.mark.parametrize("config", [CONFIG, TDM], ids=["qep", "qep_tdm"])
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_model_matches_rtl(seed):
-    rtl = PysimBackend(CONFIG)
+def test_model_matches_rtl(seed, config):
+    rtl = PysimBackend(config)
     try:
         ops = stimulus(rtl.memory_map, seed)
         want = replay(rtl, ops)
     finally:
         rtl.close()
-    got = replay(ModelBackend(CONFIG), ops)
+    got = replay(ModelBackend(config), ops)
     for i, (w, g) in enumerate(zip(want[0], got[0])):
         assert w == g, f"op {i}: rtl {w} != model {g} (op {ops[i // 2] if i // 2 < len(ops) else ''})"
     assert got[1] == want[1]
@@ -159,16 +164,18 @@ def sparse_stimulus(mm, seed, n_ops=150):
     return ops
 
 
+@pytest.mark.parametrize("config", [CONFIG, TDM], ids=["qep", "qep_tdm"])
 @pytest.mark.parametrize("seed", [11, 12, 13])
-def test_model_fast_edges_match_per_cycle_path(seed):
-    """The QEP's O(1)-per-edge path (the native QEP model's take_pin_run)
+def test_model_fast_edges_match_per_cycle_path(seed, config):
+    """The QEP's pin-run path (the native QEP models' take_pin_run: O(1) an
+    edge for hdl.qep's, the edges between the events for hdl.qep_tdm's)
     against the per-cycle path of the same model: identical reads, IRQ edges,
     stops."""
-    slow = ModelBackend(CONFIG, fast_edges=False)
+    slow = ModelBackend(config, fast_edges=False)
     ops = sparse_stimulus(slow.memory_map, seed)
     want = replay(slow, ops)
     assert slow.fast_path_stats["calls"] == 0
-    fast = ModelBackend(CONFIG)
+    fast = ModelBackend(config)
     got = replay(fast, ops)
     for i, (w, g) in enumerate(zip(want[0], got[0])):
         assert w == g, f"entry {i}: per-cycle {w} != fast {g}"
@@ -204,11 +211,13 @@ def _restart_after_stop(be):
     be.write(q("ch0_flags"), 0x3FF)
     adv(500, [(5, "qep__a", 1)])
     be.write(q("ch0_irq_en"), 0)
-    # ch1: the capture timer saturates (ccps 0); an edge's unit position event restarts it
+    # ch1: the capture timer saturates (ccps 0: a tick a step); an edge's unit
+    # position event restarts it
+    steps = 70000 * step_clocks(**mm["qep"].params)
     be.write(q("ch1_irq_en"), F_CAP_OVF)
-    adv(70000)
+    adv(steps)
     be.write(q("ch1_flags"), 0x3FF)
-    adv(70000, [(5, "qep__a", 0b11)])
+    adv(steps, [(5, "qep__a", 0b11)])
     be.write(q("ch1_irq_en"), 0)
     # ch2: wrap at 37, filter 5, reset on every index; the index edge moves the
     # position to 0 while a down edge is in the pipeline: underflow
@@ -225,7 +234,8 @@ def _restart_after_stop(be):
 F_UNF, F_CAP_OVF, F_WD = 1 << 1, 1 << 7, 1 << 9
 
 
-def test_model_irq_after_timer_restart():
+@pytest.mark.parametrize("config", [CONFIG, TDM], ids=["qep", "qep_tdm"])
+def test_model_irq_after_timer_restart(config):
     """Regression: the Python model's irq bound and edge fast path took an edge
     to only postpone the QEP's timers, but it restarts a stopped one (expired
     watchdog, saturated capture timer), and its bound missed an index reset of
@@ -237,13 +247,13 @@ def test_model_irq_after_timer_restart():
     compiled; the two are tied by tests/test_verilator_backend.py), else
     Amaranth's simulator."""
     try:
-        rtl = make_backend("verilator", CONFIG)
+        rtl = make_backend("verilator", config)
     except BackendError:
-        rtl = PysimBackend(CONFIG)
+        rtl = PysimBackend(config)
     try:
         want = _restart_after_stop(rtl)
     finally:
         rtl.close()
     assert [r[1] for r in want[0][:-1]] == ["irq", "irq", "irq", "irq", "done", "irq"]
     for fast in (True, False):
-        assert _restart_after_stop(ModelBackend(CONFIG, fast_edges=fast)) == want
+        assert _restart_after_stop(ModelBackend(config, fast_edges=fast)) == want

@@ -11,12 +11,12 @@ from cosim.cli import main
 def test_bench_writes_every_mode_with_min_median_max(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "archimedes", "--controllers", "improved", "--modes",
-                 "ideal,sampled,model", "--repeats", "2", "--duration", "0.05",
+                 "ideal,sampled,model,model-tdm", "--repeats", "2", "--duration", "0.05",
                  "--out", str(out)]) == 0
     got = json.loads(out.read_text())
     (row,) = got["scenarios"]
     assert (row["scenario"], row["controller"]) == ("archimedes", "improved")
-    assert set(row["modes"]) == {"ideal", "sampled", "model"}
+    assert set(row["modes"]) == {"ideal", "sampled", "model", "model-tdm"}
     for entry in row["modes"].values():
         assert entry["simulated_s"] == 0.05 and entry["repeats"] == 2
         r = entry["real_time_factor"]
@@ -26,7 +26,8 @@ def test_bench_writes_every_mode_with_min_median_max(tmp_path, capsys):
     assert model["transfers_per_simulated_s"] > 50 * 10 / 0.05
     assert row["cosim_over_sampled_wall"] > 0
     table = capsys.readouterr().out
-    assert table.startswith("| scenario | law | simulated s | ideal | sampled | model |")
+    assert table.startswith("| scenario | law | simulated s | ideal | sampled | model | "
+                            "model-tdm |")
     assert "| archimedes | improved | 0.05 |" in table
 
 
@@ -51,7 +52,8 @@ def test_bench_profile_splits_each_mode_but_ideal(tmp_path, capsys):
 def test_bench_rejects_bad_options(capsys):
     assert main(["bench", "--modes", "ideal,fast", "--out", ""]) == 2
     assert "--modes: expected comma-separated modes from ['ideal', 'sampled', 'model', " \
-           "'verilator', 'pysim'], got 'ideal,fast' ('fast' unknown)" in capsys.readouterr().err
+           "'model-tdm', 'verilator', 'pysim'], got 'ideal,fast' ('fast' unknown)" in \
+        capsys.readouterr().err
     assert main(["bench", "--controllers", "pid", "--out", ""]) == 2
     assert "--controllers: expected comma-separated controllers from" in capsys.readouterr().err
     assert main(["bench", "--backends", "model,foo", "--workload", "--out", ""]) == 2

@@ -291,6 +291,8 @@ def test_qep_counts_snapshot_and_errors(sim):
     assert [qep.unit_delta(ch) for ch in range(3)] == [0, 0, 0]
     assert unit_velocity(50, 200, CLOCK) == 250_000.0
     assert capture_velocity(100, upps=2, ccps=1, clock_hz=CLOCK, up=False) == -20_000.0
+    assert capture_velocity(100, upps=2, ccps=1, clock_hz=CLOCK, step=4) == 5_000.0
+    assert qep.step_clocks == 1
     # phase error: A and B of channel 2 change in the same cycle
     s = state[2] % 4
     a2, b2 = QUAD[(s + 2) % 4]

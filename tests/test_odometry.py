@@ -111,6 +111,11 @@ def test_capture_velocity_at_low_speed():
     assert v[0] == pytest.approx(true / 2) and v[2] == 0.0
     with pytest.raises(ValueError, match=r"needs cap_period and cap_timer"):
         est.update((0, 0, 0))
+    # the time-multiplexed QEP's prescaler counts steps of 3 clocks: a tick is 3x longer
+    tdm = VelocityEstimator(OP, 1e-3, method="capture", clock_hz=clock, upps=2, ccps=4,
+                            qep_step=3)
+    v = tdm.update((1, 0, -1), (period, period, period), (10, 10, 10))
+    assert v[0] == pytest.approx(true / 3)
     with pytest.raises(ValueError, match=r"velocity method 'x', expected one of"):
         VelocityEstimator(OP, 1e-3, method="x")
 

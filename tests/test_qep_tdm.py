@@ -211,16 +211,30 @@ def test_info_and_holes():
     assert info & 0xF == 3 and resp == Response.SLVERR
 
 
-def test_in_the_sopc_the_memory_map_is_unchanged():
+def test_in_the_sopc_the_register_map_is_the_other_blocks():
+    """``SoPCConfig(qep_tdm=True)`` builds this block; its registers sit where the
+    other block's do, with the same fields (only their descriptions differ)."""
+    from hdl.qep import QEP
     from hdl.sopc import SoPC, SoPCConfig, silence
-    shipped, tdm = SoPC(SoPCConfig()), SoPC(SoPCConfig(), rtl={"qep": QEPTDM})
-    silence(shipped), silence(tdm)
+    parallel, tdm = SoPC(SoPCConfig()), SoPC(SoPCConfig(qep_tdm=True))
+    silence(parallel), silence(tdm)
     assert type(tdm.peripherals["qep"]) is QEPTDM
-    assert tdm.memory_map() == shipped.memory_map()
+    assert type(parallel.peripherals["qep"]) is QEP
+
+    def layout(mm):
+        return [(p.name, p.base, p.span, p.irq,
+                 [(r.name, r.offset, [(f.name, f.shift, f.width, f.access) for f in r.fields])
+                  for r in p.registers]) for p in mm.peripherals]
+    assert layout(tdm.memory_map()) == layout(parallel.memory_map())
     assert {k: p.span for k, p in tdm.peripherals.items()} == \
-        {k: p.span for k, p in shipped.peripherals.items()}
-    with pytest.raises(ValueError, match=r"rtl: no slot of core kind \['qepx'\]"):
-        SoPC(SoPCConfig(), rtl={"qepx": QEPTDM})
+        {k: p.span for k, p in parallel.peripherals.items()}
+    assert tdm.memory_map()["qep"].params == {"channels": 3, "tdm": True}
+    with pytest.raises(ValueError, match="not tdm=True: hdl.qep_tdm.QEPTDM is the other"):
+        QEP(channels=3, tdm=True)
+    with pytest.raises(ValueError, match="not tdm=False: hdl.qep.QEP is the other"):
+        QEPTDM(channels=3, tdm=False)
+    with pytest.raises(ValueError, match="qep_tdm must be a bool, not 1"):
+        SoPCConfig(qep_tdm=1)
 
 
 @pytest.mark.parametrize("seed", [1, 2])
@@ -357,3 +371,13 @@ def test_model_load_outside_its_step_is_an_error():
         m.tick(1)
     with pytest.raises(RuntimeError, match="load of channel 1 sampled in cycle"):
         m.write(off, 5)
+
+
+def test_description_parameters():
+    from hdl.spec.qep import describe, step_clocks
+    assert [step_clocks(channels=n, tdm=True) for n in (1, 2, 3, 8)] == [2, 2, 3, 8]
+    assert step_clocks(channels=3) == 1
+    with pytest.raises(ValueError, match="QEP tdm must be a bool, not 1"):
+        describe(channels=3, tdm=1)
+    d = describe(channels=3, tdm=True)
+    assert "clk / (P * 2^ccps)" in d.register("ch0_ctrl").field("ccps").desc

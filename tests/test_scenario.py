@@ -82,6 +82,7 @@ def _mutated(path, value=None, delete=False):
     ("hardware.control_hz", 1024, r"^hardware\.control_hz: expected a divisor of hardware\.clock_hz \(50000000\), got 1024$"),
     ("hardware.dac.bits", 40, r"^hardware\.dac\.bits: expected an integer in 1\.\.24, got 40$"),
     ("hardware.drive.u_max", 0, r"^hardware\.drive\.u_max: expected a number > 0, got 0$"),
+    ("hardware.qep.tdm", "yes", r"^hardware\.qep\.tdm: expected true or false, got 'yes'$"),
     # the list is the registry's (the shipped four first), whatever else is registered
     ("scenario.controller", "pid", rf"^scenario\.controller: expected one of {re.escape(str(list(CONTROLLER_NAMES)))}, got 'pid'$"),
     ("reference.kind", "spiral", r"^reference\.kind: expected one of \['limacon', 'rose', 'archimedes', 'point'\]"),
@@ -149,5 +150,16 @@ def test_defaults_fill_in():
     sc = parse_scenario(d)
     assert sc.hardware.clock_hz == 50_000_000 and sc.hardware.control_hz == 1000
     assert sc.hardware.u_max == 24.0 and sc.hardware.dac_bits == 12
+    assert sc.hardware.qep_tdm is False and sc.hardware.sopc().qep_tdm is False
     assert sc.plant.m == 35.0 and sc.plant.payload == ()
     assert sc.controller == "adaptive" and sc.steady_from == 20.0
+
+
+def test_the_qep_block_from_the_file_and_from_with_rates():
+    from cosim.scenario import with_rates
+    sc = parse_scenario(_mutated("hardware.qep.tdm", True))
+    assert sc.hardware.qep_tdm and sc.hardware.sopc().qep_tdm
+    assert with_rates(sc, qep="channel").qep_tdm is False
+    assert with_rates(load_scenario("rose"), qep="tdm").sopc().qep_tdm is True
+    with pytest.raises(ScenarioError, match=r"^qep 'fast': expected one of \['channel', 'tdm'\]$"):
+        with_rates(sc, qep="fast")

@@ -3,7 +3,8 @@ short version of it, and that it finds a difference where there is one.
 
 ``make verify`` runs the first 5 s of every shipped scenario; here each
 scenario runs for its first 40 ms (2 M cycles, ~650 bus transfers and the
-first DAC latches), model backend against the Verilated RTL.
+first DAC latches), model backend against the Verilated RTL, with either QEP
+block.
 """
 
 from __future__ import annotations
@@ -29,10 +30,12 @@ def tools():
         pytest.skip(str(e))
 
 
+@pytest.mark.parametrize("qep", ["channel", "tdm"])
 @pytest.mark.parametrize("name", scenario_names())
-def test_model_and_rtl_agree_on_every_scenario(tools, name):
-    r = verify.differential(name, None, SECONDS)
+def test_model_and_rtl_agree_on_every_scenario(tools, name, qep):
+    r = verify.differential(name, None, SECONDS, qep=qep)
     assert r["identical"], r["difference"]
+    assert r["qep"] == qep
     assert r["rows"]["transfers"] > 500 and r["rows"]["latches"] >= 3 * 30
 
 

@@ -14,8 +14,8 @@ coherent across channels whatever the bus latency.
 Velocity from the hardware (pure helpers, no bus access):
 
 * unit timer (M method): ``counts/s = ut_delta * clock_hz / ut_period``;
-* capture unit (T method): ``counts/s = 2**upps * clock_hz / (period * 2**ccps)``
-  with the sign of the last counted edge; invalid when the capture timer
+* capture unit (T method): ``counts/s = 2**upps * clock_hz / (period * step *
+  2**ccps)`` (``step``: clocks a channel step, :attr:`QEP.step_clocks`) with the sign of the last counted edge; invalid when the capture timer
   saturated (``ovf``) or the direction changed in the period (``dchg``).
 """
 
@@ -67,15 +67,17 @@ def unit_velocity(delta: int, ut_period: int, clock_hz: int) -> float:
     return delta * clock_hz / ut_period
 
 
-def capture_velocity(period: int, *, upps: int, ccps: int, clock_hz: int,
+def capture_velocity(period: int, *, upps: int, ccps: int, clock_hz: int, step: int = 1,
                      up: bool = True) -> float:
     """Counts/s (magnitude from the capture period, sign from ``up``; T method).
+    ``step``: clocks a channel step (:attr:`QEP.step_clocks`; the capture
+    prescaler counts steps).
 
     ``period`` 0 (no event yet) gives 0.
     """
     if period <= 0:
         return 0.0
-    v = (1 << upps) * clock_hz / (period * (1 << ccps))
+    v = (1 << upps) * clock_hz / (period * (step << ccps))
     return v if up else -v
 
 
@@ -109,6 +111,9 @@ class QEP(Driver):
         super().__init__(hal, name, meter=meter)
         r = self.regs
         self.channels = n = r._desc.array("ch").count
+        #: clocks between two steps of a channel (1, or the time-multiplexed block's P):
+        #: what the filters' samples and the capture prescaler count
+        self.step_clocks = _spec.step_clocks(**r._desc.params)
         fields = sorted(r.ch[0].flags.fields, key=lambda f: f.shift)
         if tuple(f.name for f in fields) != _spec.FLAGS or \
                 any(f.shift != i for i, f in enumerate(fields)):

@@ -17,10 +17,11 @@ de0nano        EP4CE22F17C6 (Cyclone IV E)   50 MHz     3 ch   GPIO-0 header →
 de10_lite      10M50DAF484C7G (MAX 10)       50 MHz     3 ch   Arduino header D0/D1 → USB-serial
 =============  ============================  =========  =====  =================================
 
-The UP5K is too small for three channels of the shipped QEP (``make synth``):
-the iCEBreaker build carries one, for bring-up and the open flow's timing
-report. ``icebreaker3`` carries three on the time-multiplexed QEP of issue 16
-(:mod:`hdl.qep_tdm`), which the co-simulation does not model yet.
+The UP5K is too small for three channels of :mod:`hdl.qep` (``make synth``):
+the ``icebreaker`` build carries one, for bring-up and the open flow's timing
+report. ``icebreaker3`` carries three on the time-multiplexed QEP
+(:mod:`hdl.qep_tdm`), the robot's iCEBreaker build (co-simulated with
+``omnisopc run ... --qep tdm --clock-hz 24000000``).
 
 ``docs/fpga.md`` has the pin tables; :func:`pinout` gives them as data.
 """

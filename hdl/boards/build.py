@@ -34,13 +34,11 @@ from pathlib import Path
 
 from hdl.toolchain import find_tool
 
-from ..qep_tdm import QEPTDM, KIND as QEP_KIND
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
 
-#: ``--qep``: the QEP core a board's SoPC is built with (``Board.rtl``'s pair):
-#: the shipped one (:mod:`hdl.qep`) or issue 16's time-multiplexed candidate
-#: (:mod:`hdl.qep_tdm`, not co-simulated yet)
-QEP_CORES = {"channel": (), "tdm": ((QEP_KIND, QEPTDM),)}
+#: ``--qep``: the QEP block a board's SoPC is built with (``Board.qep_tdm``): a
+#: datapath per channel (:mod:`hdl.qep`) or one time-multiplexed (:mod:`hdl.qep_tdm`)
+QEP_CORES = {"channel": False, "tdm": True}
 
 __all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv",
            "seed_pack_argv", "best_placement", "over_seeds", "add_parser", "NAME"]
@@ -240,8 +238,7 @@ def _run_tool(argv, folder):
 
 
 def timing_markdown(board, report, *, wall_s=None):
-    core = "time-multiplexed, hdl.qep_tdm" if dict(board.rtl).get(QEP_KIND) is QEPTDM else \
-        "hdl.qep"
+    core = "time-multiplexed, hdl.qep_tdm" if board.qep_tdm else "hdl.qep"
     extra = (f", {report['qep_channels']} QEP channel(s) ({core}), UART "
              f"{report['baud']:.0f} baud" if "baud" in report else "")
     lines = [f"# Timing and utilisation: {board.name}", "",
@@ -311,7 +308,7 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
     if qep is not None:
         if qep not in QEP_CORES:
             raise ValueError(f"qep {qep!r}: expected one of {sorted(QEP_CORES)}")
-        board = dataclasses.replace(board, rtl=QEP_CORES[qep])
+        board = dataclasses.replace(board, qep_tdm=QEP_CORES[qep])
         folder = Path(out) / f"{name}-{qep}"
     if seeds > 1 and (board.family not in NEXTPNR_VAR or not build):
         why = "has no nextpnr run" if build else "with --no-build runs none"
@@ -387,10 +384,9 @@ def add_parser(sub):
                         "pack the bitstream from the placement with the most slack "
                         "(default 1: the build alone)")
     p.add_argument("--qep", choices=sorted(QEP_CORES),
-                   help="the QEP core: channel (hdl.qep, the shipped one) or tdm "
-                        "(hdl.qep_tdm, issue 16's time-multiplexed candidate, not "
-                        "co-simulated yet); default: the board's own. The build goes to "
-                        "OUT/BOARD-QEP")
+                   help="the QEP block: channel (hdl.qep, a datapath per channel) or tdm "
+                        "(hdl.qep_tdm, one datapath time-multiplexed); default: the "
+                        "board's own. The build goes to OUT/BOARD-QEP")
     p.set_defaults(func=_run)
     return p
 

@@ -15,15 +15,14 @@
   an encoder.
 * LEDs: red (``led`` 0) = SoPC ``irq``; green (``led`` 1) = heartbeat.
 * ``icebreaker3`` (:data:`BOARD3`): the same board with **three** encoder
-  channels on issue 16's time-multiplexed QEP (:mod:`hdl.qep_tdm`): 86 % of
+  channels on the time-multiplexed QEP (:mod:`hdl.qep_tdm`): 86 % of
   the UP5K's logic cells, 28 of its 30 block RAMs. A and B of channels 0-2
   and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
   button's pin. It runs at 24 MHz (:data:`PLL3`): the highest PLL step at
   which one netlist met timing on three placements of three (24.75 MHz: one);
   the final netlist on one of three, so build it with ``SEEDS=3`` or more.
-  That QEP has no golden
-  model yet, so no co-simulation models this build: it is hardware to measure
-  (docs/fpga.md).
+  Its SoPC is co-simulated like any other (``omnisopc run ... --qep tdm
+  --clock-hz 24000000``; docs/fpga.md).
 
 Clock: the SoPC runs at :data:`CLOCK_HZ` = 24.75 MHz from the UP5K's PLL
 (SB_PLL40_PAD on the 12 MHz oscillator's pin 35, the PLL pad: DIVR 0, DIVF 65,
@@ -42,7 +41,6 @@ from amaranth.build import Attrs
 from amaranth.hdl import ClockDomain, ClockSignal, Instance, ResetSignal, Signal
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
-from ..qep_tdm import QEPTDM, KIND as QEP_KIND
 from .top import Board, signal_resources
 
 _OUT = Attrs(IO_STANDARD="SB_LVCMOS")
@@ -117,10 +115,10 @@ def resources3(system):
 
 
 #: The iCEBreaker with three encoder channels on the time-multiplexed QEP
-#: (:mod:`hdl.qep_tdm`, issue 16's candidate). Its QEP has no golden model yet:
-#: the co-simulation does not model this build.
+#: (:mod:`hdl.qep_tdm`), the robot's build on this board.
 BOARD3 = dataclasses.replace(
-    BOARD, name="icebreaker3", resources=resources3, qep_channels=3, rtl=((QEP_KIND, QEPTDM),),
+    BOARD, name="icebreaker3", resources=resources3, qep_channels=3, qep_tdm=True,
     clock_hz=pll_hz(PLL3), pll=make_pll(PLL3),
-    notes="as icebreaker, three encoders on the time-multiplexed QEP (hdl.qep_tdm, not "
-          "co-simulated): PMOD2 A/B of 0-2 and index 0-1, index 2 on the button pin")
+    notes="as icebreaker, three encoders on the time-multiplexed QEP (hdl.qep_tdm, "
+          "co-simulated with --qep tdm): PMOD2 A/B of 0-2 and index 0-1, index 2 on the button "
+          "pin")

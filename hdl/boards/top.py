@@ -48,9 +48,8 @@ class Board:
         The link core on this board's SoPC (``SoPCConfig.link``). Off on every
         board so far: none has a MAC for its frame stream (its board pins would
         be unconnected and the core trimmed away); ``make synth`` gives its cost.
-    rtl : tuple
-        ``(core kind, RTL class)`` pairs for this board's SoPC
-        (:class:`hdl.sopc.SoPC`'s ``rtl``); empty: the shipped cores.
+    qep_tdm : bool
+        The time-multiplexed QEP block (``SoPCConfig.qep_tdm``, :mod:`hdl.qep_tdm`).
     nextpnr_opts : str
         Extra nextpnr options of this board's build (e.g. ``--opt-timing``).
     pll : callable or None
@@ -70,12 +69,13 @@ class Board:
     qep_channels: int = 3
     link: bool = False
     pll: Callable | None = None
-    rtl: tuple = ()
+    qep_tdm: bool = False
     nextpnr_opts: str = ""
     notes: str = ""
 
     def config(self, **kwargs):
-        kwargs = dict(qep_channels=self.qep_channels, link=self.link) | kwargs
+        kwargs = dict(qep_channels=self.qep_channels, link=self.link,
+                      qep_tdm=self.qep_tdm) | kwargs
         return SoPCConfig(clock_hz=self.clock_hz, **kwargs)
 
     def system(self):
@@ -167,8 +167,7 @@ class BoardTop(Elaboratable):
 
     def __init__(self, board: Board, *, baud=DEFAULT_BAUD, frame_timeout_s=10e-3):
         self.board = board
-        self.soc = BridgedSoPC(board.config(), baud=baud, frame_timeout_s=frame_timeout_s,
-                               rtl=dict(board.rtl))
+        self.soc = BridgedSoPC(board.config(), baud=baud, frame_timeout_s=frame_timeout_s)
 
     def elaborate(self, platform):
         m = Module()

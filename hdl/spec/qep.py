@@ -1,8 +1,12 @@
 """Description of the QEP decoder block (eQEP class, N channels): registers, pins, IRQ.
 
-The RTL (:mod:`hdl.qep`), the native golden model (through the generated
-``layout.hpp``), the firmware driver and the documentation read this; see
-:mod:`hdl.qep` for the behaviour.
+The RTL (:mod:`hdl.qep`: a datapath per channel; :mod:`hdl.qep_tdm`, with
+``tdm``: one datapath time-multiplexed over the channels), the native golden
+models (through the generated ``layout.hpp``), the firmware driver and the
+documentation read this; see those modules for the behaviour. Both blocks
+have the same registers; with ``tdm`` a channel is *stepped* every
+:func:`step_clocks` clocks, and the filters, the capture clock and the
+time-outs count steps (the field descriptions say so).
 
 Channel register group: word offsets from ``CH_BASE + i * CH_STRIDE``;
 global registers ``info``, ``snapshot``, ``irq_pending`` at the window start.
@@ -18,7 +22,7 @@ from __future__ import annotations
 
 from .base import Field, Register, RegisterArray, EventSource, event_registers, Pin, core, R, RW, W
 
-__all__ = ["describe", "check_channels", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE",
+__all__ = ["describe", "check_channels", "step_clocks", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE",
            "MAX_CHANNELS", "MODES", "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W",
            "UPPS_MAX"]
 # Also here, derived from the description, and left out of __all__ (the C++
@@ -57,7 +61,14 @@ EVENTS = (
 FLAGS = tuple(e.name for e in EVENTS)
 
 
-def _channel():
+def _channel(tdm):
+    # what the time-multiplexed block's fields count: samples, clocks, steps
+    sample = "samples (one a step, P clocks apart)" if tdm else "samples"
+    cap_clk = "clk / (P * 2^ccps), P clocks a step" if tdm else "clk / 2^ccps"
+    ut = ("unit time-out at the first step at or after every value clocks, the remainder "
+          "kept (0 = off)") if tdm else "unit time-out every value clocks (0 = off)"
+    wd = ("flag wd when no A/B edge for value clocks, at the first step at or after "
+          "(0 = off)") if tdm else "flag wd when no A/B edge for value clocks (0 = off)"
     return [
         Register("ctrl", "Channel {i}: decoder, index, filter and capture configuration", [
             Field("mode", 2, RW, shift=0, enum=MODES,
@@ -72,9 +83,9 @@ def _channel():
                        "only, 3 never"),
             Field("max_en", 1, RW, shift=6, desc="count 0..max and wrap (else 32-bit signed)"),
             Field("filt", FILT_W, RW, shift=8,
-                  desc="glitch filter: accept a change after filt equal samples (0, 1: no "
+                  desc=f"glitch filter: accept a change after filt equal {sample} (0, 1: no "
                        "filtering)"),
-            Field("ccps", 3, RW, shift=16, desc="capture timer clock = clk / 2^ccps"),
+            Field("ccps", 3, RW, shift=16, desc=f"capture timer clock = {cap_clk}"),
             Field("upps", 4, RW, shift=20,
                   desc=f"unit position event every 2^upps counted edges (0..{UPPS_MAX})"),
         ], offset=0),
@@ -105,7 +116,7 @@ def _channel():
         Register("perr_count", "Channel {i}: phase errors counted (saturates at 0xFFFF)", [
             Field("value", PERR_W, R, desc="illegal transitions since clear")], offset=10),
         Register("ut_period", "Channel {i}: unit timer period", [
-            Field("value", UT_W, RW, desc="unit time-out every value clocks (0 = off)")],
+            Field("value", UT_W, RW, desc=ut)],
             offset=11),
         Register("ut_pos", "Channel {i}: position latched at the unit time-out", [
             Field("value", 32, R, desc="position at the last unit time-out", signed=True)],
@@ -122,8 +133,7 @@ def _channel():
                      Field("dchg", 1, R, shift=17, desc="the direction changed in that period"),
                  ], offset=14),
         Register("wd_timeout", "Channel {i}: watchdog time-out", [
-            Field("value", WD_W, RW, desc="flag wd when no A/B edge for value clocks "
-                  "(0 = off)")], offset=15),
+            Field("value", WD_W, RW, desc=wd)], offset=15),
         Register("snap_pos", "Channel {i}: position at the last snapshot", [
             Field("value", 32, R, desc="pos latched by snapshot", signed=True)], offset=16),
         Register("snap_delta", "Channel {i}: ut_delta at the last snapshot", [
@@ -144,9 +154,27 @@ def check_channels(channels):
                          f"{channels!r}")
 
 
-def describe(*, channels=3):
-    """The QEP block with ``channels`` channels (1..8)."""
+def check_tdm(tdm):
+    """``ValueError`` unless ``tdm`` is a bool."""
+    if not isinstance(tdm, bool):
+        raise ValueError(f"QEP tdm must be a bool, not {tdm!r}")
+
+
+def step_clocks(*, channels=3, tdm=False):
+    """Clocks between two steps of a channel: 1 (a datapath per channel), or
+    ``P = max(channels, 2)`` for the time-multiplexed block (``tdm``): the unit
+    of its filters and capture prescaler, and the grid of its time-outs."""
     check_channels(channels)
+    check_tdm(tdm)
+    return max(channels, 2) if tdm else 1
+
+
+def describe(*, channels=3, tdm=False):
+    """The QEP block with ``channels`` channels (1..8); ``tdm``: the
+    time-multiplexed block (:mod:`hdl.qep_tdm`), the same registers."""
+    check_channels(channels)
+    check_tdm(tdm)
+    p = step_clocks(channels=channels, tdm=tdm)
     items = [
         Register("info", "Block geometry", [
             Field("channels", 4, R, shift=0, reset=channels, desc="number of channels"),
@@ -156,19 +184,26 @@ def describe(*, channels=3):
                   desc="byte offset of channel 0"),
         ], offset=0),
         Register("snapshot", "Coherent snapshot of all channels", [
-            Field("latch", 1, W, desc="write 1: latch pos, ut_delta and the capture unit of "
-                  "every channel at the same edge")], offset=1),
+            Field("latch", 1, W, desc=(
+                "write 1: latch pos, ut_delta and the capture unit of every channel, each "
+                "at its first step two or more cycles on (a snapshot register's read waits "
+                "for it)") if tdm else (
+                "write 1: latch pos, ut_delta and the capture unit of every channel at the "
+                "same edge"))], offset=1),
         Register("irq_pending", "Channels with an enabled flag set", [
             Field("channels", channels, R, desc="bit i: channel i interrupts")], offset=2),
-        RegisterArray("ch", channels, CH_STRIDE, _channel(), base=CH_BASE,
+        RegisterArray("ch", channels, CH_STRIDE, _channel(tdm), base=CH_BASE,
                       desc="one register group per channel"),
     ]
+    clock = (f"counts one transition a step: a channel every {p} clocks, a read of its "
+             f"registers waits 0..{p - 1} cycles for it") if tdm else \
+        "counts one transition per clock"
     return core("qep", "Quadrature encoder decoder (eQEP-class): position, index, velocity, "
-                "watchdog", dict(channels=channels), items,
+                "watchdog", dict(channels=channels, tdm=tdm), items,
                 pins=(Pin("a", channels, "in", "encoder A, bit i = channel i"),
                       Pin("b", channels, "in", "encoder B, bit i = channel i"),
                       Pin("index", channels, "in", "encoder index, bit i = channel i")),
-                irq=True, events=EVENTS, clock="counts one transition per clock")
+                irq=True, events=EVENTS, clock=clock)
 
 
 # -- the layout as tables, derived from the description --------------------------------

@@ -49,10 +49,16 @@ class SoPCConfig:
     link : bool
         The link core (the PC network interface's frame buffers) is on the
         SoPC; a board without a MAC or the room for it leaves it out.
+    qep_tdm : bool
+        The QEP block with one datapath time-multiplexed over the channels
+        (:mod:`hdl.qep_tdm`: a channel stepped every ``max(qep_channels, 2)``
+        clocks, a third of the logic); False: a datapath per channel
+        (:mod:`hdl.qep`, every channel every clock).
     """
     clock_hz: int = 50_000_000
     qep_channels: int = 3
     link: bool = True
+    qep_tdm: bool = False
 
     def __post_init__(self):
         if isinstance(self.clock_hz, bool) or not isinstance(self.clock_hz, int) or \
@@ -65,6 +71,8 @@ class SoPCConfig:
                              f"{self.qep_channels!r}")
         if not isinstance(self.link, bool):
             raise ValueError(f"link must be a bool, not {self.link!r}")
+        if not isinstance(self.qep_tdm, bool):
+            raise ValueError(f"qep_tdm must be a bool, not {self.qep_tdm!r}")
 
 
 @dataclass(frozen=True)
@@ -120,7 +128,7 @@ def slots(config: SoPCConfig):
         # Default timeout 10 ms (ten control ticks).
         Slot("watchdog", 0x0300, "watchdog", dict(timeout=c.clock_hz // 100), irq=1),
         Slot("dac", 0x0400, "dac", dict(channels=3, clock_hz=c.clock_hz)),
-        Slot("qep", 0x1000, "qep", dict(channels=c.qep_channels), irq=2),
+        Slot("qep", 0x1000, "qep", dict(channels=c.qep_channels, tdm=c.qep_tdm), irq=2),
     ]
     if c.link:
         # a free window between the DAC and the QEP block (none of the others moves)

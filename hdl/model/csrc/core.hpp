@@ -62,6 +62,8 @@ public:
     // that cycle and reads or writes there. 0 for every core whose transfers
     // take the register bank's fixed two cycles.
     virtual int64_t wait(bool /*write*/, int /*word*/) const { return 0; }
+    // the most wait() ever answers
+    virtual int64_t max_wait() const { return 0; }
     virtual uint32_t read(int word) = 0;
     virtual void write(int word, uint32_t data, unsigned byteenable) = 0;
     virtual void tick(int64_t n) = 0;

@@ -168,14 +168,14 @@ uint32_t Channel::jump(int P, int64_t m) {
         }
         if (left > 0 && utp >= P) {
             const int64_t total = int64_t(ut_cnt) + left * P;
-            const int64_t outs = total / utp;
+            const int64_t outs = total < utp ? 0 : total < 2 * utp ? 1 : total / utp;
             if (outs > 0) {
                 ev |= UT;
                 ut_pos = pos;
                         ut_delta = (outs == 1) ? acc : 0;
                 acc = 0;
             }
-            ut_cnt = uint32_t(total % utp);
+            ut_cnt = uint32_t(total - outs * utp);
         }
     }
     // capture prescaler and timer
@@ -183,12 +183,11 @@ uint32_t Channel::jump(int P, int64_t m) {
     // watchdog
     const int64_t t = dp_wd_timeout;
     if (t != 0 && int64_t(wd) < t) {
-        const int64_t need = ceil_div(t - int64_t(wd), P);
-        if (m >= need) {
-            ev |= WD;
-            wd = uint32_t(int64_t(wd) + need * P);
-        } else {
+        if (int64_t(wd) + m * P < t) {
             wd = uint32_t(int64_t(wd) + m * P);
+        } else {
+            ev |= WD;
+            wd = uint32_t(int64_t(wd) + ceil_div(t - int64_t(wd), P) * P);
         }
     }
     stall = t != 0 && int64_t(wd) >= t;
@@ -231,7 +230,11 @@ bool QepTdmModel::has_register(int word) const {
 
 int64_t QepTdmModel::first_step(int k, int64_t from) const {
     const int64_t t = std::max(from, clear_end());
-    return t + ((k - t % p_) % p_ + p_) % p_;
+    // the phase of t: cycle's, moved on (t - cycle is small but for the clear)
+    const int64_t d = t - cycle;
+    const int ph = d < p_ ? (ph_ + int(d)) % p_ : int(t % p_);
+    const int off = k - ph;
+    return t + (off < 0 ? off + p_ : off);
 }
 
 int64_t QepTdmModel::wait(bool write, int word) const {
@@ -258,7 +261,7 @@ uint32_t QepTdmModel::read(int word) { return read_register(ch_, n_, word); }
 void QepTdmModel::write(int word, uint32_t data, unsigned byteenable) {
     int k, r;
     if (decode_word(word, n_, &k, &r) && k >= 0 && r == L::CH_LOAD &&
-        (cycle < clear_end() || cycle % p_ != k))
+        (cycle < clear_end() || ph_ != k))
         throw std::logic_error("QEP load of channel " + std::to_string(k) + " sampled in cycle " +
                                std::to_string(cycle) + ", not in one of its steps (wait() first)");
     writes_.push_back({word, data, byteenable & 0xF});
@@ -340,14 +343,16 @@ void QepTdmModel::edge() {
     // the step of the head channel and the filters' decision for the next
     int head = -1;
     uint32_t ev = 0;
+    const int ph = ph_;
+    const int ph_next = ph + 1 == p_ ? 0 : ph + 1;
     if (c >= clear_end()) {
-        const int k = int(c % p_);
+        const int k = ph;
         if (k < n_) {
             head = k;
             qep_tdm::Channel& ch = ch_[k];
             ev = ch.step(p_, ch.rearm_p, ch.clrp_p, ch.snap_p, load, load_value);
         }
-        const int j = int((c + 1) % p_);
+        const int j = ph_next;
         if (j < n_ && (n_ > 1 || k >= n_))
             ch_[j].decide(s2_[0] >> j & 1, s2_[1] >> j & 1, s2_[2] >> j & 1);
     }
@@ -355,7 +360,7 @@ void QepTdmModel::edge() {
         qep_tdm::Channel& ch = ch_[k];
         ch.flags = (ch.flags & ~clears[k]) | (k == head ? ev : 0) | force[k];
         // commands: taken at the head (cleared), those of the last cycle pending now
-        if (k == int(c % p_)) ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
+        if (k == ph) ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
         ch.rearm_p |= ch.rearm_n;
         ch.clrp_p |= ch.clrp_n;
         ch.snap_p |= ch.snap_n;
@@ -371,6 +376,7 @@ void QepTdmModel::edge() {
     }
     writes_.clear();
     cycle += 1;
+    ph_ = ph_next;
 }
 
 bool QepTdmModel::quiet() const {
@@ -384,22 +390,111 @@ bool QepTdmModel::quiet() const {
 }
 
 void QepTdmModel::jump(int64_t n) {
-    const int64_t c = cycle;
     for (int k = 0; k < n_; ++k) {
-        // the step cycles t = k (mod P) in [c, c + n); c > k
-        const int64_t m = (c + n - 1 - k) / p_ - (c - 1 - k) / p_;
+        // the step cycles t = k (mod P) in [cycle, cycle + n): the first `off` on
+        const int d = k - ph_;
+        const int64_t off = d < 0 ? d + p_ : d;
+        const int64_t m = n > off ? (n - off - 1) / p_ + 1 : 0;
         ch_[k].flags |= ch_[k].jump(p_, m);
     }
     cycle += n;
+    advance_phase(n);
+}
+
+bool QepTdmModel::idle(int k) const {
+    const uint32_t moving = (s1_[0] ^ a_) | (s2_[0] ^ a_) | (s1_[1] ^ b_) | (s2_[1] ^ b_) |
+                            (s1_[2] ^ index_) | (s2_[2] ^ index_);
+    return !(moving >> k & 1) && ch_[k].settled(a_ >> k & 1, b_ >> k & 1, index_ >> k & 1);
+}
+
+int64_t QepTdmModel::sparse(int64_t nmax) {
+    int64_t lag[L::MAX_CHANNELS] = {};     // steps owed by idle channels
+    uint32_t active = 0;
+    for (int k = 0; k < n_; ++k)
+        if (!idle(k)) active |= 1u << k;
+    const uint32_t pins[3] = {a_, b_, index_};
+    int64_t done = 0;
+    int ph = ph_;
+    while (done < nmax && active) {
+        if (done >= 2) {
+            // the synchronizers are on the pins: skip to the next cycle whose step or
+            // decision is an active channel's (the idle channels' steps on the way owed)
+            int d = 0;
+            for (int q = ph;; ++d) {
+                const int nq = q + 1 == p_ ? 0 : q + 1;
+                if ((q < n_ && (active >> q & 1)) || (nq < n_ && (active >> nq & 1) &&
+                                                      (n_ > 1 || q >= n_)))
+                    break;
+                q = nq;
+            }
+            if (d > nmax - done) d = int(nmax - done);
+            if (d > 0) {
+                for (int kk = 0; kk < n_; ++kk) {
+                    const int off = kk - ph;
+                    if ((off < 0 ? off + p_ : off) < d) lag[kk] += 1;
+                }
+                cycle += d;
+                done += d;
+                ph = (ph + d) % p_;
+                ph_ = ph;
+                if (done >= nmax) break;
+            }
+        }
+        const int k = ph;
+        ph = ph + 1 == p_ ? 0 : ph + 1;
+        if (k < n_) {
+            qep_tdm::Channel& ch = ch_[k];
+            if (active >> k & 1) {
+                if (lag[k]) {
+                    ch.flags |= ch.jump(p_, lag[k]);
+                    lag[k] = 0;
+                }
+                ch.flags |= ch.step(p_, ch.rearm_p, ch.clrp_p, ch.snap_p, false, 0);
+                ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
+            } else {
+                lag[k] += 1;
+            }
+        }
+        const int j = ph;
+        if (j < n_ && (n_ > 1 || k >= n_) && (active >> j & 1))
+            ch_[j].decide(s2_[0] >> j & 1, s2_[1] >> j & 1, s2_[2] >> j & 1);
+        for (int i = 0; i < 3; ++i) {
+            s2_[i] = s1_[i];
+            s1_[i] = pins[i];
+        }
+        cycle += 1;
+        ph_ = ph;
+        done += 1;
+        // a channel comes to rest at its step or decision, or as the synchronizers settle
+        uint32_t check = done <= 2 ? active : 0;
+        if (k < n_) check |= 1u << k;
+        if (j < n_) check |= 1u << j;
+        for (uint32_t m = active & check; m; m &= m - 1) {
+            const int kk = __builtin_ctz(m);
+            if (idle(kk)) active &= ~(1u << kk);
+        }
+    }
+    for (int k = 0; k < n_; ++k)
+        if (lag[k]) ch_[k].flags |= ch_[k].jump(p_, lag[k]);
+    return done;
 }
 
 void QepTdmModel::tick(int64_t n) {
     check_tick(n);
-    while (n > 0 && !quiet()) {
-        edge();
-        n -= 1;
+    while (n > 0) {
+        bool fresh = false;         // commands of the last cycle, to become pending
+        for (int k = 0; k < n_; ++k)
+            fresh |= (ch_[k].rearm_n | ch_[k].clrp_n | ch_[k].snap_n) != 0;
+        if (!writes_.empty() || !dp_.empty() || fresh || cycle < clear_end()) {
+            edge();
+            n -= 1;
+        } else if (quiet()) {
+            jump(n);
+            return;
+        } else {
+            n -= sparse(n);
+        }
     }
-    if (n > 0) jump(n);
 }
 
 int64_t QepTdmModel::quiet_event(int64_t limit) const {
@@ -411,6 +506,67 @@ int64_t QepTdmModel::quiet_event(int64_t limit) const {
         if (i == NEVER) continue;
         // the flag is set at the edge of the i-th step from now
         best = std::min(best, first_step(k, cycle) + (i - 1) * p_ - cycle + 1);
+    }
+    return best > limit ? NEVER : best;
+}
+
+size_t QepTdmModel::take_pin_run(const PinEvent* events, size_t k, size_t n, const int* pin_of,
+                                 int64_t limit) {
+    if (!writes_.empty()) return k;
+    while (true) {
+        const int64_t t = std::min(k < n ? events[k].cycle : limit, limit);
+        if (t > cycle) {
+            const int64_t b = next_event_bound(t - cycle);
+            if (b != NEVER) {           // the irq may change at the last edge taken
+                tick(b);
+                return k;
+            }
+            tick(t - cycle);
+        }
+        if (k >= n || t >= limit) return k;
+        for (; k < n && events[k].cycle == t; ++k) set_pin(pin_of[events[k].port], events[k].value);
+    }
+}
+
+int64_t QepTdmModel::next_event_bound(int64_t limit) {
+    if (!writes_.empty()) return limit >= 1 ? 1 : NEVER;   // the write acts at the next edge
+    if (irq()) return NEVER;        // no bus write: hardware only sets flags
+    int64_t best = NEVER;
+    for (const DpWrite& w : dp_)    // a new configuration may move a time-out
+        best = std::min(best, std::max<int64_t>(w.at - cycle, 0) + 1);
+    for (int k = 0; k < n_; ++k) {
+        const qep_tdm::Channel& c = ch_[k];
+        const uint32_t en = c.irq_en & ~c.flags;
+        if (!en) continue;
+        const int64_t first = first_step(k, cycle) - cycle + 1;   // edges to its next step
+        // the time-outs as they run now (an edge only restarts a running timer)
+        const int64_t i = c.steps_to_event(p_, en);
+        if (i != NEVER) best = std::min(best, first + (i - 1) * p_);
+        if (idle(k)) continue;
+        // what the pending changes may set (at most a few counted edges), or
+        // restart (a stopped timer): then ask again at its next step
+        auto moves = [&](int pin, uint32_t out, uint32_t cnt, uint32_t dec) {
+            const uint32_t v = pin == 0 ? a_ : pin == 1 ? b_ : index_;
+            return (((s1_[pin] ^ v) | (s2_[pin] ^ v)) >> k & 1) || (v >> k & 1) != out ||
+                   cnt || dec;
+        };
+        const bool ma = moves(0, c.fa, c.fa_cnt, c.ca), mb = moves(1, c.fb, c.fb_cnt, c.cb);
+        const bool mi = moves(2, c.fi, c.fi_cnt, c.ci);
+        uint32_t may = 0;
+        if (ma && mb) may |= PERR;
+        if (mi) may |= IDX | FIDX;
+        if (ma || mb) {
+            may |= CAP | CAP_DIR;
+            if (c.timer == CAP_MAX) may |= CAP_OVF;
+            if (c.dp_wd_timeout && c.wd >= c.dp_wd_timeout) may |= WD;
+            constexpr int64_t SLACK = 8;    // more than the counted edges a pipeline holds
+            const int64_t p = c.pos, mx = c.dp_max, sp = int32_t(c.pos);
+            if (max_en_of(c.dp_ctrl) ? (p <= SLACK || p + SLACK >= mx)
+                                     : (sp >= INT32_MAX - SLACK || sp <= INT32_MIN + SLACK))
+                may |= OVF | UNF;
+        }
+        if (mi && index_may_reset(c.dp_ctrl)) may |= OVF | UNF;
+        if (may & en) best = std::min(best, first);
     }
     return best > limit ? NEVER : best;
 }

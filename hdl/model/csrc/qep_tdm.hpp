@@ -96,13 +96,22 @@ public:
     // -- CoreModel --------------------------------------------------------------
     bool has_register(int word) const override;
     int64_t wait(bool write, int word) const override;
+    // the reset's clear, then a snapshot's step and the channel's turn
+    int64_t max_wait() const override { return clear_end() + 2 * int64_t(p_); }
     uint32_t read(int word) override;
     void write(int word, uint32_t data, unsigned byteenable) override;
     void tick(int64_t n) override;
     bool irq() const override;
     int64_t next_event(int64_t limit) override;
+    int64_t next_event_bound(int64_t limit) override;
     void set_pin(int index, uint32_t value) override;
     uint32_t pin(int index) const override;
+    // A run of pin events: each applied at its cycle, the edges between them
+    // ticked, as long as next_event_bound proves the irq unchanged (the SoPC's
+    // event loop would do the same, one event an iteration)
+    bool has_pin_run() const override { return true; }
+    size_t take_pin_run(const PinEvent* events, size_t k, size_t n, const int* pin_of,
+                        int64_t limit) override;
     CoreModel* clone() const override { return new QepTdmModel(*this); }
 
     template <class F>
@@ -152,11 +161,20 @@ private:
     };
     void edge();                    // one clock edge
     bool quiet() const;             // every edge from now is a timer step (jump)
+    // channel k's inputs (pins, synchronizers, filters) at rest, nothing pending:
+    // its steps are timer steps
+    bool idle(int k) const;
+    // edges while some channel is not idle (no bus write, configuration or
+    // command of the last cycle pending), up to nmax; the idle channels' steps
+    // paid as one jump each. Returns the edges done.
+    int64_t sparse(int64_t nmax);
     void jump(int64_t n);
     int64_t first_step(int k, int64_t from) const;  // the first step cycle of k >= from
+    void advance_phase(int64_t n) { ph_ = int((ph_ + n % p_) % p_); }
     int64_t quiet_event(int64_t limit) const;
 
     int n_, p_;
+    int ph_ = 0;                    // cycle % p_, kept as the cycle moves
     uint32_t all_;
     qep_tdm::Channel ch_[layout::qep::MAX_CHANNELS];
     uint32_t a_ = 0, b_ = 0, index_ = 0;

@@ -99,6 +99,7 @@ SoPCModel::SoPCModel(const SystemDesc& desc) : desc_(desc) {
         Core c;
         c.model = make_core(d.kind, d.params);
         c.fast = c.model->has_pin_run();
+        max_wait_ = std::max(max_wait_, c.model->max_wait());
         cores_.push_back(std::move(c));
         check(d.span >= 4 && d.span % 4 == 0 && d.base % d.span == 0 &&
                   uint64_t(d.base) + d.span <= (uint64_t(1) << 32),

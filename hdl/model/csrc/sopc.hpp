@@ -142,9 +142,10 @@ public:
 
     int64_t cycle() const { return cycle_; }
     bool irq() const { return irq_; }
-    // the most cycles a transfer takes (a register bank's or the error responder's)
+    // the most cycles a transfer takes (a register bank's or the error responder's,
+    // with the longest wait of an agent)
     int max_transfer_cycles() const {
-        return std::max(desc_.bus.transfer_cycles, desc_.bus.error_cycles);
+        return std::max(desc_.bus.transfer_cycles, desc_.bus.error_cycles) + int(max_wait_);
     }
     int n_inputs() const { return int(desc_.inputs.size()); }
     int n_outputs() const { return int(desc_.outputs.size()); }
@@ -204,6 +205,7 @@ private:
     std::vector<uint32_t> out_val_;
     std::vector<OutputEvent> events_;
     int64_t cycle_ = 0;
+    int64_t max_wait_ = 0;      // the longest wait() of any core
     bool irq_ = false;
     // the run of pin events of one core that edges() hands over: [k, run_end_)
     const PinEvent* run_pins_ = nullptr;
