@@ -208,8 +208,12 @@ class QEPTDM(Peripheral):
         #    (when N >= 2; with N = 1 the fetch skips the cycle of the write instead)
         lanes = []          # (register, byte lane in the register, bit offset in the word)
         at = 0
+        filt_f = CH["ctrl"]["filt"]
+        filt_lanes = range(filt_f.shift // LANE, -(-(filt_f.shift + filt_f.width) // LANE))
         for name, bits in DP_WORD.items():
             for lane in range(-(-bits // LANE)):
+                if name == "ctrl" and lane in filt_lanes:
+                    continue                  # the filters' length: cfg_filt
                 lanes.append((name, lane, at))
                 at += LANE
         dp = mem("cfg_dp", at, N)
@@ -231,13 +235,13 @@ class QEPTDM(Peripheral):
         ]
         cfg = {}
         for name, bits in DP_WORD.items():
-            first_lane = next(off for n, lane, off in lanes if n == name)
-            cfg[name] = dpr.data[first_lane:first_lane + bits]
+            have = {lane: off for n, lane, off in lanes if n == name}
+            cfg[name] = Cat(dpr.data[have[lane]:have[lane] + LANE] if lane in have
+                            else Const(0, LANE) for lane in range(-(-bits // LANE)))[:bits]
         # the filters decide a cycle ahead: their length, fetched two cycles ahead
         fl = mem("cfg_filt", FILT_W, N)
         flw = fl.write_port()
         flr = fl.read_port()
-        filt_f = CH["ctrl"]["filt"]
         wfilt = bus.writedata[filt_f.shift:filt_f.shift + FILT_W]
         defer2 = Signal(name="filt_defer")
         m.d.sync += defer2.eq(wr & hit["ctrl"] & (bch == ph2) & (N > 1))

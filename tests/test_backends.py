@@ -185,7 +185,7 @@ def test_model_fast_edges_match_per_cycle_path(seed, config):
     # the stimulus must exercise both the fast path and its refusals
     stats = fast.fast_path_stats
     assert stats["events"] > 1000
-    assert stats["refused"] > 10
+    assert stats["refused"] > (5 if config.qep_tdm else 10)
     assert any(e[1] == "irq" for e in want[1])
 
 

@@ -16,11 +16,11 @@
 * LEDs: red (``led`` 0) = SoPC ``irq``; green (``led`` 1) = heartbeat.
 * ``icebreaker3`` (:data:`BOARD3`): the same board with **three** encoder
   channels on the time-multiplexed QEP (:mod:`hdl.qep_tdm`): 86 % of
-  the UP5K's logic cells, 28 of its 30 block RAMs. A and B of channels 0-2
+  the UP5K's logic cells, 27 of its 30 block RAMs. A and B of channels 0-2
   and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
   button's pin. It runs at 24 MHz (:data:`PLL3`): the highest PLL step at
   which one netlist met timing on three placements of three (24.75 MHz: one);
-  the final netlist on one of three, so build it with ``SEEDS=3`` or more.
+  the final netlist on two of three, so build it with ``SEEDS=3`` or more.
   Its SoPC is co-simulated like any other (``omnisopc run ... --qep tdm
   --clock-hz 24000000``; docs/fpga.md).
 

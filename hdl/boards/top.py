@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -192,15 +193,12 @@ class BoardTop(Elaboratable):
                 port = getattr(getattr(soc, slot), p.name)
                 m.d.comb += port.eq(b.i) if p.direction == "in" else b.o.eq(port)
         if self.board.heartbeat_led is not None:
-            # ~1 Hz blink: the clock runs and the bitstream is loaded.
+            # a blink of 0.7..1.4 Hz: the clock runs and the bitstream is loaded (the
+            # top bit of a free-running counter: no compare, no reload)
             hb = buf("led_heartbeat", "o", platform.request(*self.board.heartbeat_led, dir="-"))
-            count = Signal(range(self.board.clock_hz // 2))
-            toggle = Signal()
-            with m.If(count == self.board.clock_hz // 2 - 1):
-                m.d.sync += [count.eq(0), toggle.eq(~toggle)]
-            with m.Else():
-                m.d.sync += count.eq(count + 1)
-            m.d.comb += hb.o.eq(toggle)
+            count = Signal(round(math.log2(self.board.clock_hz)))
+            m.d.sync += count.eq(count + 1)
+            m.d.comb += hb.o.eq(count[-1])
         return m
 
 

@@ -510,10 +510,140 @@ int64_t QepTdmModel::quiet_event(int64_t limit) const {
     return best > limit ? NEVER : best;
 }
 
+bool QepTdmModel::fresh_from_rest(int k) const {
+    const qep_tdm::Channel& c = ch_[k];
+    if (c.fa_cnt || c.fb_cnt || c.fi_cnt || c.ca || c.cb || c.ci ||
+        (c.rearm_p | c.clrp_p | c.snap_p | c.rearm_n | c.clrp_n | c.snap_n))
+        return false;
+    const uint32_t out[3] = {c.fa, c.fb, c.fi};
+    for (int j = 0; j < 3; ++j)
+        if ((s1_[j] >> k & 1) != out[j] || (s2_[j] >> k & 1) != out[j]) return false;
+    return true;
+}
+
+int64_t QepTdmModel::steps_in(int k, int64_t from, int64_t to) const {
+    if (to <= from) return 0;
+    const int64_t f = first_step(k, from);
+    return f >= to ? 0 : (to - 1 - f) / p_ + 1;
+}
+
+// The closed form of a group of pin changes at cycle t on channels at rest
+// (tests/test_backends.py compares it with the per-cycle path): the new
+// samples reach the filter's decision from cycle t + 2 on (the synchronizers);
+// the decision in the cycles d = k - 1 (mod P) accepts the change at the filt-th
+// of them, da; the steps before da + 1 are timer steps (one jump); the step at
+// da + 1 counts; the decision at da + P clears the accepted change, and the
+// channel is at rest from da + P + 1 on. A group is taken when every channel of
+// it is at rest again before the next group and before `stop`, and its step
+// sets no enabled flag (with the irq low); the channels not in a group are
+// jumped once, at the end.
+int QepTdmModel::edge_run(const PinEvent* events, size_t* kp, size_t n, const int* pin_of,
+                          int64_t limit) {
+    const int64_t start = cycle;
+    uint32_t fresh = 0;
+    for (int j = 0; j < n_; ++j) {
+        if (idle(j)) continue;
+        if (!fresh_from_rest(j)) return 1;
+        fresh |= 1u << j;
+    }
+    const bool watch = !irq();
+    int64_t stop = limit;
+    int64_t at[L::MAX_CHANNELS];        // each channel's state is that of cycle at[j]
+    auto timer_stop = [&](int j, int64_t from) {
+        const qep_tdm::Channel& c = ch_[j];
+        const int64_t i = c.steps_to_event(p_, c.irq_en & ~c.flags);
+        if (i != NEVER) stop = std::min(stop, first_step(j, from) + (i - 1) * p_ + 1);
+    };
+    for (int j = 0; j < n_; ++j) {
+        at[j] = start;
+        if (watch) timer_stop(j, start);
+    }
+    uint32_t vec[3] = {a_, b_, index_};
+    qep_tdm::Channel saved[L::MAX_CHANNELS];
+    // the group of channels `changed` (their pins now vec) at cycle t; the next at t_next
+    auto group = [&](uint32_t changed, int64_t t, int64_t t_next) -> bool {
+        const int64_t stop0 = stop;
+        int64_t at0[L::MAX_CHANNELS];
+        int64_t end_max = t;
+        bool ok = true;
+        for (uint32_t m = changed; m; m &= m - 1) {
+            const int j = __builtin_ctz(m);
+            qep_tdm::Channel& c = ch_[j];
+            saved[j] = c;
+            at0[j] = at[j];
+            c.flags |= c.jump(p_, steps_in(j, at[j], t));
+            const uint32_t pa = vec[0] >> j & 1, pb = vec[1] >> j & 1, pi = vec[2] >> j & 1;
+            const uint32_t f = filt_of(c.dp_ctrl);
+            const int64_t d1 = first_step(j, t + 3) - 1;        // the first new sample's
+            const int64_t sa = d1 + int64_t(f > 1 ? f - 1 : 0) * p_ + 1;
+            c.flags |= c.jump(p_, steps_in(j, t, sa));
+            c.ca = pa != c.fa, c.cb = pb != c.fb, c.ci = pi != c.fi;
+            c.na = pa, c.nb = pb, c.ni = pi;
+            const uint32_t en = c.irq_en & ~c.flags;
+            const uint32_t ev = c.step(p_, false, false, false, false, 0);
+            c.flags |= ev;
+            c.ca = c.cb = c.ci = 0;
+            at[j] = sa + p_;                // the decision at sa + P - 1 cleared the change
+            end_max = std::max(end_max, at[j]);
+            if (watch) {
+                if (ev & en) ok = false;
+                timer_stop(j, at[j]);
+            }
+        }
+        if (ok && end_max <= std::min(t_next, stop)) return true;
+        for (uint32_t m = changed; m; m &= m - 1) {
+            const int j = __builtin_ctz(m);
+            ch_[j] = saved[j];
+            at[j] = at0[j];
+        }
+        stop = stop0;
+        return false;
+    };
+    size_t k = *kp;
+    int status = 0;
+    int64_t final_cycle = stop;
+    if (fresh && !group(fresh, start, k < n ? events[k].cycle : NEVER)) return 1;
+    while (k < n) {
+        const int64_t t = events[k].cycle;
+        if (t >= stop) break;
+        size_t j = k;
+        uint32_t nw[3] = {vec[0], vec[1], vec[2]};
+        for (; j < n && events[j].cycle == t; ++j) nw[pin_of[events[j].port]] = events[j].value;
+        const uint32_t changed = ((nw[0] ^ vec[0]) | (nw[1] ^ vec[1]) | (nw[2] ^ vec[2])) & all_;
+        const uint32_t old[3] = {vec[0], vec[1], vec[2]};
+        std::copy(nw, nw + 3, vec);
+        if (changed && !group(changed, t, j < n ? events[j].cycle : NEVER)) {
+            std::copy(old, old + 3, vec);
+            status = 1;
+            final_cycle = t;
+            break;
+        }
+        k = j;
+    }
+    if (status == 0) {
+        final_cycle = stop;
+        if (stop < limit) status = 2;       // a time-out's flag at the last edge
+    }
+    if (final_cycle <= start) return status == 2 ? 2 : 1;
+    for (int j = 0; j < n_; ++j)
+        ch_[j].flags |= ch_[j].jump(p_, steps_in(j, at[j], final_cycle));
+    a_ = vec[0], b_ = vec[1], index_ = vec[2];
+    for (int i = 0; i < 3; ++i) s1_[i] = s2_[i] = vec[i];
+    advance_phase(final_cycle - cycle);
+    cycle = final_cycle;
+    *kp = k;
+    return status;
+}
+
 size_t QepTdmModel::take_pin_run(const PinEvent* events, size_t k, size_t n, const int* pin_of,
                                  int64_t limit) {
     if (!writes_.empty()) return k;
     while (true) {
+        if (dp_.empty() && cycle >= clear_end()) {
+            const int st = edge_run(events, &k, n, pin_of, limit);
+            if (st == 2) return k;
+            if (st == 0) return k;      // at the limit
+        }
         const int64_t t = std::min(k < n ? events[k].cycle : limit, limit);
         if (t > cycle) {
             const int64_t b = next_event_bound(t - cycle);

@@ -168,6 +168,16 @@ private:
     // command of the last cycle pending), up to nmax; the idle channels' steps
     // paid as one jump each. Returns the edges done.
     int64_t sparse(int64_t nmax);
+    // channel k's pins changed in this cycle, its inputs at rest on the old ones
+    bool fresh_from_rest(int k) const;
+    // steps of channel k in the cycles [from, to)
+    int64_t steps_in(int k, int64_t from, int64_t to) const;
+    // take_pin_run's closed form: the groups of pin events that settle before the
+    // next group, each a jump and one step; 0: reached the limit, 1: stopped
+    // before a group it does not take (cycle = the group's), 2: stopped where the
+    // irq may change (at the last edge)
+    int edge_run(const PinEvent* events, size_t* k, size_t n, const int* pin_of,
+                 int64_t limit);
     void jump(int64_t n);
     int64_t first_step(int k, int64_t from) const;  // the first step cycle of k >= from
     void advance_phase(int64_t n) { ph_ = int((ph_ + n % p_) % p_); }
