@@ -433,14 +433,19 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
                         else token_digest(token or ""))
     # (a run of the other firmware than the default's in a folder of its own)
     other = firmware != DEFAULT_FIRMWARE
+    # (and of the time-multiplexed QEP, as a board's build folder)
+    qep_name = "tdm" if hw.qep_tdm else "channel"
     out_dir = Path(out) if out else \
-        Path("runs") / f"{sc.name}-{controller}-{backend}{'-' + firmware if other else ''}"
+        Path("runs") / (f"{sc.name}-{controller}-{backend}{'-' + firmware if other else ''}"
+                        f"{'-tdm' if hw.qep_tdm else ''}")
     labels = [c.label or "main" for c in selected]
     head = {"scenario": sc.name, "controller": controller, "mode": "cosim", "backend": backend,
             "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "duration": duration,
-            "seed": seed, "u_max": hw.u_max, "steady_from": sc.steady_from, "cases": labels}
+            "seed": seed, "u_max": hw.u_max, "steady_from": sc.steady_from, "cases": labels,
+            "qep": qep_name}
     options = {"mode": "cosim", "controller": controller, "backend": backend,
-               "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "duration": duration,
+               "clock_hz": hw.clock_hz, "control_hz": hw.control_hz, "qep": qep_name,
+               "duration": duration,
                "seed": seed, "cases": labels,
                "case_indices": None if cases is None else [int(i) for i in cases],
                "waves": list(waves) if waves else None, "ideal_overlay": bool(ideal and plots)}
@@ -645,7 +650,7 @@ def _replay_args(args):
             "options"]
         kw = dict(controller=opts["controller"], backend=opts["backend"],
                   clock_hz=opts["clock_hz"], control_hz=opts["control_hz"],
-                  duration=opts["duration"], seed=opts["seed"],
+                  qep=opts.get("qep"), duration=opts["duration"], seed=opts["seed"],
                   cases=opts.get("case_indices"), firmware=opts.get("control_code", "python"),
                   token_sha256=opts["link"]["link_token_sha256"])
     except (OSError, ValueError, KeyError, TypeError):

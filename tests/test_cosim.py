@@ -120,6 +120,21 @@ def test_cli_errors_name_the_flag(capsys):
         capsys.readouterr().err
     assert cli_main(["run", "limacon", "--clock-hz", "-5"]) == 2
     assert "--clock-hz: expected an integer >= 1, got '-5'" in capsys.readouterr().err
+    assert cli_main(["run", "limacon", "--qep", "fast"]) == 2
+    assert "--qep: invalid choice: 'fast' (choose from 'channel', 'tdm')" in \
+        capsys.readouterr().err
+
+
+def test_run_with_the_time_multiplexed_qep(tmp_path, monkeypatch):
+    """``--qep tdm``: the SoPC with hdl.qep_tdm's block, in a folder of its own,
+    which says so."""
+    monkeypatch.chdir(tmp_path)
+    assert cli_main(["run", "limacon", "--qep", "tdm", "--duration", "0.02", "--no-ideal",
+                     "--quiet"]) == 0
+    m = json.loads((tmp_path / "runs" / "limacon-adaptive-model-tdm" / "metrics.json")
+                   .read_text())
+    assert m["complete"] is True and m["qep"] == "tdm"
+    assert m["provenance"]["options"]["qep"] == "tdm"
 
 
 def test_qep_count_tracks_the_wheel_angle_at_every_window_cut():

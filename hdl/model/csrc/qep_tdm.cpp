@@ -232,7 +232,7 @@ int64_t QepTdmModel::first_step(int k, int64_t from) const {
     const int64_t t = std::max(from, clear_end());
     // the phase of t: cycle's, moved on (t - cycle is small but for the clear)
     const int64_t d = t - cycle;
-    const int ph = d < p_ ? (ph_ + int(d)) % p_ : int(t % p_);
+    const int ph = d >= 0 && d < p_ ? (ph_ + int(d)) % p_ : int(t % p_);
     const int off = k - ph;
     return t + (off < 0 ? off + p_ : off);
 }
@@ -249,9 +249,9 @@ int64_t QepTdmModel::wait(bool write, int word) const {
     int64_t from = s0;
     const qep_tdm::Channel& c = ch_[k];
     if (is_snap_reg(r) && (c.snap_p || c.snap_n)) {
-        // pending from the next edge on (snap_n) or now: taken at the channel's
+        // pending now, or from the next edge on (snap_n): taken at the channel's
         // first step from then, readable in the cycle after it
-        from = std::max(from, first_step(k, c.snap_p ? now : now + 1) + 1);
+        from = std::max(from, first_step(k, c.snap_n ? now + 1 : now) + 1);
     }
     return first_step((k + p_ - 1) % p_, from) - now;
 }
