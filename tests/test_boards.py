@@ -107,3 +107,27 @@ def test_icebreaker_clock_and_uart():
     assert top.soc.config.clock_hz == 24_750_000 and top.soc.config.qep_channels == 1
     top = BoardTop(get_board("de0nano"), baud=115_200)
     assert top.soc.divider == 434
+
+
+def test_board_builds_keep_no_rw_check():
+    """Reading Amaranth's RTLIL, Yosys gave a memory with ``no_rw_check`` the
+    collision logic it declines (icebreaker3: ~620 flip-flops); the board build
+    marks those memories' read ports, and only theirs."""
+    from amaranth.back import rtlil
+    from amaranth.hdl import Cat, Module, Signal
+    from amaranth.lib.memory import Memory
+    from hdl.boards.build import honour_no_rw_check
+    m = Module()
+    m.submodules.free = free = Memory(shape=8, depth=4, init=[], attrs={"no_rw_check": 1})
+    m.submodules.strict = strict = Memory(shape=8, depth=4, init=[])
+    out = Signal(16)
+    for mem in (free, strict):
+        w, r = mem.write_port(), mem.read_port()
+        m.d.comb += [w.en.eq(1), w.data.eq(out[:8])]
+    m.d.comb += out.eq(Cat(free.read_ports[0].data, strict.read_ports[0].data))
+    text = rtlil.convert(m, ports=[out])
+    got = honour_no_rw_check(text)
+    masks = dict(re.findall(r'parameter \\MEMID "\\\\(\w+)"\n(?:.*\n)*?\s*parameter '
+                            r"\\COLLISION_X_MASK (\d+'[01]+)", got))
+    assert masks == {"free": "1'1", "strict": "1'0"}
+    assert honour_no_rw_check(got) == got

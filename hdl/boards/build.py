@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import os
 import shlex
 import statistics
@@ -45,6 +46,36 @@ __all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv"
 
 #: Top-level module / file stem of every board build.
 NAME = "omnisopc"
+
+
+def honour_no_rw_check(rtlil: str) -> str:
+    """``rtlil`` with the read ports of every memory that has the ``no_rw_check``
+    attribute marked so (``COLLISION_X_MASK`` all ones: a read during a write to
+    its address may return anything).
+
+    Amaranth's RTLIL gives every read port ``COLLISION_X_MASK`` 0 (such a read
+    returns the old word), and Yosys applies a memory's ``no_rw_check`` only
+    where it merges a read register into the memory itself, as it does reading
+    the generated Verilog (``make synth``), not reading the RTLIL that a board
+    build hands it. So a board build gave the memories of :mod:`hdl.qep_tdm`
+    the collision logic they decline: ~250 SB_LUT4 and ~620 flip-flops on
+    ``icebreaker3``, and ``make synth`` and the boards disagreed.
+    """
+    out = []
+    for module in re.split(r"(?m)^(?=module )", rtlil):
+        names = re.findall(r"attribute \\no_rw_check 1\n\s*(?:attribute [^\n]*\n\s*)*"
+                           r"memory [^\n]*?(\\\S+)\n", module)
+        for name in names:
+            memid = re.escape('"\\' + name)          # parameter \MEMID "\\<name>"
+            def fix(m):
+                width = int(m.group(2))
+                return m.group(1) + f"{width}'" + "1" * width
+            module = re.sub(r"(cell \$memrd_v2 [^\n]*\n(?:(?!  end\n)[^\n]*\n)*?"
+                            r"\s*parameter \\MEMID " + memid + r'"\n'
+                            r"(?:(?!  end\n)[^\n]*\n)*?\s*parameter \\COLLISION_X_MASK )"
+                            r"(\d+)'[01]+", fix, module)
+        out.append(module)
+    return "".join(out)
 
 #: family -> {environment variable of Amaranth's flow: YoWASP tool}
 YOWASP_TOOLS = {
@@ -333,8 +364,11 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
     start = time.monotonic()
     # --timing-allow-fail: a design that misses its clock still gets its report
     # (and a bitstream, flagged as failing): the figures are what a user needs
-    plat.build(top, name=NAME, build_dir=str(folder), do_program=False,
-               nextpnr_opts=f"--report {REPORT} --timing-allow-fail {board.nextpnr_opts}".strip())
+    plan = plat.build(top, name=NAME, do_build=False, do_program=False,
+                      nextpnr_opts=f"--report {REPORT} --timing-allow-fail "
+                                   f"{board.nextpnr_opts}".strip())
+    plan.files[f"{NAME}.il"] = honour_no_rw_check(plan.files[f"{NAME}.il"])
+    plan.execute_local(str(folder))
     wall = time.monotonic() - start
     report = parse_nextpnr_report(json.loads((folder / REPORT).read_text()))
     report.update(board=board.name, clock_hz=board.clock_hz, baud=top.soc.baud,
