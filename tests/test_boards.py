@@ -16,8 +16,8 @@ def test_registry():
         get_board("de2")
     # the UP5K's PLL: 12 MHz x 66 / 32
     assert get_board("icebreaker").clock_hz == 24_750_000
-    # icebreaker3's: 12 MHz x 64 / 32, where its larger build meets timing
-    assert get_board("icebreaker3").clock_hz == 24_000_000
+    # icebreaker3's: 12 MHz x 61 / 32, where its larger build meets timing
+    assert get_board("icebreaker3").clock_hz == 22_875_000
     assert {get_board(b).clock_hz for b in ("de0nano", "de10_lite", "ulx3s")} == {50_000_000}
     # the HX8K's PLL: 12 MHz x 67 / 16
     assert get_board("hx8k").clock_hz == 50_250_000

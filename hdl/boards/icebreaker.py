@@ -15,14 +15,15 @@
   an encoder.
 * LEDs: red (``led`` 0) = SoPC ``irq``; green (``led`` 1) = heartbeat.
 * ``icebreaker3`` (:data:`BOARD3`): the same board with **three** encoder
-  channels on the time-multiplexed QEP (:mod:`hdl.qep_tdm`): 86 % of
-  the UP5K's logic cells, 27 of its 30 block RAMs. A and B of channels 0-2
+  channels on the time-multiplexed QEP (:mod:`hdl.qep_tdm`): 70 % of
+  the UP5K's logic cells (3,731), 27 of its 30 block RAMs. A and B of channels 0-2
   and the index of 0 and 1 on PMOD2, the index of channel 2 on the user
-  button's pin. It runs at 24 MHz (:data:`PLL3`): the highest PLL step at
-  which one netlist met timing on three placements of three (24.75 MHz: one);
-  the final netlist on two of three, so build it with ``SEEDS=3`` or more.
+  button's pin. It runs at 22.875 MHz (:data:`PLL3`, 12 MHz x 61 / 32): the
+  final netlist meets it on three placements of three (23.40 / 23.73 /
+  24.02 MHz), 23.25 MHz on none (placement moves Fmax by ~2 MHz on this part;
+  build it with ``SEEDS=3``). The UART's divider of 23 gives 994.6 kbaud.
   Its SoPC is co-simulated like any other (``omnisopc run ... --qep tdm
-  --clock-hz 24000000``; docs/fpga.md).
+  --clock-hz 22875000``; docs/fpga.md).
 
 Clock: the SoPC runs at :data:`CLOCK_HZ` = 24.75 MHz from the UP5K's PLL
 (SB_PLL40_PAD on the 12 MHz oscillator's pin 35, the PLL pad: DIVR 0, DIVF 65,
@@ -51,9 +52,9 @@ _IN = Attrs(IO_STANDARD="SB_LVCMOS", PULLUP=1)
 #: with the VCO (12 MHz * (DIVF + 1)) in 533..1066 MHz and the phase detector
 #: (12 MHz / (DIVR + 1)) at least 10 MHz
 PLL = dict(DIVR=0, DIVF=65, DIVQ=5, FILTER_RANGE=1)
-#: icebreaker3's: 12 MHz x 64 / 32 = 24 MHz, the highest step at which its
+#: icebreaker3's: 12 MHz x 61 / 32 = 22.875 MHz, the highest step at which its
 #: three-channel build met timing on every placement tried (docs/fpga.md)
-PLL3 = dict(PLL, DIVF=63)
+PLL3 = dict(PLL, DIVF=60)
 
 
 def pll_hz(pll):
