@@ -60,6 +60,7 @@ from firmware.control import make_controller
 from firmware.hal import HAL
 from firmware.rtos import Kernel
 from hdl.spec.dac import BITS as DAC_BITS
+from hdl.spec.qep import block_name
 from hdl.spec.soc import SoPCConfig, memory_map, system
 
 from . import plant as pl
@@ -434,7 +435,7 @@ def run_cosim(scenario, controller=None, *, backend="model", clock_hz=None, cont
     # (a run of the other firmware than the default's in a folder of its own)
     other = firmware != DEFAULT_FIRMWARE
     # (and of the time-multiplexed QEP, as a board's build folder)
-    qep_name = "tdm" if hw.qep_tdm else "channel"
+    qep_name = block_name(hw.qep_tdm)
     out_dir = Path(out) if out else \
         Path("runs") / (f"{sc.name}-{controller}-{backend}{'-' + firmware if other else ''}"
                         f"{'-tdm' if hw.qep_tdm else ''}")

@@ -63,6 +63,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from firmware import trajectory as tr
+from hdl.spec import qep as qep_spec
 from firmware.control import REGISTRY, SHARED_SECTIONS, ModelParams, controller_spec
 from firmware.control.params import toml_checks
 
@@ -438,7 +439,7 @@ def _check_rates(clock_hz, control_hz):
 
 
 #: the QEP blocks by name (``--qep``): ``hardware.qep.tdm``
-QEP_BLOCKS = {"channel": False, "tdm": True}
+QEP_BLOCKS = qep_spec.BLOCKS
 
 
 def with_rates(sc: Scenario, clock_hz=None, control_hz=None, qep=None) -> HardwareConfig:

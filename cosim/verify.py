@@ -79,6 +79,7 @@ def differential(scenario: str, controller: str | None, seconds: float, *, seed=
                  backends=("model", "verilator"), qep=None) -> dict:
     """Run one scenario on two backends; return the comparison. ``qep``: the QEP
     block (:data:`cosim.scenario.QEP_BLOCKS`; None: the scenario's)."""
+    from hdl.spec.qep import block_name
     from .run import run_case_cosim
     from .scenario import load_scenario, with_rates
     sc = load_scenario(scenario)
@@ -93,7 +94,7 @@ def differential(scenario: str, controller: str | None, seconds: float, *, seed=
         runs.append(streams_of(tel, rep))
     diff = first_difference(*runs)
     return {"scenario": sc.name, "controller": controller, "seconds": seconds,
-            "qep": "tdm" if hw.qep_tdm else "channel",
+            "qep": block_name(hw.qep_tdm),
             "backends": list(backends), "wall_s": walls, "identical": diff is None,
             "difference": diff,
             "rows": {k: int(len(v)) for k, v in runs[0].items() if not k.startswith("tel.")}}

@@ -33,13 +33,11 @@ import sys
 import time
 from pathlib import Path
 
+from hdl.spec.qep import BLOCKS as QEP_BLOCKS
 from hdl.toolchain import find_tool
 
 from .top import BOARDS, BoardTop, DEFAULT_BAUD, get_board, pinout
 
-#: ``--qep``: the QEP block a board's SoPC is built with (``Board.qep_tdm``): a
-#: datapath per channel (:mod:`hdl.qep`) or one time-multiplexed (:mod:`hdl.qep_tdm`)
-QEP_CORES = {"channel": False, "tdm": True}
 
 __all__ = ["build_board", "parse_nextpnr_report", "timing_markdown", "seed_argv",
            "seed_pack_argv", "best_placement", "over_seeds", "add_parser", "NAME"]
@@ -320,7 +318,8 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
                 qep=None):
     """Build board ``name`` into ``out/<name>``; return the output folder.
 
-    ``qep``: a key of :data:`QEP_CORES`, the QEP core instead of the board's own
+    ``qep``: a key of :data:`hdl.spec.qep.BLOCKS` (a datapath per channel, or one
+    time-multiplexed), the QEP core instead of the board's own
     (the folder is then ``out/<name>-<qep>``).
 
     ``build=False`` only writes the project files (Verilog, constraints,
@@ -337,9 +336,9 @@ def build_board(name, out="build", *, baud=DEFAULT_BAUD, build=True, log=None, s
     board = get_board(name)
     folder = Path(out) / board.name
     if qep is not None:
-        if qep not in QEP_CORES:
-            raise ValueError(f"qep {qep!r}: expected one of {sorted(QEP_CORES)}")
-        board = dataclasses.replace(board, qep_tdm=QEP_CORES[qep])
+        if qep not in QEP_BLOCKS:
+            raise ValueError(f"qep {qep!r}: expected one of {sorted(QEP_BLOCKS)}")
+        board = dataclasses.replace(board, qep_tdm=QEP_BLOCKS[qep])
         folder = Path(out) / f"{name}-{qep}"
     if seeds > 1 and (board.family not in NEXTPNR_VAR or not build):
         why = "has no nextpnr run" if build else "with --no-build runs none"
@@ -417,7 +416,7 @@ def add_parser(sub):
                         "nextpnr --seed 2..N), report Fmax of each and min/median/max, and "
                         "pack the bitstream from the placement with the most slack "
                         "(default 1: the build alone)")
-    p.add_argument("--qep", choices=sorted(QEP_CORES),
+    p.add_argument("--qep", choices=sorted(QEP_BLOCKS),
                    help="the QEP block: channel (hdl.qep, a datapath per channel) or tdm "
                         "(hdl.qep_tdm, one datapath time-multiplexed); default: the "
                         "board's own. The build goes to OUT/BOARD-QEP")

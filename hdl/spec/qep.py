@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from .base import Field, Register, RegisterArray, EventSource, event_registers, Pin, core, R, RW, W
 
-__all__ = ["describe", "check_channels", "step_clocks", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE",
+__all__ = ["describe", "check_channels", "step_clocks", "BLOCKS", "block_name", "FLAGS", "EVENTS", "CH_BASE", "CH_STRIDE",
            "MAX_CHANNELS", "MODES", "FILT_W", "PERR_W", "WD_W", "CAP_W", "PRE_W", "UPC_W",
            "UPPS_MAX"]
 # Also here, derived from the description, and left out of __all__ (the C++
@@ -158,6 +158,15 @@ def check_tdm(tdm):
     """``ValueError`` unless ``tdm`` is a bool."""
     if not isinstance(tdm, bool):
         raise ValueError(f"QEP tdm must be a bool, not {tdm!r}")
+
+
+#: the two QEP blocks by name (``--qep``, ``QEP=``): name -> the ``tdm`` parameter
+BLOCKS = {"channel": False, "tdm": True}
+
+
+def block_name(tdm):
+    """The name in :data:`BLOCKS` of the block with ``tdm``."""
+    return next(name for name, t in BLOCKS.items() if t == bool(tdm))
 
 
 def step_clocks(*, channels=3, tdm=False):

@@ -65,8 +65,6 @@ uint32_t Channel::logic(uint32_t na, uint32_t nb, uint32_t ni, const Commands* c
     uint32_t ev = 0;
     // -- decode (x4/x2/x1 quadrature, or clock + direction) and the position counter
     const Decoded d = decode(c, na, nb, fa_o, fb_o, &ev);
-    const bool count = d.count;
-    const uint32_t up = d.up;
     const uint32_t p0 = pos;
     uint32_t inc;       // +1 / -1 as a 32-bit two's complement step
     const uint32_t counted = count_position(p0, max, max_en_of(c), d, &inc, &ev);
@@ -104,42 +102,8 @@ uint32_t Channel::logic(uint32_t na, uint32_t nb, uint32_t ni, const Commands* c
         ut_cnt += 1;
         acc = acc_inc;
     }
-    // -- capture unit: a unit position event every 2^upps counted edges
-    // a direction change needs a known previous direction (none before the
-    // first counted edge after reset)
-    const bool dchg_now = count && dir_known && up != dir;
-    bool uev = false;
-    if (count) {
-        if (upc + 1 >= (1u << upps_of(c))) {
-            uev = true;
-            upc = 0;
-        } else {
-            upc = (upc + 1) & UPC_MASK;
-        }
-    }
-    const uint32_t mask = (1u << ccps_of(c)) - 1;
-    if (uev) {
-        ev |= CAP;
-        const bool d = cdir || dchg_now;
-        if (d) ev |= CAP_DIR;
-        cap_period = timer;
-        cap_povf = timer == CAP_MAX;
-        cap_pdchg = d;
-        cdir = 0;
-        timer = mask == 0;      // the event's own cycle starts the new period
-        pre = 1;
-    } else {
-        if (dchg_now) cdir = 1;
-        if ((pre & mask) == mask && timer != CAP_MAX) {
-            timer += 1;
-            if (timer == CAP_MAX) ev |= CAP_OVF;
-        }
-        pre = (pre + 1) & PRE_MASK;
-    }
-    if (count) {
-        dir = up;
-        dir_known = 1;
-    }
+    // -- capture unit
+    ev |= capture_step(*this, c, d);
     // -- watchdog
     const uint32_t t = wd_timeout;
     if (ca || cb) {

@@ -174,6 +174,45 @@ inline bool config_bits(int reg, uint32_t* bits) {
     }
 }
 
+// One clock of the capture unit (the time-multiplexed block's: one step) with
+// the decoder's output d: a unit position event every 2^upps counted edges
+// (CAP; CAP_DIR when the direction changed since the last, which needs a known
+// previous direction: none before the first counted edge after reset), the
+// prescaler and the saturating timer (CAP_OVF), and the direction. Ch is either
+// model's channel (the RTL's names: upc, pre, timer, cdir, cap_period,
+// cap_povf, cap_pdchg, dir, dir_known). Returns the event bits.
+template <class Ch>
+inline uint32_t capture_step(Ch& c, uint32_t ctrl, Decoded d) {
+    uint32_t ev = 0;
+    const bool dchg_now = d.count && c.dir_known && d.up != c.dir;
+    const bool uev = d.count && c.upc + 1 >= (1u << upps_of(ctrl));
+    const uint32_t mask = (1u << ccps_of(ctrl)) - 1;
+    if (uev) {
+        ev |= CAP;
+        const bool dd = c.cdir || dchg_now;
+        if (dd) ev |= CAP_DIR;
+        c.cap_period = c.timer;
+        c.cap_povf = c.timer == CAP_MAX;
+        c.cap_pdchg = dd;
+        c.cdir = 0;
+        c.timer = mask == 0;    // the event's own clock starts the new period
+        c.pre = 1;
+    } else {
+        if (dchg_now) c.cdir = 1;
+        if ((c.pre & mask) == mask && c.timer != CAP_MAX) {
+            c.timer += 1;
+            if (c.timer == CAP_MAX) ev |= CAP_OVF;
+        }
+        c.pre = (c.pre + 1) & PRE_MASK;
+    }
+    if (d.count) {
+        c.upc = uev ? 0 : (c.upc + 1) & UPC_MASK;
+        c.dir = d.up;
+        c.dir_known = 1;
+    }
+    return ev;
+}
+
 // The capture prescaler and timer after n more ticks of the prescaler's
 // clock (edges; the time-multiplexed block's: steps) with no unit position
 // event; CAP_OVF if the timer saturates on the way.

@@ -100,31 +100,7 @@ uint32_t Channel::step(int P, bool rearm, bool clr_perr, bool snap, bool load,
         ut_cnt = utp == 0 ? 0 : ut_sum;
     }
     // capture unit: the prescaler counts steps
-    const uint32_t pmask = ((1u << ccps_of(c)) - 1) & PRE_MASK;
-    const bool tick = (pre & pmask) == pmask;
-    const bool dchg_now = d.count && dir_known && d.up != dir;
-    const bool uev = d.count && upc + 1 >= (1u << upps_of(c));
-    if (uev) {
-        ev |= CAP;
-        const bool dd = cdir || dchg_now;
-        if (dd) ev |= CAP_DIR;
-        cap_period = timer;
-        cap_povf = timer == CAP_MAX;
-        cap_pdchg = dd;
-        cdir = 0;
-        timer = pmask == 0;
-        pre = 1;
-    } else {
-        if (tick && timer == CAP_MAX - 1) ev |= CAP_OVF;
-        if (tick && timer != CAP_MAX) timer += 1;
-        cdir = cdir || dchg_now;
-        pre = (pre + 1) & PRE_MASK;
-    }
-    if (d.count) {
-        upc = uev ? 0 : (upc + 1) & UPC_MASK;
-        dir = d.up;
-        dir_known = 1;
-    }
+    ev |= capture_step(*this, c, d);
     // watchdog: P clocks a step
     const uint32_t wdt = dp_wd_timeout;
     const bool edge = ca || cb;
@@ -344,23 +320,20 @@ void QepTdmModel::edge() {
     int head = -1;
     uint32_t ev = 0;
     const int ph = ph_;
-    const int ph_next = ph + 1 == p_ ? 0 : ph + 1;
+    const int ph_next = next_phase(ph);
     if (c >= clear_end()) {
-        const int k = ph;
-        if (k < n_) {
-            head = k;
-            qep_tdm::Channel& ch = ch_[k];
-            ev = ch.step(p_, ch.rearm_p, ch.clrp_p, ch.snap_p, load, load_value);
+        if (ph < n_) {
+            head = ph;
+            ev = step_head(ph, load, load_value);
         }
-        const int j = ph_next;
-        if (j < n_ && (n_ > 1 || k >= n_))
-            ch_[j].decide(s2_[0] >> j & 1, s2_[1] >> j & 1, s2_[2] >> j & 1);
+        if (decides(ph))
+            ch_[ph_next].decide(s2_[0] >> ph_next & 1, s2_[1] >> ph_next & 1,
+                                s2_[2] >> ph_next & 1);
     }
     for (int k = 0; k < n_; ++k) {
         qep_tdm::Channel& ch = ch_[k];
         ch.flags = (ch.flags & ~clears[k]) | (k == head ? ev : 0) | force[k];
-        // commands: taken at the head (cleared), those of the last cycle pending now
-        if (k == ph) ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
+        // the commands of the last cycle pending now (the head's taken by its step)
         ch.rearm_p |= ch.rearm_n;
         ch.clrp_p |= ch.clrp_n;
         ch.snap_p |= ch.snap_n;
@@ -368,12 +341,7 @@ void QepTdmModel::edge() {
         ch.clrp_n = set_clrp >> k & 1;
         ch.snap_n = set_snap >> k & 1;
     }
-    // the synchronizers
-    const uint32_t pins[3] = {a_, b_, index_};
-    for (int j = 0; j < 3; ++j) {
-        s2_[j] = s1_[j];
-        s1_[j] = pins[j];
-    }
+    shift_synchronizers();
     writes_.clear();
     cycle += 1;
     ph_ = ph_next;
@@ -381,11 +349,8 @@ void QepTdmModel::edge() {
 
 bool QepTdmModel::quiet() const {
     if (!writes_.empty() || !dp_.empty() || cycle < clear_end()) return false;
-    const uint32_t pins[3] = {a_, b_, index_};
-    for (int j = 0; j < 3; ++j)
-        if (s1_[j] != pins[j] || s2_[j] != pins[j]) return false;
     for (int k = 0; k < n_; ++k)
-        if (!ch_[k].settled(a_ >> k & 1, b_ >> k & 1, index_ >> k & 1)) return false;
+        if (!idle(k)) return false;
     return true;
 }
 
@@ -401,10 +366,32 @@ void QepTdmModel::jump(int64_t n) {
     advance_phase(n);
 }
 
-bool QepTdmModel::idle(int k) const {
-    const uint32_t moving = (s1_[0] ^ a_) | (s2_[0] ^ a_) | (s1_[1] ^ b_) | (s2_[1] ^ b_) |
-                            (s1_[2] ^ index_) | (s2_[2] ^ index_);
-    return !(moving >> k & 1) && ch_[k].settled(a_ >> k & 1, b_ >> k & 1, index_ >> k & 1);
+bool QepTdmModel::at_rest_on(int k, uint32_t a, uint32_t b, uint32_t i) const {
+    const uint32_t v[3] = {a, b, i};
+    for (int j = 0; j < 3; ++j)
+        if ((s1_[j] >> k & 1) != v[j] || (s2_[j] >> k & 1) != v[j]) return false;
+    return ch_[k].settled(a, b, i);
+}
+
+uint32_t QepTdmModel::step_head(int k, bool load, uint32_t load_value) {
+    qep_tdm::Channel& ch = ch_[k];
+    const uint32_t ev = ch.step(p_, ch.rearm_p, ch.clrp_p, ch.snap_p, load, load_value);
+    ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
+    return ev;
+}
+
+void QepTdmModel::shift_synchronizers() {
+    const uint32_t pins[3] = {a_, b_, index_};
+    for (int j = 0; j < 3; ++j) {
+        s2_[j] = s1_[j];
+        s1_[j] = pins[j];
+    }
+}
+
+int64_t QepTdmModel::timeout_step(int k, int64_t from) const {
+    const qep_tdm::Channel& c = ch_[k];
+    const int64_t i = c.steps_to_event(p_, c.irq_en & ~c.flags);
+    return i == NEVER ? NEVER : first_step(k, from) + (i - 1) * p_;
 }
 
 int64_t QepTdmModel::sparse(int64_t nmax) {
@@ -412,7 +399,6 @@ int64_t QepTdmModel::sparse(int64_t nmax) {
     uint32_t active = 0;
     for (int k = 0; k < n_; ++k)
         if (!idle(k)) active |= 1u << k;
-    const uint32_t pins[3] = {a_, b_, index_};
     int64_t done = 0;
     int ph = ph_;
     while (done < nmax && active) {
@@ -420,13 +406,10 @@ int64_t QepTdmModel::sparse(int64_t nmax) {
             // the synchronizers are on the pins: skip to the next cycle whose step or
             // decision is an active channel's (the idle channels' steps on the way owed)
             int d = 0;
-            for (int q = ph;; ++d) {
-                const int nq = q + 1 == p_ ? 0 : q + 1;
-                if ((q < n_ && (active >> q & 1)) || (nq < n_ && (active >> nq & 1) &&
-                                                      (n_ > 1 || q >= n_)))
+            for (int q = ph;; ++d, q = next_phase(q))
+                if ((q < n_ && (active >> q & 1)) ||
+                    (decides(q) && (active >> next_phase(q) & 1)))
                     break;
-                q = nq;
-            }
             if (d > nmax - done) d = int(nmax - done);
             if (d > 0) {
                 for (int kk = 0; kk < n_; ++kk) {
@@ -441,7 +424,7 @@ int64_t QepTdmModel::sparse(int64_t nmax) {
             }
         }
         const int k = ph;
-        ph = ph + 1 == p_ ? 0 : ph + 1;
+        ph = next_phase(ph);
         if (k < n_) {
             qep_tdm::Channel& ch = ch_[k];
             if (active >> k & 1) {
@@ -449,19 +432,15 @@ int64_t QepTdmModel::sparse(int64_t nmax) {
                     ch.flags |= ch.jump(p_, lag[k]);
                     lag[k] = 0;
                 }
-                ch.flags |= ch.step(p_, ch.rearm_p, ch.clrp_p, ch.snap_p, false, 0);
-                ch.rearm_p = ch.clrp_p = ch.snap_p = 0;
+                ch.flags |= step_head(k, false, 0);
             } else {
                 lag[k] += 1;
             }
         }
         const int j = ph;
-        if (j < n_ && (n_ > 1 || k >= n_) && (active >> j & 1))
+        if (decides(k) && (active >> j & 1))
             ch_[j].decide(s2_[0] >> j & 1, s2_[1] >> j & 1, s2_[2] >> j & 1);
-        for (int i = 0; i < 3; ++i) {
-            s2_[i] = s1_[i];
-            s1_[i] = pins[i];
-        }
+        shift_synchronizers();
         cycle += 1;
         ph_ = ph;
         done += 1;
@@ -501,24 +480,10 @@ int64_t QepTdmModel::quiet_event(int64_t limit) const {
     if (irq()) return NEVER;        // settled: hardware only sets flags, irq cannot fall
     int64_t best = NEVER;
     for (int k = 0; k < n_; ++k) {
-        const qep_tdm::Channel& ch = ch_[k];
-        const int64_t i = ch.steps_to_event(p_, ch.irq_en & ~ch.flags);
-        if (i == NEVER) continue;
-        // the flag is set at the edge of the i-th step from now
-        best = std::min(best, first_step(k, cycle) + (i - 1) * p_ - cycle + 1);
+        const int64_t t = timeout_step(k, cycle);     // the flag is set at its edge
+        if (t != NEVER) best = std::min(best, t - cycle + 1);
     }
     return best > limit ? NEVER : best;
-}
-
-bool QepTdmModel::fresh_from_rest(int k) const {
-    const qep_tdm::Channel& c = ch_[k];
-    if (c.fa_cnt || c.fb_cnt || c.fi_cnt || c.ca || c.cb || c.ci ||
-        (c.rearm_p | c.clrp_p | c.snap_p | c.rearm_n | c.clrp_n | c.snap_n))
-        return false;
-    const uint32_t out[3] = {c.fa, c.fb, c.fi};
-    for (int j = 0; j < 3; ++j)
-        if ((s1_[j] >> k & 1) != out[j] || (s2_[j] >> k & 1) != out[j]) return false;
-    return true;
 }
 
 int64_t QepTdmModel::steps_in(int k, int64_t from, int64_t to) const {
@@ -550,9 +515,8 @@ int QepTdmModel::edge_run(const PinEvent* events, size_t* kp, size_t n, const in
     int64_t stop = limit;
     int64_t at[L::MAX_CHANNELS];        // each channel's state is that of cycle at[j]
     auto timer_stop = [&](int j, int64_t from) {
-        const qep_tdm::Channel& c = ch_[j];
-        const int64_t i = c.steps_to_event(p_, c.irq_en & ~c.flags);
-        if (i != NEVER) stop = std::min(stop, first_step(j, from) + (i - 1) * p_ + 1);
+        const int64_t t = timeout_step(j, from);
+        if (t != NEVER) stop = std::min(stop, t + 1);
     };
     for (int j = 0; j < n_; ++j) {
         at[j] = start;
@@ -668,10 +632,9 @@ int64_t QepTdmModel::next_event_bound(int64_t limit) {
         const qep_tdm::Channel& c = ch_[k];
         const uint32_t en = c.irq_en & ~c.flags;
         if (!en) continue;
-        const int64_t first = first_step(k, cycle) - cycle + 1;   // edges to its next step
         // the time-outs as they run now (an edge only restarts a running timer)
-        const int64_t i = c.steps_to_event(p_, en);
-        if (i != NEVER) best = std::min(best, first + (i - 1) * p_);
+        const int64_t t = timeout_step(k, cycle);
+        if (t != NEVER) best = std::min(best, t - cycle + 1);
         if (idle(k)) continue;
         // what the pending changes may set (at most a few counted edges), or
         // restart (a stopped timer): then ask again at its next step
@@ -696,7 +659,7 @@ int64_t QepTdmModel::next_event_bound(int64_t limit) {
                 may |= OVF | UNF;
         }
         if (mi && index_may_reset(c.dp_ctrl)) may |= OVF | UNF;
-        if (may & en) best = std::min(best, first);
+        if (may & en) best = std::min(best, first_step(k, cycle) - cycle + 1);   // its next step
     }
     return best > limit ? NEVER : best;
 }

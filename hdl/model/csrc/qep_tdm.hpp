@@ -161,15 +161,34 @@ private:
     };
     void edge();                    // one clock edge
     bool quiet() const;             // every edge from now is a timer step (jump)
-    // channel k's inputs (pins, synchronizers, filters) at rest, nothing pending:
-    // its steps are timer steps
-    bool idle(int k) const;
+    // channel k's synchronizers and filters at rest on the values a, b, i, no
+    // command pending
+    bool at_rest_on(int k, uint32_t a, uint32_t b, uint32_t i) const;
+    // at rest on its pins: its steps are timer steps
+    bool idle(int k) const { return at_rest_on(k, a_ >> k & 1, b_ >> k & 1, index_ >> k & 1); }
+    // the phase after q
+    int next_phase(int q) const { return q + 1 == p_ ? 0 : q + 1; }
+    // whether the cycles of phase q decide the filters of channel next_phase(q)
+    // (one channel: the phase that steps none)
+    bool decides(int q) const {
+        const int j = next_phase(q);
+        return j < n_ && (n_ > 1 || q >= n_);
+    }
+    // the step of channel k with the commands pending for it (taken)
+    uint32_t step_head(int k, bool load, uint32_t load_value);
+    void shift_synchronizers();
+    // the cycle of the step at which channel k's next enabled time-out flag is
+    // set, its timers running from `from` on undisturbed; NEVER if none
+    int64_t timeout_step(int k, int64_t from) const;
     // edges while some channel is not idle (no bus write, configuration or
     // command of the last cycle pending), up to nmax; the idle channels' steps
     // paid as one jump each. Returns the edges done.
     int64_t sparse(int64_t nmax);
     // channel k's pins changed in this cycle, its inputs at rest on the old ones
-    bool fresh_from_rest(int k) const;
+    bool fresh_from_rest(int k) const {
+        const qep_tdm::Channel& c = ch_[k];
+        return at_rest_on(k, c.fa, c.fb, c.fi);
+    }
     // steps of channel k in the cycles [from, to)
     int64_t steps_in(int k, int64_t from, int64_t to) const;
     // take_pin_run's closed form: the groups of pin events that settle before the
